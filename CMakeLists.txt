@@ -1,0 +1,66 @@
+cmake_minimum_required(VERSION 3.25)
+project(silodem VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(SILODEM_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(SILODEM_BUILD_PERF "Build the benchmarks in perf/" ON)
+
+# Kokkos_ROOT (cache or environment) wins; otherwise the preset's default prefix.
+if(NOT DEFINED Kokkos_ROOT AND NOT DEFINED ENV{Kokkos_ROOT} AND SILODEM_DEFAULT_KOKKOS_ROOT)
+  set(Kokkos_ROOT "${SILODEM_DEFAULT_KOKKOS_ROOT}")
+endif()
+find_package(Kokkos 4.4 QUIET)
+if(NOT Kokkos_FOUND)
+  message(FATAL_ERROR
+    "Kokkos >= 4.4 was not found. Install it (see DEVELOPERS.md) and pass its prefix as "
+    "-DKokkos_ROOT=/path (the presets use /opt/kokkos/openmp and /opt/kokkos/cuda).")
+endif()
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(fmt REQUIRED)
+find_package(nlohmann_json 3.9 REQUIRED)
+find_package(tomlplusplus REQUIRED)
+find_package(CLI11 REQUIRED)
+
+# Device code: everything that includes Kokkos. With a CUDA Kokkos these sources go through
+# Kokkos' compiler launcher; nothing else does.
+add_library(silodem_engine STATIC
+  kernels/engine.cpp
+  kernels/simulation.cpp)
+target_include_directories(silodem_engine PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(silodem_engine PUBLIC Kokkos::kokkos)
+target_compile_options(silodem_engine PRIVATE $<$<CXX_COMPILER_ID:GNU>:-Wall -Wextra>)
+
+# Host code: scenes, I/O, statistics, CLI. Plain C++, no Kokkos headers.
+add_library(silodem_host STATIC
+  host/scene.cpp
+  host/timestep.cpp
+  host/output.cpp
+  host/run.cpp)
+target_include_directories(silodem_host PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(silodem_host PUBLIC
+  fmt::fmt nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus hdf5::hdf5 Eigen3::Eigen)
+target_compile_options(silodem_host PRIVATE -Wall -Wextra)
+target_compile_definitions(silodem_host PRIVATE
+  SILODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}" SILODEM_VERSION="${PROJECT_VERSION}")
+
+add_executable(silodem host/main.cpp)
+target_link_libraries(silodem PRIVATE silodem_host CLI11::CLI11
+  $<LINK_ONLY:silodem_engine> $<LINK_ONLY:Kokkos::kokkos>)
+target_compile_options(silodem PRIVATE -Wall -Wextra)
+target_compile_definitions(silodem PRIVATE SILODEM_VERSION_STRING="${PROJECT_VERSION}")
+
+if(SILODEM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(SILODEM_BUILD_PERF)
+  add_subdirectory(perf)
+endif()

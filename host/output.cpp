@@ -1,0 +1,175 @@
+#include "host/output.hpp"
+
+#include <hdf5.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <numeric>
+#include <stdexcept>
+
+#include <fmt/core.h>
+
+namespace silodem {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+void check(herr_t e, const std::string& what) {
+  if (e < 0) throw std::runtime_error("HDF5: " + what + " failed");
+}
+hid_t checked(hid_t h, const std::string& what) {
+  if (h < 0) throw std::runtime_error("HDF5: " + what + " failed");
+  return h;
+}
+
+void dataset(hid_t group, const char* name, hid_t type, const void* data, hsize_t rows,
+             hsize_t cols) {
+  const hsize_t dims[2] = {rows, cols};
+  const hid_t space = checked(H5Screate_simple(cols > 1 ? 2 : 1, dims, nullptr), "H5Screate");
+  const hid_t d = checked(
+      H5Dcreate2(group, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
+  if (rows > 0) check(H5Dwrite(d, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), name);
+  H5Dclose(d);
+  H5Sclose(space);
+}
+
+void attribute(hid_t obj, const char* name, hid_t type, const void* value) {
+  const hid_t space = checked(H5Screate(H5S_SCALAR), "H5Screate");
+  const hid_t a = checked(H5Acreate2(obj, name, type, space, H5P_DEFAULT, H5P_DEFAULT), name);
+  check(H5Awrite(a, type, value), name);
+  H5Aclose(a);
+  H5Sclose(space);
+}
+
+std::vector<double> flatten(const std::vector<Vec3d>& v, const std::vector<std::size_t>& order) {
+  std::vector<double> out;
+  out.reserve(3 * order.size());
+  for (std::size_t k : order) out.insert(out.end(), v[k].begin(), v[k].end());
+  return out;
+}
+
+}  // namespace
+
+SnapshotWriter::SnapshotWriter(std::string dir, std::string stem)
+    : dir_(std::move(dir)), stem_(std::move(stem)) {
+  fs::create_directories(dir_);
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  const hid_t f = checked(H5Fcreate(h5_path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT),
+                          "creating " + h5_path());
+  const hid_t g = checked(H5Gcreate2(f, "snapshots", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+                          "creating /snapshots");
+  H5Gclose(g);
+  H5Fclose(f);
+  write_xdmf();
+}
+
+std::string SnapshotWriter::h5_path() const { return (fs::path(dir_) / (stem_ + ".h5")).string(); }
+std::string SnapshotWriter::xdmf_path() const {
+  return (fs::path(dir_) / (stem_ + ".xdmf")).string();
+}
+
+int SnapshotWriter::write(const GrainSnapshot& s, const std::vector<ContactRecord>* contacts) {
+  const int index = count();
+  const std::size_t n = s.id.size();
+  std::vector<std::size_t> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return s.id[a] < s.id[b]; });
+  std::vector<std::int64_t> id(n);
+  std::vector<double> radius(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    id[k] = s.id[order[k]];
+    radius[k] = s.radius[order[k]];
+  }
+  const hid_t f = checked(H5Fopen(h5_path().c_str(), H5F_ACC_RDWR, H5P_DEFAULT), "opening " + h5_path());
+  const std::string name = "/snapshots/" + std::to_string(index);
+  const hid_t g = checked(H5Gcreate2(f, name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
+  attribute(g, "time", H5T_NATIVE_DOUBLE, &s.time);
+  attribute(g, "step", H5T_NATIVE_INT64, &s.step);
+  dataset(g, "id", H5T_NATIVE_INT64, id.data(), n, 1);
+  dataset(g, "radius", H5T_NATIVE_DOUBLE, radius.data(), n, 1);
+  dataset(g, "position", H5T_NATIVE_DOUBLE, flatten(s.position, order).data(), n, 3);
+  dataset(g, "velocity", H5T_NATIVE_DOUBLE, flatten(s.velocity, order).data(), n, 3);
+  dataset(g, "angular_velocity", H5T_NATIVE_DOUBLE, flatten(s.angular_velocity, order).data(), n, 3);
+  if (contacts) {
+    const hid_t c = checked(H5Gcreate2(g, "contacts", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), "contacts");
+    const std::size_t m = contacts->size();
+    std::vector<std::int64_t> a(m), b(m);
+    std::vector<double> fn(3 * m), ft(3 * m), ov(m);
+    for (std::size_t k = 0; k < m; ++k) {
+      const ContactRecord& r = (*contacts)[k];
+      a[k] = r.id_a;
+      b[k] = r.id_b;
+      ov[k] = r.overlap;
+      for (int q = 0; q < 3; ++q) {
+        fn[3 * k + q] = r.normal_force[q];
+        ft[3 * k + q] = r.tangential_force[q];
+      }
+    }
+    dataset(c, "id_a", H5T_NATIVE_INT64, a.data(), m, 1);
+    dataset(c, "id_b", H5T_NATIVE_INT64, b.data(), m, 1);
+    dataset(c, "overlap", H5T_NATIVE_DOUBLE, ov.data(), m, 1);
+    dataset(c, "normal_force", H5T_NATIVE_DOUBLE, fn.data(), m, 3);
+    dataset(c, "tangential_force", H5T_NATIVE_DOUBLE, ft.data(), m, 3);
+    H5Gclose(c);
+  }
+  H5Gclose(g);
+  check(H5Fflush(f, H5F_SCOPE_GLOBAL), "flush");
+  H5Fclose(f);
+  entries_.push_back({index, s.time, n});
+  write_xdmf();
+  return index;
+}
+
+void SnapshotWriter::write_xdmf() const {
+  const std::string h5 = stem_ + ".h5";
+  std::string x =
+      "<?xml version=\"1.0\" ?>\n<!DOCTYPE Xdmf SYSTEM \"Xdmf.dtd\" []>\n"
+      "<Xdmf Version=\"3.0\">\n <Domain>\n"
+      "  <Grid Name=\"grains\" GridType=\"Collection\" CollectionType=\"Temporal\">\n";
+  for (const Entry& e : entries_) {
+    const std::string p = fmt::format("{}:/snapshots/{}", h5, e.index);
+    auto item = [&](const char* field, const char* type, int precision, int cols) {
+      return fmt::format(
+          "     <DataItem Dimensions=\"{}{}\" NumberType=\"{}\" Precision=\"{}\" "
+          "Format=\"HDF\">{}/{}</DataItem>\n",
+          e.n, cols > 1 ? " 3" : "", type, precision, p, field);
+    };
+    x += fmt::format("   <Grid Name=\"snapshot_{}\" GridType=\"Uniform\">\n", e.index);
+    x += fmt::format("    <Time Value=\"{:.17g}\"/>\n", e.time);
+    x += fmt::format(
+        "    <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"{}\" NodesPerElement=\"1\"/>\n",
+        e.n);
+    x += "    <Geometry GeometryType=\"XYZ\">\n" + item("position", "Float", 8, 3) + "    </Geometry>\n";
+    x += "    <Attribute Name=\"radius\" AttributeType=\"Scalar\" Center=\"Node\">\n" +
+         item("radius", "Float", 8, 1) + "    </Attribute>\n";
+    x += "    <Attribute Name=\"id\" AttributeType=\"Scalar\" Center=\"Node\">\n" +
+         item("id", "Int", 8, 1) + "    </Attribute>\n";
+    x += "    <Attribute Name=\"velocity\" AttributeType=\"Vector\" Center=\"Node\">\n" +
+         item("velocity", "Float", 8, 3) + "    </Attribute>\n";
+    x += "    <Attribute Name=\"angular_velocity\" AttributeType=\"Vector\" Center=\"Node\">\n" +
+         item("angular_velocity", "Float", 8, 3) + "    </Attribute>\n";
+    x += "   </Grid>\n";
+  }
+  x += "  </Grid>\n </Domain>\n</Xdmf>\n";
+  write_text_atomically(xdmf_path(), x);
+}
+
+void write_text_atomically(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream o(tmp, std::ios::trunc);
+    if (!o) throw std::runtime_error("cannot write " + tmp);
+    o << text;
+    o.flush();
+    if (!o) throw std::runtime_error("writing " + tmp + " failed");
+  }
+  fs::rename(tmp, path);
+}
+
+void write_json_atomically(const std::string& path, const nlohmann::json& j) {
+  write_text_atomically(path, j.dump(2) + "\n");
+}
+
+}  // namespace silodem

@@ -1,0 +1,165 @@
+#include "host/run.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+
+#include <fmt/core.h>
+#include <nlohmann/json.hpp>
+
+#include "host/output.hpp"
+#include "host/timestep.hpp"
+#include "kernels/simulation.hpp"
+
+namespace silodem {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+PreparedRun prepare_run(const Scene& scene) {
+  PreparedRun r;
+  r.scene = scene;
+  SystemSpec& sys = r.scene.system;
+  const TimestepReport ts =
+      resolve_timestep(sys, scene.run.timestep, scene.run.force_timestep);
+  sys.timestep = ts.timestep;
+  double d_max = 0;
+  for (const GrainSpec& g : sys.grains) d_max = std::max(d_max, g.diameter);
+  sys.skin = scene.run.skin * d_max;
+  r.timestep = ts.timestep;
+  r.rayleigh_time = ts.rayleigh_time;
+  r.hertz_time = ts.hertz_time;
+  r.impact_speed = ts.impact_speed;
+  r.limit = ts.limit;
+  r.automatic_timestep = ts.automatic;
+  r.forced_timestep = ts.forced;
+  return r;
+}
+
+namespace {
+
+std::string format_duration(double s) {
+  if (!std::isfinite(s) || s < 0) return "?";
+  if (s < 90) return fmt::format("{:.0f} s", s);
+  if (s < 5400) return fmt::format("{:.1f} min", s / 60);
+  return fmt::format("{:.1f} h", s / 3600);
+}
+
+}  // namespace
+
+int run_particles(const PreparedRun& run, const RunOptions& options) {
+  const SystemSpec& sys = run.scene.system;
+  const auto t_start = Clock::now();
+  // Build the engine first: overlaps and geometry errors surface before any file exists.
+  Simulation sim(sys);
+  const long total_steps =
+      std::max(1L, static_cast<long>(std::ceil(run.scene.run.duration / run.timestep - 1e-9)));
+  // Snapshot k is taken at the first step at or after k * snapshot_every; the last state
+  // is always written.
+  const double every = run.scene.output.snapshot_every;
+  auto snapshot_step = [&](long k) {
+    return every > 0 ? std::min(total_steps, static_cast<long>(std::ceil(k * every / run.timestep - 1e-9)))
+                     : total_steps;
+  };
+  long next_snapshot_index = 1;
+
+  fs::create_directories(options.out_dir);
+  const fs::path summary_path = fs::path(options.out_dir) / "summary.json";
+  fs::remove(summary_path);  // a stale summary must not make a half-done run look complete
+  SnapshotWriter writer(options.out_dir);
+  writer.write(sim.snapshot());
+
+  if (!options.quiet && options.progress == ProgressFormat::text)
+    std::fprintf(stderr,
+                 "silodem: %d grains, %ld steps of %.4g s (%.3g x Rayleigh time%s), backend %s\n",
+                 sim.grain_count(), total_steps, run.timestep, run.timestep / run.rayleigh_time,
+                 run.automatic_timestep ? ", auto" : "", Runtime::backend().c_str());
+
+  double compute_seconds = 0;
+  long steps_per_chunk = 100;
+  auto last_report = Clock::now();
+  while (sim.step_count() < total_steps) {
+    const long done = sim.step_count();
+    const long next_snapshot = snapshot_step(next_snapshot_index);
+    // Chunks of about a progress interval keep the terminal alive on long runs.
+    const long chunk = std::min({next_snapshot - done, total_steps - done, steps_per_chunk});
+    const auto c0 = Clock::now();
+    sim.advance(chunk);
+    const double dt_wall = std::chrono::duration<double>(Clock::now() - c0).count();
+    compute_seconds += dt_wall;
+    if (dt_wall > 0)
+      steps_per_chunk = std::max(
+          1L, static_cast<long>(chunk * std::min(10.0, options.progress_interval / dt_wall)));
+    if (sim.step_count() == next_snapshot) {
+      writer.write(sim.snapshot());
+      while (snapshot_step(next_snapshot_index) <= sim.step_count() && sim.step_count() < total_steps)
+        ++next_snapshot_index;
+    }
+    const auto now = Clock::now();
+    if (!options.quiet &&
+        (std::chrono::duration<double>(now - last_report).count() >= options.progress_interval ||
+         sim.step_count() == total_steps)) {
+      last_report = now;
+      const double rate = sim.grain_count() * static_cast<double>(sim.step_count()) /
+                          std::max(compute_seconds, 1e-12);
+      const double eta = compute_seconds / sim.step_count() * (total_steps - sim.step_count());
+      if (options.progress == ProgressFormat::json) {
+        nlohmann::json p{{"state", "run"},
+                         {"step", sim.step_count()},
+                         {"steps", total_steps},
+                         {"simulated_time", sim.time()},
+                         {"particle_steps_per_second", rate},
+                         {"eta_seconds", eta}};
+        std::fprintf(stderr, "%s\n", p.dump().c_str());
+      } else {
+        std::fprintf(stderr, "  t = %.4g s of %.4g (%5.1f %%)  %.3g particle-steps/s  ETA %s\n",
+                     sim.time(), total_steps * run.timestep,
+                     100.0 * sim.step_count() / total_steps, rate, format_duration(eta).c_str());
+      }
+    }
+  }
+  const double wall = std::chrono::duration<double>(Clock::now() - t_start).count();
+  const EnergyReport e = sim.energy();
+  const Vec3d p = sim.momentum();
+  nlohmann::json j;
+  j["complete"] = true;
+  j["silodem_version"] = SILODEM_VERSION;
+  j["scene"] = run.scene.source;
+  j["kind"] = run.scene.kind;
+  j["backend"] = Runtime::backend();
+  j["concurrency"] = Runtime::concurrency();
+  j["grains"] = sim.grain_count();
+  j["steps"] = sim.step_count();
+  j["simulated_time"] = sim.time();
+  j["wall_seconds"] = wall;
+  j["compute_seconds"] = compute_seconds;
+  j["particle_steps_per_second"] =
+      sim.grain_count() * static_cast<double>(sim.step_count()) / std::max(compute_seconds, 1e-12);
+  j["timestep"] = run.timestep;
+  j["timestep_auto"] = run.automatic_timestep;
+  j["timestep_forced"] = run.forced_timestep;
+  j["timestep_limit"] = run.limit;
+  j["rayleigh_time"] = run.rayleigh_time;
+  j["timestep_over_rayleigh"] = run.timestep / run.rayleigh_time;
+  j["hertz_time"] = run.hertz_time;
+  j["impact_speed"] = run.impact_speed;
+  j["skin"] = sys.skin;
+  j["neighbour_rebuilds"] = sim.rebuild_count();
+  j["snapshots"] = writer.count();
+  j["energy"] = {{"translational", e.translational},
+                 {"rotational", e.rotational},
+                 {"elastic", e.elastic},
+                 {"gravitational", e.gravitational},
+                 {"total", e.total()}};
+  j["momentum"] = p;
+  j["outputs"] = {{"particles", "particles.h5"}, {"xdmf", "particles.xdmf"}};
+  write_json_atomically(summary_path.string(), j);
+  if (!options.quiet)
+    std::fprintf(stderr, "silodem: done in %.3g s wall, %.3g particle-steps/s; outputs in %s\n",
+                 wall, j["particle_steps_per_second"].get<double>(), options.out_dir.c_str());
+  return 0;
+}
+
+}  // namespace silodem

@@ -1,0 +1,504 @@
+#include "host/scene.hpp"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <unordered_set>
+
+#include <fmt/core.h>
+#include <fmt/format.h>
+#include <toml++/toml.h>
+
+namespace silodem {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string join(const std::vector<std::string>& v) {
+  std::string s;
+  for (size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + v[i];
+  return s;
+}
+
+std::string describe(const toml::node& n) {
+  std::ostringstream o;
+  if (n.is_string()) o << '"' << *n.value<std::string>() << '"';
+  else if (n.is_table()) o << "a table";
+  else if (n.is_array()) o << "an array";
+  else n.visit([&](auto&& v) { o << v; });
+  return o.str();
+}
+
+// A view of one TOML table that knows its dotted path and rejects keys it was not told of.
+class Section {
+ public:
+  Section(const toml::table& t, std::string path, const std::vector<std::string>& allowed)
+      : t_(t), path_(std::move(path)) {
+    for (auto&& [k, v] : t_) {
+      const std::string key(k.str());
+      bool ok = false;
+      for (const auto& a : allowed) ok = ok || a == key;
+      if (!ok)
+        throw SceneError(fmt::format("unknown key '{}' in [{}]; allowed keys: {}", name(key),
+                                     path_, join(allowed)));
+    }
+  }
+
+  std::string name(const std::string& key) const { return path_.empty() ? key : path_ + "." + key; }
+  bool has(const std::string& key) const { return t_.contains(key); }
+  const toml::node* node(const std::string& key) const { return t_.get(key); }
+
+  double number(const std::string& key) const {
+    const toml::node* n = t_.get(key);
+    if (!n) throw SceneError(fmt::format("missing key '{}' (a number)", name(key)));
+    if (auto f = n->as_floating_point()) return f->get();
+    if (auto i = n->as_integer()) return static_cast<double>(i->get());
+    throw SceneError(fmt::format("{} = {}: must be a number", name(key), describe(*n)));
+  }
+  double number(const std::string& key, double fallback) const {
+    return has(key) ? number(key) : fallback;
+  }
+  std::int64_t integer(const std::string& key) const {
+    const toml::node* n = t_.get(key);
+    if (!n) throw SceneError(fmt::format("missing key '{}' (an integer)", name(key)));
+    if (auto i = n->as_integer()) return i->get();
+    throw SceneError(fmt::format("{} = {}: must be an integer", name(key), describe(*n)));
+  }
+  bool boolean(const std::string& key, bool fallback) const {
+    const toml::node* n = t_.get(key);
+    if (!n) return fallback;
+    if (auto b = n->as_boolean()) return b->get();
+    throw SceneError(fmt::format("{} = {}: must be true or false", name(key), describe(*n)));
+  }
+  std::string string(const std::string& key) const {
+    const toml::node* n = t_.get(key);
+    if (!n) throw SceneError(fmt::format("missing key '{}' (a string)", name(key)));
+    if (auto s = n->as_string()) return s->get();
+    throw SceneError(fmt::format("{} = {}: must be a string", name(key), describe(*n)));
+  }
+  std::string string(const std::string& key, const std::string& fallback) const {
+    return has(key) ? string(key) : fallback;
+  }
+  std::string choice(const std::string& key, const std::vector<std::string>& allowed,
+                     const std::string& fallback) const {
+    const std::string v = string(key, fallback);
+    for (const auto& a : allowed)
+      if (a == v) return v;
+    throw SceneError(fmt::format("{} = \"{}\": allowed values are {}", name(key), v, join(allowed)));
+  }
+  Vec3d vec3(const std::string& key) const {
+    const toml::node* n = t_.get(key);
+    if (!n) throw SceneError(fmt::format("missing key '{}' (an array of 3 numbers)", name(key)));
+    const toml::array* a = n->as_array();
+    if (!a || a->size() != 3)
+      throw SceneError(fmt::format("{} = {}: must be an array of 3 numbers", name(key), describe(*n)));
+    Vec3d out{};
+    for (size_t i = 0; i < 3; ++i) {
+      const toml::node& e = *a->get(i);
+      if (auto f = e.as_floating_point()) out[i] = f->get();
+      else if (auto in = e.as_integer()) out[i] = static_cast<double>(in->get());
+      else throw SceneError(fmt::format("{}[{}] = {}: must be a number", name(key), i, describe(e)));
+      if (!std::isfinite(out[i]))
+        throw SceneError(fmt::format("{}[{}] = {}: must be finite", name(key), i, out[i]));
+    }
+    return out;
+  }
+  Vec3d vec3(const std::string& key, Vec3d fallback) const { return has(key) ? vec3(key) : fallback; }
+  std::array<bool, 3> bool3(const std::string& key, std::array<bool, 3> fallback) const {
+    const toml::node* n = t_.get(key);
+    if (!n) return fallback;
+    const toml::array* a = n->as_array();
+    if (!a || a->size() != 3)
+      throw SceneError(fmt::format("{} = {}: must be an array of 3 booleans", name(key), describe(*n)));
+    std::array<bool, 3> out{};
+    for (size_t i = 0; i < 3; ++i) {
+      auto b = a->get(i)->as_boolean();
+      if (!b) throw SceneError(fmt::format("{}[{}]: must be true or false", name(key), i));
+      out[i] = b->get();
+    }
+    return out;
+  }
+  const toml::table* table(const std::string& key) const {
+    const toml::node* n = t_.get(key);
+    if (!n) return nullptr;
+    if (auto t = n->as_table()) return t;
+    throw SceneError(fmt::format("{} = {}: must be a table", name(key), describe(*n)));
+  }
+
+ private:
+  const toml::table& t_;
+  std::string path_;
+};
+
+void require(bool ok, const std::string& key, double value, const std::string& allowed) {
+  if (!ok) throw SceneError(fmt::format("{} = {}: {}", key, value, allowed));
+}
+
+double positive(const Section& s, const std::string& key, double fallback, const std::string& unit) {
+  const double v = s.number(key, fallback);
+  require(v > 0 && std::isfinite(v), s.name(key), v, "must be > 0 (" + unit + ")");
+  return v;
+}
+
+Material parse_material(const toml::table* t, const std::string& path, Material m) {
+  if (!t) return m;
+  const Section s(*t, path, {"density", "youngs_modulus", "poisson_ratio", "restitution", "friction"});
+  m.density = positive(s, "density", m.density, "kg/m^3");
+  m.youngs_modulus = positive(s, "youngs_modulus", m.youngs_modulus, "Pa");
+  m.poisson_ratio = s.number("poisson_ratio", m.poisson_ratio);
+  require(m.poisson_ratio > -1.0 && m.poisson_ratio < 0.5, s.name("poisson_ratio"), m.poisson_ratio,
+          "must lie in (-1, 0.5)");
+  m.restitution = s.number("restitution", m.restitution);
+  require(m.restitution > 0 && m.restitution <= 1, s.name("restitution"), m.restitution,
+          "must lie in (0, 1]");
+  m.friction = s.number("friction", m.friction);
+  require(m.friction >= 0 && std::isfinite(m.friction), s.name("friction"), m.friction,
+          "must be >= 0");
+  return m;
+}
+
+double unit_check(const Section& s, const std::string& key, const Vec3d& v) {
+  const double n = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+  if (!(n > 0))
+    throw SceneError(fmt::format("{} = [{}, {}, {}]: must be a non-zero vector", s.name(key), v[0],
+                                 v[1], v[2]));
+  return n;
+}
+
+WallSpec parse_wall(const toml::table& t, const std::string& path) {
+  WallSpec w;
+  w.name = path;
+  const toml::node* type = t.get("type");
+  if (!type || !type->is_string())
+    throw SceneError(fmt::format("{}.type: missing or not a string; allowed values are plane, "
+                                 "rectangle, cylinder, floor_with_hole",
+                                 path));
+  const std::string kind = *type->value<std::string>();
+  if (kind == "plane") {
+    const Section s(t, path, {"type", "point", "normal"});
+    w.type = WallType::plane;
+    w.point = s.vec3("point");
+    w.normal = s.vec3("normal");
+    unit_check(s, "normal", w.normal);
+  } else if (kind == "rectangle") {
+    const Section s(t, path, {"type", "center", "normal", "axis_u", "half_size"});
+    w.type = WallType::rectangle;
+    w.point = s.vec3("center");
+    w.normal = s.vec3("normal");
+    unit_check(s, "normal", w.normal);
+    w.axis_u = s.vec3("axis_u");
+    unit_check(s, "axis_u", w.axis_u);
+    const toml::array* hs = s.node("half_size") ? s.node("half_size")->as_array() : nullptr;
+    if (!hs || hs->size() != 2)
+      throw SceneError(path + ".half_size: must be an array of 2 positive numbers [along axis_u, "
+                              "along normal x axis_u] (m)");
+    for (size_t i = 0; i < 2; ++i) {
+      auto f = hs->get(i)->value<double>();
+      if (!f || !(*f > 0))
+        throw SceneError(fmt::format("{}.half_size[{}]: must be a number > 0 (m)", path, i));
+      (i == 0 ? w.half_u : w.half_v) = *f;
+    }
+    const double c = std::fabs(w.normal[0] * w.axis_u[0] + w.normal[1] * w.axis_u[1] +
+                               w.normal[2] * w.axis_u[2]) /
+                     (unit_check(s, "normal", w.normal) * unit_check(s, "axis_u", w.axis_u));
+    if (c > 1 - 1e-9) throw SceneError(path + ".axis_u: must not be parallel to the normal");
+  } else if (kind == "cylinder") {
+    const Section s(t, path, {"type", "point", "axis", "radius"});
+    w.type = WallType::cylinder;
+    w.point = s.vec3("point");
+    w.axis = s.vec3("axis");
+    unit_check(s, "axis", w.axis);
+    w.radius = positive(s, "radius", 0.0, "m");
+  } else if (kind == "floor_with_hole") {
+    const Section s(t, path, {"type", "point", "normal", "hole", "hole_diameter", "slot_axis", "open"});
+    w.type = WallType::floor_with_hole;
+    w.point = s.vec3("point");
+    w.normal = s.vec3("normal", {0, 0, 1});
+    unit_check(s, "normal", w.normal);
+    w.hole = s.choice("hole", {"circle", "slot"}, "circle") == "circle" ? HoleShape::circle
+                                                                         : HoleShape::slot;
+    w.hole_diameter = positive(s, "hole_diameter", 0.0, "m; circle diameter or slot width");
+    w.axis_u = s.vec3("slot_axis", {0, 1, 0});
+    if (w.hole == HoleShape::slot) {
+      const double c = std::fabs(w.normal[0] * w.axis_u[0] + w.normal[1] * w.axis_u[1] +
+                                 w.normal[2] * w.axis_u[2]) /
+                       (unit_check(s, "normal", w.normal) * unit_check(s, "slot_axis", w.axis_u));
+      if (c > 1e-9) throw SceneError(path + ".slot_axis: must lie in the floor plane (normal to "
+                                            "'normal')");
+    }
+    w.open = s.boolean("open", true);
+  } else {
+    throw SceneError(fmt::format("{}.type = \"{}\": allowed values are plane, rectangle, cylinder, "
+                                 "floor_with_hole",
+                                 path, kind));
+  }
+  return w;
+}
+
+GrainSpec parse_grain(const toml::table& t, const std::string& path) {
+  const Section s(t, path, {"id", "diameter", "position", "velocity", "angular_velocity"});
+  GrainSpec g;
+  g.id = s.integer("id");
+  require(g.id >= 0, s.name("id"), static_cast<double>(g.id), "must be >= 0");
+  g.diameter = positive(s, "diameter", 0.0, "m");
+  g.position = s.vec3("position");
+  g.velocity = s.vec3("velocity", {0, 0, 0});
+  g.angular_velocity = s.vec3("angular_velocity", {0, 0, 0});
+  return g;
+}
+
+// Put "a.b.c = value" into the table, creating tables on the way.
+void apply_override(toml::table& root, const std::string& assignment) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string::npos || eq == 0)
+    throw SceneError(fmt::format("--set {}: expected key=value, e.g. run.duration=0.5", assignment));
+  const std::string key = assignment.substr(0, eq);
+  const std::string text = assignment.substr(eq + 1);
+  toml::table parsed;
+  try {
+    parsed = toml::parse("v = " + text);
+  } catch (const toml::parse_error&) {
+    parsed = toml::table{{"v", text}};  // a bare word: a string
+  }
+  std::vector<std::string> parts;
+  std::stringstream ss(key);
+  for (std::string p; std::getline(ss, p, '.');) {
+    if (p.empty()) throw SceneError(fmt::format("--set {}: empty component in key '{}'", assignment, key));
+    parts.push_back(p);
+  }
+  toml::table* t = &root;
+  for (size_t i = 0; i + 1 < parts.size(); ++i) {
+    toml::node* n = t->get(parts[i]);
+    if (!n) {
+      t->insert(parts[i], toml::table{});
+      n = t->get(parts[i]);
+    }
+    if (!n->is_table())
+      throw SceneError(fmt::format("--set {}: '{}' is not a table (arrays such as [[grains]] "
+                                   "cannot be set from the command line)",
+                                   assignment, parts[i]));
+    t = n->as_table();
+  }
+  t->insert_or_assign(parts.back(), *parsed.get("v"));
+}
+
+double parse_timestep(const Section& s) {
+  const toml::node* n = s.node("timestep");
+  if (!n) return 0;
+  if (n->is_string()) {
+    const std::string v = *n->value<std::string>();
+    if (v == "auto") return 0;
+    throw SceneError(fmt::format("{} = \"{}\": must be a number > 0 (s) or \"auto\"", s.name("timestep"), v));
+  }
+  const double dt = s.number("timestep");
+  require(dt > 0 && std::isfinite(dt), s.name("timestep"), dt, "must be a number > 0 (s) or \"auto\"");
+  return dt;
+}
+
+void validate_grains(const Scene& sc, const std::string& where) {
+  const auto& g = sc.system.grains;
+  if (g.empty())
+    throw SceneError("the scene has no grains: give [[grains]] tables or scene.grains_file");
+  std::unordered_set<std::int64_t> ids;
+  const DomainSpec& d = sc.system.domain;
+  for (size_t i = 0; i < g.size(); ++i) {
+    if (!ids.insert(g[i].id).second)
+      throw SceneError(fmt::format("{}: grain id {} appears more than once", where, g[i].id));
+    for (int a = 0; a < 3; ++a) {
+      const char ax = "xyz"[a];
+      const double x = g[i].position[a];
+      if (!(x >= d.min[a] && x <= d.max[a]))
+        throw SceneError(fmt::format("{}: grain {} has {} = {} m, outside the domain [{}, {}] "
+                                     "(scene.domain.min/max)",
+                                     where, g[i].id, ax, x, d.min[a], d.max[a]));
+    }
+  }
+}
+
+Scene build_particles_scene(const toml::table& root, const std::string& source,
+                            const std::string& base_dir) {
+  Scene sc;
+  sc.source = source;
+  const Section top(root, "", {"scene", "grain_material", "wall_material", "grains", "walls", "run", "output"});
+  const toml::table* scene_t = top.table("scene");
+  if (!scene_t) throw SceneError("missing table [scene]");
+  const Section scene(*scene_t, "scene", {"kind", "gravity", "domain", "grains_file"});
+  sc.kind = scene.choice("kind", {"particles"}, "particles");
+  sc.system.gravity = scene.vec3("gravity", {0, 0, -9.81});
+  const toml::table* dom_t = scene.table("domain");
+  if (!dom_t) throw SceneError("missing key scene.domain = {min = [...], max = [...], periodic = [...]}");
+  const Section dom(*dom_t, "scene.domain", {"min", "max", "periodic"});
+  sc.system.domain.min = dom.vec3("min");
+  sc.system.domain.max = dom.vec3("max");
+  sc.system.domain.periodic = dom.bool3("periodic", {false, false, false});
+  for (int a = 0; a < 3; ++a)
+    if (!(sc.system.domain.max[a] > sc.system.domain.min[a]))
+      throw SceneError(fmt::format("scene.domain: max[{0}] = {1} must exceed min[{0}] = {2}", a,
+                                   sc.system.domain.max[a], sc.system.domain.min[a]));
+
+  sc.system.grain_material = parse_material(top.table("grain_material"), "grain_material", Material{});
+  sc.system.wall_material = parse_material(top.table("wall_material"), "wall_material",
+                                           Material{1500.0, 1e8, 0.3, 0.9, 0.5});
+
+  std::string where = source;
+  const toml::node* grains = root.get("grains");
+  if (grains && scene.has("grains_file"))
+    throw SceneError("give either [[grains]] or scene.grains_file, not both");
+  if (scene.has("grains_file")) {
+    fs::path p = scene.string("grains_file");
+    if (p.is_relative()) p = fs::path(base_dir) / p;
+    sc.system.grains = read_grains_csv(p.string());
+    where = p.string();
+  } else if (grains) {
+    const toml::array* a = grains->as_array();
+    if (!a) throw SceneError("grains: must be an array of tables, written [[grains]]");
+    for (size_t i = 0; i < a->size(); ++i) {
+      const toml::table* t = a->get(i)->as_table();
+      if (!t) throw SceneError(fmt::format("grains[{}]: must be a table", i));
+      sc.system.grains.push_back(parse_grain(*t, fmt::format("grains[{}]", i)));
+    }
+  }
+  if (const toml::node* walls = root.get("walls")) {
+    const toml::array* a = walls->as_array();
+    if (!a) throw SceneError("walls: must be an array of tables, written [[walls]]");
+    for (size_t i = 0; i < a->size(); ++i) {
+      const toml::table* t = a->get(i)->as_table();
+      if (!t) throw SceneError(fmt::format("walls[{}]: must be a table", i));
+      sc.system.walls.push_back(parse_wall(*t, fmt::format("walls[{}]", i)));
+    }
+  }
+
+  if (const toml::table* run_t = top.table("run")) {
+    const Section run(*run_t, "run", {"duration", "timestep", "force_timestep", "skin", "initial_overlap_tolerance"});
+    sc.run.duration = positive(run, "duration", 0.0, "simulated seconds");
+    sc.run.timestep = parse_timestep(run);
+    sc.run.force_timestep = run.boolean("force_timestep", false);
+    sc.run.skin = run.number("skin", sc.run.skin);
+    require(sc.run.skin >= 0 && sc.run.skin <= 10, "run.skin", sc.run.skin,
+            "must lie in [0, 10] grain diameters");
+    sc.run.initial_overlap_tolerance = run.number("initial_overlap_tolerance", sc.run.initial_overlap_tolerance);
+    require(sc.run.initial_overlap_tolerance >= 0 && sc.run.initial_overlap_tolerance < 0.5,
+            "run.initial_overlap_tolerance", sc.run.initial_overlap_tolerance,
+            "must lie in [0, 0.5) (fraction of the smaller diameter)");
+  } else {
+    throw SceneError("missing table [run] (at least run.duration)");
+  }
+  if (const toml::table* out_t = top.table("output")) {
+    const Section out(*out_t, "output", {"snapshot_every"});
+    sc.output.snapshot_every = out.number("snapshot_every", 0.0);
+    require(sc.output.snapshot_every >= 0 && std::isfinite(sc.output.snapshot_every),
+            "output.snapshot_every", sc.output.snapshot_every, "must be >= 0 (simulated seconds; 0 = first and last only)");
+  }
+  validate_grains(sc, where);
+  // Point-contact rim model: a grain wider than a circular hole would touch the whole rim.
+  double d_max = 0;
+  for (const GrainSpec& g : sc.system.grains) d_max = std::max(d_max, g.diameter);
+  for (const WallSpec& w : sc.system.walls)
+    if (w.type == WallType::floor_with_hole && w.hole == HoleShape::circle && w.hole_diameter <= d_max)
+      throw SceneError(fmt::format("{}.hole_diameter = {}: a circular orifice must be wider than the "
+                                   "largest grain ({} m); the rim is a point contact",
+                                   w.name, w.hole_diameter, d_max));
+  sc.system.overlap_tolerance = sc.run.initial_overlap_tolerance;
+  return sc;
+}
+
+}  // namespace
+
+std::vector<GrainSpec> read_grains_csv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw SceneError(fmt::format("scene.grains_file: cannot open '{}'", path));
+  std::string line;
+  if (!std::getline(in, line)) throw SceneError(fmt::format("{}: empty file", path));
+  auto trim = [](std::string s) {
+    while (!s.empty() && (s.back() == '\r' || s.back() == ' ')) s.pop_back();
+    while (!s.empty() && s.front() == ' ') s.erase(s.begin());
+    return s;
+  };
+  const std::string expected = "id,diameter,x,y,z,vx,vy,vz,wx,wy,wz";
+  std::string header;
+  for (char c : trim(line))
+    if (c != ' ') header += c;
+  if (header != expected)
+    throw SceneError(fmt::format("{}: header is '{}', expected '{}'", path, trim(line), expected));
+  std::vector<GrainSpec> out;
+  long lineno = 1;
+  while (std::getline(in, line)) {
+    ++lineno;
+    if (trim(line).empty()) continue;
+    std::vector<std::string> cells;
+    std::stringstream ss(line);
+    for (std::string c; std::getline(ss, c, ',');) cells.push_back(trim(c));
+    if (cells.size() != 11)
+      throw SceneError(fmt::format("{}:{}: {} columns, expected 11 ({})", path, lineno, cells.size(), expected));
+    double v[11];
+    for (int k = 0; k < 11; ++k) {
+      try {
+        size_t used = 0;
+        v[k] = std::stod(cells[k], &used);
+        if (used != cells[k].size()) throw std::invalid_argument("trailing");
+      } catch (const std::exception&) {
+        static const char* const column[11] = {"id", "diameter", "x",  "y",  "z", "vx",
+                                               "vy", "vz",       "wx", "wy", "wz"};
+        throw SceneError(fmt::format("{}:{}: column '{}' = '{}' is not a number", path, lineno,
+                                     column[k], cells[k]));
+      }
+      if (!std::isfinite(v[k]))
+        throw SceneError(fmt::format("{}:{}: column {} is not finite", path, lineno, k + 1));
+    }
+    GrainSpec g;
+    g.id = static_cast<std::int64_t>(v[0]);
+    if (static_cast<double>(g.id) != v[0] || g.id < 0)
+      throw SceneError(fmt::format("{}:{}: id = {} must be a non-negative integer", path, lineno, cells[0]));
+    g.diameter = v[1];
+    if (!(g.diameter > 0))
+      throw SceneError(fmt::format("{}:{}: diameter = {} must be > 0 (m)", path, lineno, cells[1]));
+    g.position = {v[2], v[3], v[4]};
+    g.velocity = {v[5], v[6], v[7]};
+    g.angular_velocity = {v[8], v[9], v[10]};
+    out.push_back(g);
+  }
+  return out;
+}
+
+Scene parse_scene(const std::string& text, const std::string& source, const std::string& base_dir,
+                  const std::vector<std::string>& overrides) {
+  toml::table root;
+  try {
+    root = toml::parse(text, source);
+  } catch (const toml::parse_error& e) {
+    throw SceneError(fmt::format("{}:{}:{}: {}", source, e.source().begin.line,
+                                 e.source().begin.column, e.description()));
+  }
+  for (const std::string& o : overrides) apply_override(root, o);
+  const toml::table* scene = root["scene"].as_table();
+  std::string kind = "particles";
+  if (scene && scene->contains("kind")) {
+    auto k = (*scene)["kind"].value<std::string>();
+    if (!k) throw SceneError("scene.kind: must be a string; allowed values are particles");
+    kind = *k;
+  }
+  Scene sc;
+  if (kind == "particles") {
+    sc = build_particles_scene(root, source, base_dir);
+  } else {
+    throw SceneError(fmt::format("scene.kind = \"{}\": allowed values are particles", kind));
+  }
+  std::ostringstream o;
+  o << root;
+  sc.resolved_toml = o.str();
+  return sc;
+}
+
+Scene load_scene(const std::string& path, const std::vector<std::string>& overrides) {
+  std::ifstream in(path);
+  if (!in) throw SceneError(fmt::format("cannot open scene file '{}'", path));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const fs::path base = fs::absolute(path).parent_path();
+  return parse_scene(ss.str(), path, base.string(), overrides);
+}
+
+}  // namespace silodem

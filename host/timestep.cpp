@@ -1,0 +1,89 @@
+#include "host/timestep.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include <fmt/core.h>
+
+namespace silodem {
+
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+double hertz_integral() { return std::sqrt(kPi) * std::tgamma(1.4) / std::tgamma(0.9); }
+double estar(const Material& a, const Material& b) {
+  return 1.0 / ((1 - a.poisson_ratio * a.poisson_ratio) / a.youngs_modulus +
+                (1 - b.poisson_ratio * b.poisson_ratio) / b.youngs_modulus);
+}
+}  // namespace
+
+double rayleigh_time(double radius, const Material& m) {
+  const double G = m.youngs_modulus / (2.0 * (1.0 + m.poisson_ratio));
+  return kPi * radius * std::sqrt(m.density / G) / (0.1631 * m.poisson_ratio + 0.8766);
+}
+
+double hertz_max_overlap(double m_eff, double r_eff, double e_star, double v) {
+  return std::pow(15.0 * m_eff * v * v / (16.0 * e_star * std::sqrt(r_eff)), 0.4);
+}
+
+double hertz_contact_time(double m_eff, double r_eff, double e_star, double v) {
+  return 2.0 * hertz_integral() * hertz_max_overlap(m_eff, r_eff, e_star, v) / v;
+}
+
+double expected_impact_speed(const SystemSpec& s) {
+  double v2 = 0;
+  for (const GrainSpec& g : s.grains)
+    v2 = std::max(v2, g.velocity[0] * g.velocity[0] + g.velocity[1] * g.velocity[1] +
+                          g.velocity[2] * g.velocity[2]);
+  const double gn = std::sqrt(s.gravity[0] * s.gravity[0] + s.gravity[1] * s.gravity[1] +
+                              s.gravity[2] * s.gravity[2]);
+  if (gn > 0) {
+    double h = 0;  // domain extent along gravity
+    for (int a = 0; a < 3; ++a)
+      h += std::fabs(s.gravity[a] / gn) * (s.domain.max[a] - s.domain.min[a]);
+    v2 = std::max(v2, 2.0 * gn * h);
+  }
+  // A scene at rest with no gravity still needs a scale: 1 mm/s keeps t_c finite.
+  return std::max(std::sqrt(v2), 1e-3);
+}
+
+TimestepReport resolve_timestep(const SystemSpec& s, double requested, bool force,
+                                const TimestepPolicy& policy) {
+  TimestepReport r;
+  if (s.grains.empty()) throw std::invalid_argument("the scene has no grains");
+  double r_min = std::numeric_limits<double>::max();
+  for (const GrainSpec& g : s.grains) r_min = std::min(r_min, 0.5 * g.diameter);
+  const Material& gm = s.grain_material;
+  const double m = gm.density * 4.0 / 3.0 * kPi * r_min * r_min * r_min;
+  r.rayleigh_time = rayleigh_time(r_min, gm);
+  r.impact_speed = expected_impact_speed(s);
+  const double tc_gg = hertz_contact_time(0.5 * m, 0.5 * r_min, estar(gm, gm), r.impact_speed);
+  const double tc_gw = s.walls.empty()
+                           ? tc_gg
+                           : hertz_contact_time(m, r_min, estar(gm, s.wall_material),
+                                                r.impact_speed);
+  r.hertz_time = std::min(tc_gg, tc_gw);
+  r.limit = std::min(policy.max_fraction_rayleigh * r.rayleigh_time,
+                     r.hertz_time / policy.min_steps_per_contact);
+  if (requested <= 0) {
+    r.automatic = true;
+    r.timestep = std::min(policy.auto_fraction_rayleigh * r.rayleigh_time,
+                          r.hertz_time / policy.auto_steps_per_contact);
+    return r;
+  }
+  r.timestep = requested;
+  if (requested > r.limit) {
+    if (!force)
+      throw std::invalid_argument(fmt::format(
+          "run.timestep = {:.4g} s is above the stability limit {:.4g} s (the smaller of "
+          "{:.3g} x Rayleigh time {:.4g} s and Hertz contact time {:.4g} s / {:.3g} at impact "
+          "speed {:.3g} m/s); use a smaller step, \"auto\", or set run.force_timestep = true",
+          requested, r.limit, policy.max_fraction_rayleigh, r.rayleigh_time, r.hertz_time,
+          policy.min_steps_per_contact, r.impact_speed));
+    r.forced = true;
+  }
+  return r;
+}
+
+}  // namespace silodem

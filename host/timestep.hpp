@@ -1,0 +1,51 @@
+// Time scales of a contact problem and the time-step policy (SPEC §2).
+#pragma once
+
+#include <string>
+
+#include "kernels/system.hpp"
+
+namespace silodem {
+
+// Rayleigh time of a grain: t_R = pi r sqrt(rho/G) / (0.1631 nu + 0.8766), G = E/(2(1+nu)).
+double rayleigh_time(double radius, const Material& m);
+
+// Duration of an elastic Hertz impact at relative normal speed v:
+// t_c = 2 I (delta_max / v), delta_max = (15 m* v^2 / (16 E* sqrt(R*)))^(2/5),
+// I = int_0^1 dx / sqrt(1 - x^(5/2)) = sqrt(pi) Gamma(7/5) / Gamma(9/10) ~ 1.4716
+// (i.e. t_c ~ 2.868 (m*^2 / (R* E*^2 v))^(1/5)).
+double hertz_contact_time(double m_eff, double r_eff, double e_star, double v);
+
+// Largest Hertz overlap of that impact, delta_max above.
+double hertz_max_overlap(double m_eff, double r_eff, double e_star, double v);
+
+struct TimestepPolicy {
+  // Provisional bounds until the accuracy study (issue 4) measures them: a step is refused
+  // above max_fraction_rayleigh * t_R or above t_c / min_steps_per_contact.
+  double max_fraction_rayleigh = 0.2;
+  double min_steps_per_contact = 10.0;
+  // "auto" takes the smaller of these.
+  double auto_fraction_rayleigh = 0.1;
+  double auto_steps_per_contact = 20.0;
+};
+
+struct TimestepReport {
+  double timestep = 0;
+  double rayleigh_time = 0;  // smallest grain
+  double hertz_time = 0;     // shortest of grain-grain and grain-wall, fastest impact
+  double impact_speed = 0;   // the fastest expected impact used for hertz_time
+  double limit = 0;          // largest step accepted without force_timestep
+  bool automatic = false;
+  bool forced = false;
+};
+
+// The fastest expected impact: the largest initial grain speed, or free fall over the
+// domain's extent along gravity, whichever is larger.
+double expected_impact_speed(const SystemSpec& s);
+
+// Resolve the step: requested <= 0 means "auto". Throws std::invalid_argument naming
+// run.timestep when a step above the limit is asked for without force.
+TimestepReport resolve_timestep(const SystemSpec& s, double requested, bool force,
+                                const TimestepPolicy& policy = {});
+
+}  // namespace silodem

@@ -1,0 +1,86 @@
+// The DEM engine: owns the device state and advances it. Host code talks to it through
+// simulation.hpp, which needs no Kokkos.
+#pragma once
+
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "cell_grid.hpp"
+#include "contact_law.hpp"
+#include "neighbor_list.hpp"
+#include "pair_forces.hpp"
+#include "particles.hpp"
+#include "system.hpp"
+#include "wall_forces.hpp"
+
+namespace silodem {
+
+// A run-time failure of the simulation itself (a grain left the domain, ...), as opposed to
+// bad input, which std::invalid_argument reports before anything runs.
+struct SimulationError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+ContactConstants grain_grain_constants(const Material& g);
+ContactConstants grain_wall_constants(const Material& g, const Material& w);
+
+class Engine {
+ public:
+  explicit Engine(const SystemSpec& spec, const ExecSpace& exec = ExecSpace());
+
+  void advance(long steps);
+  // Rebuild the list and re-sort the grains now, whatever the displacement.
+  void rebuild();
+  // Move the origin of the binning grid by `offset` (m). Any origin gives a valid grid (grains
+  // past a non-periodic edge go to the edge cell), so results change only by summation order;
+  // tests use it to force a real re-sort at the next rebuild.
+  void shift_cell_grid(const Vec3d& offset);
+
+  double time() const { return time_; }
+  long step_count() const { return steps_; }
+  long rebuild_count() const { return rebuilds_; }
+  double timestep() const { return dt_; }
+  int grain_count() const { return p_.count; }
+  const Particles& particles() const { return p_; }
+  const NeighborList& neighbor_list() const { return list_; }
+  const CellGrid& grid() const { return grid_; }
+  const PeriodicBox& periodic_box() const { return box_; }
+  double skin() const { return skin_; }
+  bool friction() const { return pair_friction_; }
+
+  GrainSnapshot snapshot() const;
+  std::vector<ContactRecord> contacts() const;
+  EnergyReport energy() const;
+  Vec3d momentum() const;
+
+ private:
+  void build_walls(const SystemSpec& spec);
+  void setup_grid(const SystemSpec& spec);
+  void compute_forces(real spring_dt, real half_dt);
+  void check_domain() const;
+  void check_initial_overlaps(double tolerance) const;
+  template <bool F, bool P>
+  void launch_pairs(real spring_dt);
+
+  ExecSpace exec_;
+  Particles p_, scratch_;
+  ForceScatter force_scatter_, torque_scatter_;
+  ForceScatter scratch_force_scatter_, scratch_torque_scatter_;
+  NeighborList list_, old_list_;
+  CellBins bins_;
+  CellGrid grid_;
+  PeriodicBox box_;
+  WallSet walls_;
+  HertzMindlin<true> pair_law_, wall_law_;
+  ContactConstants pair_constants_, wall_constants_;
+  bool pair_friction_ = true, wall_friction_ = true, periodic_ = false;
+  Vec3 gravity_{0, 0, 0};
+  Vec3 domain_min_{0, 0, 0}, domain_max_{0, 0, 0};
+  real dt_ = 0, skin_ = 0;
+  double time_ = 0;
+  long steps_ = 0, rebuilds_ = 0;
+  std::vector<int> wall_scene_index_;  // WallSet order -> SystemSpec::walls order
+};
+
+}  // namespace silodem

@@ -1,0 +1,222 @@
+// Binning with a deterministic sort by cell, and a half Verlet list (count -> scan -> fill)
+// whose tangential springs are carried across rebuilds by persistent ids.
+#pragma once
+
+#include <stdexcept>
+#include <string>
+
+#include "cell_grid.hpp"
+#include "particles.hpp"
+
+namespace silodem {
+
+// Sort grains by cell. perm(new) = old; cell_start(c) .. cell_start(c+1) are the grains of
+// cell c in the new order. Inside a cell, grains are ordered by id, so the order (and every
+// sum that follows it) does not depend on thread scheduling.
+struct CellBins {
+  IndexView cell_of;      // per grain, old order
+  IndexView cell_count;   // per cell
+  IndexView cell_start;   // per cell + 1
+  IndexView cell_cursor;  // per cell
+  IndexView perm;         // per grain
+
+  void resize(int n, int ncells) {
+    if (static_cast<int>(cell_of.extent(0)) < n) {
+      cell_of = IndexView("silodem::cell_of", n);
+      perm = IndexView("silodem::sort_permutation", n);
+    }
+    if (static_cast<int>(cell_count.extent(0)) < ncells) {
+      cell_count = IndexView("silodem::cell_count", ncells);
+      cell_cursor = IndexView("silodem::cell_cursor", ncells);
+      cell_start = IndexView("silodem::cell_start", ncells + 1);
+    }
+  }
+
+  void bin(const ExecSpace& exec, const CellGrid& grid, const Particles& p) {
+    const int n = p.count;
+    const int nc = grid.ncells();
+    resize(n, nc);
+    auto count = cell_count, cursor = cell_cursor, start = cell_start, cof = cell_of, pm = perm;
+    auto x = p.position;
+    auto ids = p.id;
+    Kokkos::deep_copy(exec, Kokkos::subview(count, Kokkos::make_pair(0, nc)), 0);
+    Kokkos::deep_copy(exec, Kokkos::subview(cursor, Kokkos::make_pair(0, nc)), 0);
+    Kokkos::parallel_for(
+        "silodem::bin_count", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
+        KOKKOS_LAMBDA(const int i) {
+          const int c = grid.cell_of(load(x, i));
+          cof(i) = c;
+          Kokkos::atomic_inc(&count(c));
+        });
+    Kokkos::parallel_scan(
+        "silodem::bin_scan", Kokkos::RangePolicy<ExecSpace>(exec, 0, nc),
+        KOKKOS_LAMBDA(const int c, int& acc, const bool final) {
+          if (final) start(c) = acc;
+          acc += count(c);
+          if (final && c == nc - 1) start(nc) = acc;
+        });
+    Kokkos::parallel_for(
+        "silodem::bin_fill", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
+        KOKKOS_LAMBDA(const int i) {
+          const int c = cof(i);
+          pm(start(c) + Kokkos::atomic_fetch_add(&cursor(c), 1)) = i;
+        });
+    Kokkos::parallel_for(
+        "silodem::bin_order_by_id", Kokkos::RangePolicy<ExecSpace>(exec, 0, nc),
+        KOKKOS_LAMBDA(const int c) {
+          // Cells hold a handful of grains: insertion sort.
+          for (int a = start(c) + 1; a < start(c + 1); ++a) {
+            const int v = pm(a);
+            const ParticleId key = ids(v);
+            int b = a - 1;
+            while (b >= start(c) && ids(pm(b)) > key) {
+              pm(b + 1) = pm(b);
+              --b;
+            }
+            pm(b + 1) = v;
+          }
+        });
+  }
+};
+
+// Visits every candidate partner j of grain i (larger id, within r_i + r_j + skin) in the 27
+// cells around i's cell.
+struct CellStencil {
+  CellGrid grid;
+  PeriodicBox box;
+  VectorView x;
+  ScalarView rad;
+  IdView ids;
+  IndexView start;
+  real skin;
+
+  template <class F>
+  KOKKOS_INLINE_FUNCTION void operator()(const int i, F&& f) const {
+    const Vec3 xi = load(x, i);
+    const int cx = grid.axis_cell(xi.x, 0), cy = grid.axis_cell(xi.y, 1),
+              cz = grid.axis_cell(xi.z, 2);
+    const ParticleId idi = ids(i);
+    const real ri = rad(i);
+    for (int dz = -1; dz <= 1; ++dz) {
+      const int sz = grid.shift(cz, dz, 2);
+      if (sz < 0) continue;
+      for (int dy = -1; dy <= 1; ++dy) {
+        const int sy = grid.shift(cy, dy, 1);
+        if (sy < 0) continue;
+        for (int dx = -1; dx <= 1; ++dx) {
+          const int sx = grid.shift(cx, dx, 0);
+          if (sx < 0) continue;
+          const int c = grid.linear(sx, sy, sz);
+          for (int j = start(c); j < start(c + 1); ++j) {
+            if (ids(j) <= idi) continue;
+            const Vec3 d = box.minimum_image(xi - load(x, j));
+            const real cut = ri + rad(j) + skin;
+            if (norm2(d) < cut * cut) f(j);
+          }
+        }
+      }
+    }
+  }
+};
+
+// Half list: pair (i, j) is stored once, in the list of the grain with the smaller id, so
+// the owner of a pair never changes when grains are re-sorted.
+struct NeighborList {
+  IndexView offsets;             // n + 1
+  IndexView partners;            // capacity
+  VectorView tangential_spring;  // capacity, or empty without friction
+  int pairs = 0;
+  bool with_springs = true;
+
+  int capacity() const { return static_cast<int>(partners.extent(0)); }
+
+  void reserve(int n, int needed) {
+    if (static_cast<int>(offsets.extent(0)) < n + 1) offsets = IndexView("silodem::nl_offsets", n + 1);
+    if (capacity() < needed) {
+      // Grow with headroom; never cap: a list that cannot hold every pair is an error.
+      const long grown = static_cast<long>(needed) + needed / 4 + 64;
+      if (grown > 2147483647L)
+        throw std::runtime_error("neighbour list would need " + std::to_string(grown) +
+                                 " slots, over the 2^31 index limit");
+      partners = IndexView("silodem::nl_partners", grown);
+      if (with_springs) tangential_spring = VectorView("silodem::nl_tangential_spring", grown);
+    }
+  }
+
+  // Build over grains already sorted by `bins` (cell_start in the new order). The cutoff of a
+  // pair is r_i + r_j + skin.
+  void build(const ExecSpace& exec, const CellGrid& grid, const PeriodicBox& box,
+             const Particles& p, const IndexView& cell_start, real skin) {
+    const int n = p.count;
+    reserve(n, 0);
+    auto off = offsets;
+    auto x = p.position;
+    auto rad = p.radius;
+    auto ids = p.id;
+    const CellStencil visit{grid, box, x, rad, ids, cell_start, skin};
+    Kokkos::parallel_for(
+        "silodem::nl_count", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
+        KOKKOS_LAMBDA(const int i) {
+          int c = 0;
+          visit(i, [&](int) { ++c; });
+          off(i) = c;
+        });
+    int total = 0;
+    Kokkos::parallel_scan(
+        "silodem::nl_scan", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
+        KOKKOS_LAMBDA(const int i, int& acc, const bool final) {
+          const int c = off(i);
+          if (final) off(i) = acc;
+          acc += c;
+          if (final && i == n - 1) off(n) = acc;
+        },
+        total);
+    if (n == 0) Kokkos::deep_copy(exec, Kokkos::subview(off, 0), 0);
+    reserve(n, total);
+    pairs = total;
+    auto part = partners;
+    Kokkos::parallel_for(
+        "silodem::nl_fill", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
+        KOKKOS_LAMBDA(const int i) {
+          int s = off(i);
+          visit(i, [&](int j) { part(s++) = j; });
+        });
+  }
+
+  // Carry the springs of `old` (built over the grains `old_p`, whose new order is given by
+  // perm: new i was old perm(i)) into this list, matching pairs by persistent id.
+  void transfer_springs(const ExecSpace& exec, const NeighborList& old, const Particles& old_p,
+                        const Particles& p, const IndexView& perm) {
+    if (!with_springs) return;
+    auto off = offsets;
+    auto part = partners;
+    auto spring = tangential_spring;
+    auto ooff = old.offsets;
+    auto opart = old.partners;
+    auto ospring = old.tangential_spring;
+    auto oid = old_p.id;
+    auto ids = p.id;
+    const bool have_old = old.offsets.extent(0) > 0 && old.pairs > 0;
+    const int n = p.count;
+    Kokkos::parallel_for(
+        "silodem::nl_transfer_springs", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
+        KOKKOS_LAMBDA(const int i) {
+          const int o = have_old ? perm(i) : 0;
+          for (int s = off(i); s < off(i + 1); ++s) {
+            Vec3 kept{0, 0, 0};
+            if (have_old) {
+              const ParticleId pid = ids(part(s));
+              for (int so = ooff(o); so < ooff(o + 1); ++so) {
+                if (oid(opart(so)) == pid) {
+                  kept = load(ospring, so);
+                  break;
+                }
+              }
+            }
+            store(spring, s, kept);
+          }
+        });
+  }
+};
+
+}  // namespace silodem

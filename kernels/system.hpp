@@ -1,0 +1,101 @@
+// Plain description of a system to simulate: what the host hands to the engine.
+// No Kokkos here, so host code (scene parsing, I/O, CLI) compiles without the device compiler.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace silodem {
+
+using Vec3d = std::array<double, 3>;
+
+struct Material {
+  double density = 1500.0;
+  double youngs_modulus = 1e8;
+  double poisson_ratio = 0.3;
+  double restitution = 0.9;
+  double friction = 0.5;
+};
+
+struct GrainSpec {
+  std::int64_t id = 0;
+  double diameter = 0;
+  Vec3d position{0, 0, 0};
+  Vec3d velocity{0, 0, 0};
+  Vec3d angular_velocity{0, 0, 0};
+};
+
+enum class WallType { plane, rectangle, cylinder, floor_with_hole };
+enum class HoleShape { circle, slot };
+
+struct WallSpec {
+  WallType type = WallType::plane;
+  std::string name;  // for messages and outputs, e.g. "walls[2]"
+  // plane: point, normal. rectangle: point (centre), normal, axis_u with half_u/half_v
+  // (axis_v = normal x axis_u). cylinder: point on the axis, axis, radius.
+  // floor_with_hole: point (orifice centre), normal (up), hole shape, hole_diameter
+  // (circle diameter or slot width), axis_u (direction the slot runs), open.
+  Vec3d point{0, 0, 0};
+  Vec3d normal{0, 0, 1};
+  Vec3d axis{0, 0, 1};
+  Vec3d axis_u{1, 0, 0};
+  double half_u = 0, half_v = 0;
+  double radius = 0;
+  HoleShape hole = HoleShape::circle;
+  double hole_diameter = 0;
+  bool open = true;
+};
+
+struct DomainSpec {
+  Vec3d min{0, 0, 0};
+  Vec3d max{1, 1, 1};
+  std::array<bool, 3> periodic{false, false, false};
+};
+
+struct SystemSpec {
+  DomainSpec domain;
+  Vec3d gravity{0, 0, -9.81};
+  Material grain_material;
+  Material wall_material{1500.0, 1e8, 0.3, 0.9, 0.5};
+  std::vector<GrainSpec> grains;
+  std::vector<WallSpec> walls;
+  double timestep = 0;  // seconds, resolved (no "auto" here)
+  double skin = 0;      // absolute neighbour skin, metres
+  // Largest initial overlap accepted, as a fraction of the smaller diameter of the pair.
+  double overlap_tolerance = 0.05;
+};
+
+// Host copy of the grain state, in the engine's current order.
+struct GrainSnapshot {
+  double time = 0;
+  std::int64_t step = 0;
+  std::vector<std::int64_t> id;
+  std::vector<double> radius;
+  std::vector<Vec3d> position, velocity, angular_velocity, force, torque;
+};
+
+// One touching contact. id_b = -1 for a wall, then `wall` is the wall index.
+struct ContactRecord {
+  std::int64_t id_a = 0;
+  std::int64_t id_b = -1;
+  int wall = -1;
+  int feature = 0;
+  double overlap = 0;
+  double r_eff = 0;       // effective radius R* of the contact
+  Vec3d normal{0, 0, 0};  // unit, from b (or wall) towards a
+  Vec3d normal_force{0, 0, 0};
+  Vec3d tangential_force{0, 0, 0};
+  Vec3d tangential_spring{0, 0, 0};
+};
+
+struct EnergyReport {
+  double translational = 0;
+  double rotational = 0;
+  double elastic = 0;       // normal Hertz springs, grain-grain and grain-wall
+  double gravitational = 0;  // -m g.x summed
+  double total() const { return translational + rotational + elastic + gravitational; }
+};
+
+}  // namespace silodem

@@ -1,0 +1,2 @@
+add_executable(silodem_bench_packing bench_packing.cpp)
+target_link_libraries(silodem_bench_packing PRIVATE silodem_engine silodem_host)

@@ -1,0 +1,36 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Engine tests: one source set, built for whatever backend Kokkos was built with.
+add_executable(silodem_engine_tests
+  engine/main.cpp
+  engine/test_contact_law.cpp
+  engine/test_impacts.cpp
+  engine/test_neighbor_list.cpp
+  engine/test_springs.cpp
+  engine/test_walls.cpp
+  engine/test_conservation.cpp)
+target_link_libraries(silodem_engine_tests PRIVATE silodem_engine silodem_host GTest::gtest)
+gtest_discover_tests(silodem_engine_tests DISCOVERY_MODE PRE_TEST
+  PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
+
+# Host tests: scenes, time steps, output. Plain C++.
+add_executable(silodem_host_tests
+  host/test_scene.cpp
+  host/test_timestep.cpp
+  host/test_output.cpp)
+target_link_libraries(silodem_host_tests PRIVATE silodem_host GTest::gtest_main)
+target_compile_definitions(silodem_host_tests PRIVATE SILODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+gtest_discover_tests(silodem_host_tests DISCOVERY_MODE PRE_TEST)
+
+# The command line, end to end: good input runs and writes readable outputs, bad input fails
+# with a clear message. Debian's python3 has h5py (python3-h5py).
+find_program(SILODEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT SILODEM_PYTHON)
+  find_program(SILODEM_PYTHON NAMES python3 REQUIRED)
+endif()
+foreach(mode outputs bad_input info)
+  add_test(NAME cli.${mode} COMMAND ${SILODEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli/check_cli.py
+    $<TARGET_FILE:silodem> ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/cli_${mode} ${mode})
+  set_tests_properties(cli.${mode} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
+endforeach()

@@ -1,0 +1,135 @@
+#!/usr/bin/env python3
+"""End-to-end checks of the silodem command line.
+
+usage: check_cli.py SILODEM SOURCE_DIR WORK_DIR {outputs|bad_input|info}
+
+outputs:   a short run of the example hopper; summary.json, particles.h5 (read with h5py)
+           and particles.xdmf (every data path it names exists in the HDF5 file).
+bad_input: each malformed scene exits with status 2, names the key and the allowed range,
+           and leaves no summary.json behind.
+info:      `silodem info` names the Kokkos version and the default execution space.
+"""
+import json
+import os
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+
+silodem, source, work, mode = sys.argv[1:5]
+example = os.path.join(source, "silo", "examples", "hopper.toml")
+failures = []
+
+
+def check(cond, what):
+    if not cond:
+        failures.append(what)
+        print("FAIL:", what)
+
+
+def run(args, out=None):
+    cmd = [silodem] + args + (["--out", out] if out else [])
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+
+
+def outputs():
+    import h5py  # Debian's python3-h5py
+
+    out = os.path.join(work, "good")
+    shutil.rmtree(out, ignore_errors=True)
+    r = run(["run", example, "--quiet", "--set", "run.duration=0.02",
+             "--set", "output.snapshot_every=0.01"], out)
+    check(r.returncode == 0, f"good run exited {r.returncode}: {r.stderr}")
+    summary = json.load(open(os.path.join(out, "summary.json")))
+    for key in ["steps", "simulated_time", "wall_seconds", "particle_steps_per_second",
+                "backend", "timestep", "rayleigh_time"]:
+        check(key in summary, f"summary.json lacks {key}")
+    check(summary["complete"] is True, "summary not marked complete")
+    check(abs(summary["simulated_time"] - 0.02) <= summary["timestep"], "simulated time")
+    check(summary["steps"] * summary["timestep"] >= 0.02 - 1e-12, "steps x timestep")
+    with h5py.File(os.path.join(out, "particles.h5"), "r") as f:
+        snaps = sorted(f["snapshots"].keys(), key=int)
+        check(snaps == ["0", "1", "2"], f"snapshots {snaps}")
+        g = f["snapshots/2"]
+        n = g["id"].shape[0]
+        check(n == 300, f"grain count {n}")
+        for name, shape in [("position", (n, 3)), ("velocity", (n, 3)),
+                            ("angular_velocity", (n, 3)), ("radius", (n,))]:
+            check(g[name].shape == shape, f"{name} shape {g[name].shape}")
+        check(abs(g.attrs["time"] - summary["simulated_time"]) < 1e-12, "time attribute")
+        ids = list(g["id"][:])
+        check(ids == sorted(ids), "grains not ordered by id")
+        # The grains fall under gravity from rest-ish: the mean height must drop.
+        z0 = f["snapshots/0/position"][:, 2].mean()
+        z2 = g["position"][:, 2].mean()
+        check(z2 < z0, f"mean height did not drop: {z0} -> {z2}")
+        tree = ET.parse(os.path.join(out, "particles.xdmf"))
+        items = [e.text.strip() for e in tree.iter("DataItem")]
+        check(len(items) == 3 * 5, f"xdmf has {len(items)} data items")
+        for it in items:
+            fname, path = it.split(":", 1)
+            check(fname == "particles.h5" and path in f, f"xdmf points at missing {it}")
+
+
+BAD = [
+    # (description, extra args, substrings the message must contain)
+    ("unknown key", ["--set", "run.durtion=1"], ["run.durtion", "allowed keys"]),
+    ("wrong type", ["--set", "run.duration=[1, 2]"], ["run.duration", "number"]),
+    ("restitution", ["--set", "grain_material.restitution=1.5"], ["grain_material.restitution", "(0, 1]"]),
+    ("negative skin", ["--set", "run.skin=-1"], ["run.skin", "[0, 10]"]),
+    ("timestep too large", ["--set", "run.timestep=1e-3"], ["run.timestep", "force_timestep"]),
+    ("bad override", ["--set", "nonsense"], ["key=value"]),
+]
+
+
+def write_scene(name, grains_csv):
+    d = os.path.join(work, name)
+    shutil.rmtree(d, ignore_errors=True)
+    os.makedirs(d)
+    text = open(example).read()
+    with open(os.path.join(d, "scene.toml"), "w") as f:
+        f.write(text)
+    with open(os.path.join(d, "hopper_grains.csv"), "w") as f:
+        f.write("id,diameter,x,y,z,vx,vy,vz,wx,wy,wz\n" + grains_csv)
+    return os.path.join(d, "scene.toml")
+
+
+def bad_input():
+    cases = [(desc, example, args, must) for desc, args, must in BAD]
+    cases.append(("negative diameter",
+                  write_scene("neg_d", "1,-0.01,0,0,0.05,0,0,0,0,0,0\n"), [], ["diameter", "> 0"]))
+    cases.append(("overlapping grains",
+                  write_scene("overlap", "1,0.01,0,0,0.05,0,0,0,0,0,0\n2,0.01,0.002,0,0.05,0,0,0,0,0,0\n"),
+                  [], ["grains 1 and 2 overlap", "initial_overlap_tolerance"]))
+    cases.append(("outside the domain",
+                  write_scene("outside", "1,0.01,0.5,0,0.05,0,0,0,0,0,0\n"), [], ["grain 1", "outside the domain"]))
+    for desc, scene, args, must in cases:
+        out = os.path.join(work, "bad_out")
+        shutil.rmtree(out, ignore_errors=True)
+        r = run(["run", scene, "--quiet", "--set", "run.duration=0.001"] + args, out)
+        check(r.returncode == 2, f"{desc}: exit status {r.returncode}, expected 2; stderr: {r.stderr}")
+        for m in must:
+            check(m in r.stderr, f"{desc}: message lacks '{m}': {r.stderr.strip()}")
+        check(len(r.stderr.strip().splitlines()) == 1, f"{desc}: not one message: {r.stderr}")
+        check(not os.path.exists(os.path.join(out, "summary.json")), f"{desc}: wrote summary.json")
+        check(not os.path.exists(out), f"{desc}: created the output directory")
+    # The same large step is run when forced.
+    out = os.path.join(work, "forced")
+    r = run(["run", example, "--quiet", "--set", "run.duration=0.002", "--set", "run.timestep=5e-5",
+             "--set", "run.force_timestep=true"], out)
+    check(r.returncode == 0, f"forced step refused: {r.stderr}")
+    check(json.load(open(os.path.join(out, "summary.json")))["timestep_forced"] is True, "not marked forced")
+
+
+def info():
+    r = run(["info"])
+    check(r.returncode == 0, "info failed")
+    check("Kokkos version: 4." in r.stdout, "no Kokkos version")
+    check("default execution space:" in r.stdout, "no execution space")
+
+
+os.makedirs(work, exist_ok=True)
+{"outputs": outputs, "bad_input": bad_input, "info": info}[mode]()
+if failures:
+    sys.exit(f"{len(failures)} check(s) failed")
+print("ok")

@@ -1,0 +1,101 @@
+// Small builders shared by the engine tests.
+#pragma once
+
+#include <cmath>
+#include <map>
+#include <random>
+#include <utility>
+
+#include "kernels/engine.hpp"
+#include "kernels/system.hpp"
+
+namespace silodem::testing {
+
+constexpr double kPi = 3.14159265358979323846;
+
+inline double mass_of(double d, const Material& m) { return m.density * kPi * d * d * d / 6.0; }
+
+// A scene with no grains, no walls, no gravity, a 1 m box and one material for everything.
+inline SystemSpec empty_system(double restitution = 0.9, double friction = 0.5) {
+  SystemSpec s;
+  s.domain.min = {-0.5, -0.5, -0.5};
+  s.domain.max = {0.5, 0.5, 0.5};
+  s.gravity = {0, 0, 0};
+  s.grain_material = {1500.0, 1e8, 0.3, restitution, friction};
+  s.wall_material = s.grain_material;
+  s.skin = 0.001;
+  s.timestep = 1e-6;
+  return s;
+}
+
+inline GrainSpec grain(std::int64_t id, double d, Vec3d x, Vec3d v = {0, 0, 0},
+                       Vec3d w = {0, 0, 0}) {
+  GrainSpec g;
+  g.id = id;
+  g.diameter = d;
+  g.position = x;
+  g.velocity = v;
+  g.angular_velocity = w;
+  return g;
+}
+
+inline WallSpec plane(Vec3d point, Vec3d normal) {
+  WallSpec w;
+  w.type = WallType::plane;
+  w.name = "plane";
+  w.point = point;
+  w.normal = normal;
+  return w;
+}
+
+// Random non-overlapping grains in [lo, hi]^3 (rejection sampling, fixed seed).
+inline std::vector<GrainSpec> random_gas(int n, double d_min, double d_max, Vec3d lo, Vec3d hi,
+                                         double speed, unsigned seed,
+                                         std::array<bool, 3> periodic = {false, false, false}) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::normal_distribution<double> g(0.0, 1.0);
+  std::vector<GrainSpec> out;
+  int attempts = 0;
+  while (static_cast<int>(out.size()) < n) {
+    if (++attempts > 1000000) throw std::runtime_error("random_gas: box too full");
+    const double d = d_min + (d_max - d_min) * u(rng);
+    Vec3d x;
+    for (int a = 0; a < 3; ++a) {
+      const double margin = periodic[a] ? 0.0 : 0.5 * d;
+      x[a] = lo[a] + margin + (hi[a] - lo[a] - 2 * margin) * u(rng);
+    }
+    bool ok = true;
+    for (const GrainSpec& o : out) {
+      double r2 = 0;
+      for (int a = 0; a < 3; ++a) {
+        double dx = x[a] - o.position[a];
+        if (periodic[a]) {
+          const double L = hi[a] - lo[a];
+          dx -= L * std::nearbyint(dx / L);
+        }
+        r2 += dx * dx;
+      }
+      const double c = 0.5 * (d + o.diameter);
+      if (r2 < c * c) {
+        ok = false;
+        break;
+      }
+    }
+    if (!ok) continue;
+    Vec3d v{speed * g(rng), speed * g(rng), speed * g(rng)};
+    out.push_back(grain(static_cast<std::int64_t>(out.size()) * 7 + 3, d, x, v));
+  }
+  return out;
+}
+
+// Pair springs keyed by (smaller id, larger id).
+inline std::map<std::pair<std::int64_t, std::int64_t>, Vec3d> pair_springs(const Engine& e) {
+  std::map<std::pair<std::int64_t, std::int64_t>, Vec3d> m;
+  for (const ContactRecord& c : e.contacts())
+    if (c.id_b >= 0) m[{std::min(c.id_a, c.id_b), std::max(c.id_a, c.id_b)}] = c.tangential_spring;
+  return m;
+}
+
+
+}  // namespace silodem::testing

@@ -1,0 +1,84 @@
+// Conservation laws of the integrator and the contact loop.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "helpers.hpp"
+#include "host/timestep.hpp"
+
+namespace silodem {
+namespace {
+
+TEST(Conservation, ElasticFrictionlessGasKeepsItsEnergy) {
+  // e = 1, mu = 0: Hertz contacts are conservative, so velocity Verlet must hold the total
+  // energy (kinetic + elastic + gravity) to within 1e-4 over 1e5 steps.
+  SystemSpec s = testing::empty_system(1.0, 0.0);
+  s.gravity = {0, 0, -9.81};
+  s.domain.min = {0, 0, 0};
+  s.domain.max = {0.06, 0.06, 0.06};
+  s.grains = testing::random_gas(80, 0.008, 0.012, {0, 0, 0}, {0.06, 0.06, 0.06}, 0.5, 11);
+  s.walls = {testing::plane({0, 0, 0}, {0, 0, 1}),    testing::plane({0, 0, 0.06}, {0, 0, -1}),
+             testing::plane({0, 0, 0}, {1, 0, 0}),    testing::plane({0.06, 0, 0}, {-1, 0, 0}),
+             testing::plane({0, 0, 0}, {0, 1, 0}),    testing::plane({0, 0.06, 0}, {0, -1, 0})};
+  // 1/50 of the shortest Hertz contact at twice the largest initial speed.
+  double v_max = 0;
+  for (const GrainSpec& g : s.grains)
+    v_max = std::max(v_max, std::sqrt(g.velocity[0] * g.velocity[0] + g.velocity[1] * g.velocity[1] +
+                                      g.velocity[2] * g.velocity[2]));
+  const double m = testing::mass_of(0.008, s.grain_material);
+  s.timestep = hertz_contact_time(0.5 * m, 0.002, grain_grain_constants(s.grain_material).e_star,
+                                  2 * v_max) / 50;
+  Engine eng(s);
+  const double e0 = eng.energy().total();
+  const double ke0 = eng.energy().translational;
+  eng.advance(100000);
+  const EnergyReport e1 = eng.energy();
+  EXPECT_NEAR(e1.total(), e0, 1e-4 * std::fabs(e0));
+  EXPECT_GT(eng.rebuild_count(), 5);
+  // The gas has thermalised: energy moved between grains, not just preserved by standing still.
+  EXPECT_GT(e1.translational, 0.1 * ke0);
+}
+
+TEST(Conservation, IsolatedGasKeepsItsMomentum) {
+  // Friction and damping on, no walls, no gravity, periodic: internal forces cancel pairwise.
+  SystemSpec s = testing::empty_system(0.6, 0.5);
+  s.domain.min = {0, 0, 0};
+  s.domain.max = {0.08, 0.08, 0.08};
+  s.domain.periodic = {true, true, true};
+  s.grains = testing::random_gas(400, 0.008, 0.012, s.domain.min, s.domain.max, 1.0, 5,
+                                 s.domain.periodic);
+  s.timestep = 2e-6;
+  Engine eng(s);
+  const Vec3d p0 = eng.momentum();
+  const double ke0 = eng.energy().translational;
+  double scale = 0;  // sum of |m v|
+  for (const GrainSpec& g : s.grains)
+    scale += testing::mass_of(g.diameter, s.grain_material) *
+             std::sqrt(g.velocity[0] * g.velocity[0] + g.velocity[1] * g.velocity[1] +
+                       g.velocity[2] * g.velocity[2]);
+  eng.advance(20000);
+  const Vec3d p1 = eng.momentum();
+  for (int a = 0; a < 3; ++a) EXPECT_NEAR(p1[a], p0[a], 1e-12 * scale) << "axis " << a;
+  EXPECT_GT(eng.rebuild_count(), 5);
+  // Dissipative: the gas has cooled, so collisions really happened.
+  EXPECT_LT(eng.energy().translational, 0.9 * ke0);
+}
+
+TEST(Conservation, PeriodicCrossingKeepsVelocity) {
+  SystemSpec s = testing::empty_system(0.9, 0.5);
+  s.domain.min = {0, 0, 0};
+  s.domain.max = {0.05, 0.05, 0.05};
+  s.domain.periodic = {false, false, true};
+  s.grains = {testing::grain(1, 0.01, {0.025, 0.025, 0.045}, {0, 0, 2.0})};
+  s.timestep = 1e-5;
+  Engine eng(s);
+  eng.advance(1000);  // 0.01 s: crosses the top at z = 0.05 and re-enters at the bottom
+  eng.rebuild();      // coordinates are wrapped at rebuilds
+  const GrainSnapshot g = eng.snapshot();
+  const double z = 0.045 + 2.0 * eng.time();
+  EXPECT_NEAR(g.position[0][2], z - 0.05 * std::floor(z / 0.05), 1e-12);
+  EXPECT_DOUBLE_EQ(g.velocity[0][2], 2.0);
+}
+
+}  // namespace
+}  // namespace silodem

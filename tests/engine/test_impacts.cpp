@@ -1,0 +1,125 @@
+// Head-on impacts against Hertz theory: restitution and contact duration.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "helpers.hpp"
+#include "host/timestep.hpp"
+
+namespace silodem {
+namespace {
+
+using testing::empty_system;
+using testing::grain;
+
+struct ImpactResult {
+  double restitution;
+  double duration;
+};
+
+// Grain a moves at v towards b (or a wall); returns the outgoing/incoming relative normal
+// speed and the time spent in contact. Friction is on: a head-on impact must not use it.
+ImpactResult grain_grain_impact(double e, double v, double dt) {
+  SystemSpec s = empty_system(e, 0.5);
+  const double d = 0.01;
+  s.grains = {grain(1, d, {-0.5 * d - 1e-4, 0, 0}, {0.5 * v, 0, 0}),
+              grain(2, d, {0.5 * d + 1e-4, 0, 0}, {-0.5 * v, 0, 0})};
+  s.timestep = dt;
+  Engine eng(s);
+  double contact_time = 0;
+  bool touched = false;
+  for (int k = 0; k < 10000000; ++k) {
+    eng.advance(1);
+    const GrainSnapshot g = eng.snapshot();
+    const double gap = std::fabs(g.position[1][0] - g.position[0][0]) - d;
+    if (gap < 0) {
+      contact_time += dt;
+      touched = true;
+    } else if (touched) {
+      const double vrel = std::fabs(g.velocity[1][0] - g.velocity[0][0]);
+      return {vrel / v, contact_time};
+    }
+  }
+  ADD_FAILURE() << "impact never ended";
+  return {0, 0};
+}
+
+ImpactResult grain_wall_impact(double e, double v, double dt) {
+  SystemSpec s = empty_system(e, 0.5);
+  const double d = 0.01;
+  s.grains = {grain(1, d, {0, 0, 0.5 * d + 1e-4}, {0, 0, -v})};
+  s.walls = {testing::plane({0, 0, 0}, {0, 0, 1})};
+  s.timestep = dt;
+  Engine eng(s);
+  double contact_time = 0;
+  bool touched = false;
+  for (int k = 0; k < 10000000; ++k) {
+    eng.advance(1);
+    const GrainSnapshot g = eng.snapshot();
+    if (g.position[0][2] < 0.5 * d) {
+      contact_time += dt;
+      touched = true;
+    } else if (touched) {
+      return {g.velocity[0][2] / v, contact_time};
+    }
+  }
+  ADD_FAILURE() << "impact never ended";
+  return {0, 0};
+}
+
+const Material kGrain{1500.0, 1e8, 0.3, 0.9, 0.5};
+const double kD = 0.01, kV = 1.0;
+
+double grain_grain_tc() {
+  const double m = testing::mass_of(kD, kGrain);
+  return hertz_contact_time(0.5 * m, 0.25 * kD, grain_grain_constants(kGrain).e_star, kV);
+}
+double grain_wall_tc() {
+  const double m = testing::mass_of(kD, kGrain);
+  return hertz_contact_time(m, 0.5 * kD, grain_wall_constants(kGrain, kGrain).e_star, kV);
+}
+
+class Restitution : public ::testing::TestWithParam<double> {};
+
+TEST_P(Restitution, GrainGrainHeadOn) {
+  const double e = GetParam();
+  const ImpactResult r = grain_grain_impact(e, kV, grain_grain_tc() / 1000);
+  EXPECT_NEAR(r.restitution, e, 0.01 * e);
+}
+
+TEST_P(Restitution, GrainWallHeadOn) {
+  const double e = GetParam();
+  const ImpactResult r = grain_wall_impact(e, kV, grain_wall_tc() / 1000);
+  EXPECT_NEAR(r.restitution, e, 0.01 * e);
+}
+
+INSTANTIATE_TEST_SUITE_P(SetValues, Restitution, ::testing::Values(0.3, 0.6, 0.9),
+                         [](const auto& info) {
+                           return "e" + std::to_string(static_cast<int>(std::lround(info.param * 10)));
+                         });
+
+TEST(ContactDuration, GrainGrainElasticMatchesHertz) {
+  const double tc = grain_grain_tc();
+  const ImpactResult r = grain_grain_impact(1.0, kV, tc / 1000);
+  EXPECT_NEAR(r.restitution, 1.0, 0.01);
+  EXPECT_NEAR(r.duration, tc, 0.02 * tc);
+}
+
+TEST(ContactDuration, GrainWallElasticMatchesHertz) {
+  const double tc = grain_wall_tc();
+  const ImpactResult r = grain_wall_impact(1.0, kV, tc / 1000);
+  EXPECT_NEAR(r.restitution, 1.0, 0.01);
+  EXPECT_NEAR(r.duration, tc, 0.02 * tc);
+}
+
+TEST(ContactDuration, RestitutionDoesNotDependOnImpactSpeed) {
+  // A property of this damping law (force ~ overlap^{1/4} damping): e is speed independent.
+  const double tc = grain_grain_tc();
+  const ImpactResult slow = grain_grain_impact(0.6, 0.1, tc / 1000);
+  const ImpactResult fast = grain_grain_impact(0.6, 3.0, tc / 2000);
+  EXPECT_NEAR(slow.restitution, 0.6, 0.006);
+  EXPECT_NEAR(fast.restitution, 0.6, 0.006);
+}
+
+}  // namespace
+}  // namespace silodem

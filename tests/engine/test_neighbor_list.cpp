@@ -1,0 +1,127 @@
+// The half Verlet list against a brute-force all-pairs search.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <set>
+
+#include "helpers.hpp"
+
+namespace silodem {
+namespace {
+
+using Pair = std::pair<std::int64_t, std::int64_t>;
+
+std::set<Pair> listed_pairs(const Engine& e) {
+  const NeighborList& l = e.neighbor_list();
+  auto off = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), l.offsets);
+  auto part = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), l.partners);
+  auto id = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), e.particles().id);
+  std::set<Pair> s;
+  for (int i = 0; i < e.grain_count(); ++i)
+    for (int k = off(i); k < off(i + 1); ++k) {
+      const Pair p{std::min(id(i), id(part(k))), std::max(id(i), id(part(k)))};
+      EXPECT_TRUE(s.insert(p).second) << "pair listed twice: " << p.first << "-" << p.second;
+    }
+  return s;
+}
+
+// Pairs closer than r_i + r_j + extra, by brute force with the minimum image.
+std::set<Pair> brute_force(const GrainSnapshot& g, const DomainSpec& d, double extra) {
+  std::set<Pair> s;
+  const size_t n = g.id.size();
+  for (size_t i = 0; i < n; ++i)
+    for (size_t j = i + 1; j < n; ++j) {
+      double r2 = 0;
+      for (int a = 0; a < 3; ++a) {
+        double dx = g.position[i][a] - g.position[j][a];
+        if (d.periodic[a]) {
+          const double L = d.max[a] - d.min[a];
+          dx -= L * std::nearbyint(dx / L);
+        }
+        r2 += dx * dx;
+      }
+      const double c = g.radius[i] + g.radius[j] + extra;
+      if (r2 < c * c) s.insert({std::min(g.id[i], g.id[j]), std::max(g.id[i], g.id[j])});
+    }
+  return s;
+}
+
+struct Case {
+  std::array<bool, 3> periodic;
+  double d_min, d_max;
+  const char* name;
+};
+
+void PrintTo(const Case& c, std::ostream* os) { *os << c.name; }
+
+class NeighborListVsBruteForce : public ::testing::TestWithParam<Case> {};
+
+TEST_P(NeighborListVsBruteForce, RandomPackings) {
+  const Case c = GetParam();
+  for (unsigned seed : {1u, 2u, 3u}) {
+    SystemSpec s = testing::empty_system();
+    s.domain.min = {-0.06, -0.05, -0.04};
+    s.domain.max = {0.06, 0.05, 0.04};
+    s.domain.periodic = c.periodic;
+    s.grains = testing::random_gas(400, c.d_min, c.d_max, s.domain.min, s.domain.max, 0.0, seed,
+                                   c.periodic);
+    s.skin = 0.3 * c.d_max;  // a generous skin: many pairs in the list that do not touch
+    Engine eng(s);
+    const std::set<Pair> listed = listed_pairs(eng);
+    const std::set<Pair> expected = brute_force(eng.snapshot(), s.domain, s.skin);
+    EXPECT_GT(expected.size(), 300u);
+    EXPECT_EQ(listed, expected) << "seed " << seed;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Boundaries, NeighborListVsBruteForce,
+    ::testing::Values(Case{{false, false, false}, 0.01, 0.01, "closed_monodisperse"},
+                      Case{{true, true, true}, 0.01, 0.01, "periodic_monodisperse"},
+                      Case{{false, true, false}, 0.006, 0.012, "periodic_y_polydisperse"},
+                      Case{{true, true, true}, 0.006, 0.012, "periodic_polydisperse"}),
+    [](const auto& info) { return std::string(info.param.name); });
+
+TEST(NeighborList, NoContactIsEverMissedBetweenRebuilds) {
+  // A hot gas in a periodic box: at every check, each touching pair must be in the list.
+  SystemSpec s = testing::empty_system(0.9, 0.5);
+  s.domain.min = {0, 0, 0};
+  s.domain.max = {0.1, 0.1, 0.1};
+  s.domain.periodic = {true, true, true};
+  s.grains = testing::random_gas(600, 0.008, 0.012, s.domain.min, s.domain.max, 1.0, 7, s.domain.periodic);
+  s.skin = 0.001;
+  s.timestep = 2e-6;
+  Engine eng(s);
+  for (int k = 0; k < 100; ++k) {
+    eng.advance(25);
+    const std::set<Pair> listed = listed_pairs(eng);
+    for (const Pair& p : brute_force(eng.snapshot(), s.domain, 0.0))
+      ASSERT_TRUE(listed.count(p)) << "touching pair " << p.first << "-" << p.second
+                                   << " missing at step " << eng.step_count();
+  }
+  EXPECT_GT(eng.rebuild_count(), 10);  // the skin criterion fired
+}
+
+TEST(NeighborList, GrowsBeyondItsFirstCapacity) {
+  // Start dilute, then compress by gravity into a corner: the list must grow, not drop pairs.
+  SystemSpec s = testing::empty_system(0.3, 0.5);
+  s.gravity = {0, 0, -50};
+  s.domain.min = {0, 0, 0};
+  s.domain.max = {0.05, 0.05, 0.4};
+  s.grains = testing::random_gas(200, 0.01, 0.01, {0, 0, 0.0}, {0.05, 0.05, 0.4}, 0.0, 9);
+  s.walls = {testing::plane({0, 0, 0}, {0, 0, 1}), testing::plane({0, 0, 0}, {1, 0, 0}),
+             testing::plane({0.05, 0, 0}, {-1, 0, 0}), testing::plane({0, 0, 0}, {0, 1, 0}),
+             testing::plane({0, 0.05, 0}, {0, -1, 0})};
+  s.timestep = 5e-6;
+  Engine eng(s);
+  const int cap0 = eng.neighbor_list().capacity();
+  eng.advance(40000);
+  EXPECT_GT(eng.neighbor_list().pairs, cap0);
+  const std::set<Pair> listed = listed_pairs(eng);
+  const std::set<Pair> touching = brute_force(eng.snapshot(), s.domain, 0.0);
+  EXPECT_GT(touching.size(), 300u);
+  for (const Pair& p : touching) EXPECT_TRUE(listed.count(p)) << p.first << "-" << p.second;
+}
+
+}  // namespace
+}  // namespace silodem

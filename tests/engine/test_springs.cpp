@@ -1,0 +1,124 @@
+// Tangential springs belong to the pair: they survive rebuilds and re-sorting, and vanish
+// when the contact opens.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+#include <tuple>
+
+#include "helpers.hpp"
+
+namespace silodem {
+namespace {
+
+using testing::empty_system;
+using testing::grain;
+
+SystemSpec frictional_pile() {
+  SystemSpec s = empty_system(0.5, 0.5);
+  s.gravity = {0, 0, -9.81};
+  s.domain.min = {0, 0, 0};
+  s.domain.max = {0.08, 0.08, 0.3};
+  s.grains = testing::random_gas(150, 0.009, 0.011, {0, 0, 0}, {0.08, 0.08, 0.12}, 0.1, 42);
+  s.walls = {testing::plane({0, 0, 0}, {0, 0, 1}), testing::plane({0, 0, 0}, {1, 0, 0}),
+             testing::plane({0.08, 0, 0}, {-1, 0, 0}), testing::plane({0, 0, 0}, {0, 1, 0}),
+             testing::plane({0, 0.08, 0}, {0, -1, 0})};
+  s.timestep = 5e-6;
+  s.skin = 0.001;
+  return s;
+}
+
+using WallKey = std::tuple<std::int64_t, int, int>;
+std::map<WallKey, Vec3d> wall_springs(const Engine& e) {
+  std::map<WallKey, Vec3d> m;
+  for (const ContactRecord& c : e.contacts())
+    if (c.id_b < 0) m[{c.id_a, c.wall, c.feature}] = c.tangential_spring;
+  return m;
+}
+
+TEST(TangentialSprings, SurviveForcedRebuildAndResort) {
+  Engine eng(frictional_pile());
+  eng.advance(40000);  // 0.2 s: the pile has formed, grains still slide and roll
+  const auto pairs_before = testing::pair_springs(eng);
+  const auto walls_before = wall_springs(eng);
+  int nonzero = 0;
+  for (const auto& [k, v] : pairs_before) nonzero += (v[0] != 0 || v[1] != 0 || v[2] != 0);
+  ASSERT_GT(nonzero, 50) << "the test needs many loaded springs";
+  ASSERT_GT(walls_before.size(), 10u);
+  const std::vector<std::int64_t> order_before = eng.snapshot().id;
+
+  // Moving the grid origin by a fraction of a cell changes most cell indices: the rebuild
+  // then really re-sorts the grains.
+  const double c = 1.0 / eng.grid().inv_cell.x;
+  eng.shift_cell_grid({0.37 * c, 0.41 * c, 0.29 * c});
+  eng.rebuild();
+  const std::vector<std::int64_t> order_after = eng.snapshot().id;
+  int moved = 0;
+  for (size_t i = 0; i < order_before.size(); ++i) moved += order_before[i] != order_after[i];
+  ASSERT_GT(moved, 100) << "the re-sort did not reorder the grains";
+
+  const auto pairs_after = testing::pair_springs(eng);
+  ASSERT_EQ(pairs_after.size(), pairs_before.size());
+  for (const auto& [k, v] : pairs_before) {
+    ASSERT_EQ(pairs_after.count(k), 1u);
+    for (int a = 0; a < 3; ++a) EXPECT_EQ(pairs_after.at(k)[a], v[a]) << k.first << "-" << k.second;
+  }
+  EXPECT_EQ(wall_springs(eng), walls_before);
+}
+
+TEST(TangentialSprings, TrajectoryUnchangedByResort) {
+  // Two copies of the same pile; one is re-sorted mid-run. Everything must agree to round-off.
+  Engine a(frictional_pile()), b(frictional_pile());
+  a.advance(20000);
+  b.advance(20000);
+  const double c = 1.0 / b.grid().inv_cell.x;
+  b.shift_cell_grid({0.5 * c, 0.5 * c, 0.5 * c});
+  b.rebuild();
+  a.advance(200);
+  b.advance(200);
+  const GrainSnapshot sa = a.snapshot(), sb = b.snapshot();
+  std::map<std::int64_t, size_t> where;
+  for (size_t i = 0; i < sb.id.size(); ++i) where[sb.id[i]] = i;
+  double worst = 0;
+  for (size_t i = 0; i < sa.id.size(); ++i)
+    for (int k = 0; k < 3; ++k)
+      worst = std::max(worst, std::fabs(sa.position[i][k] - sb.position[where[sa.id[i]]][k]));
+  EXPECT_LT(worst, 1e-9 * 0.01);
+  const auto pa = testing::pair_springs(a), pb = testing::pair_springs(b);
+  ASSERT_EQ(pa.size(), pb.size());
+  for (const auto& [k, v] : pa)
+    for (int q = 0; q < 3; ++q) EXPECT_NEAR(pb.at(k)[q], v[q], 1e-9 * 1e-5);
+}
+
+TEST(TangentialSprings, DeletedWhenTheContactOpens) {
+  // An oblique frictional collision loads the spring; once the grains part it must be zero.
+  SystemSpec s = empty_system(0.9, 0.5);
+  const double d = 0.01;
+  const double dy = 0.004, dx = 0.5 * std::sqrt((d + 1e-4) * (d + 1e-4) - 4 * dy * dy);
+  s.grains = {grain(1, d, {-dx, dy, 0}, {0.5, 0, 0}), grain(2, d, {dx, -dy, 0}, {-0.5, 0, 0})};
+  s.skin = 0.02;  // the pair stays in the list after it separates
+  s.timestep = 1e-7;
+  Engine eng(s);
+  bool loaded = false;
+  for (int k = 0; k < 20000; ++k) {
+    eng.advance(1);
+    const auto c = eng.contacts();
+    if (!c.empty()) {
+      const Vec3d& sp = c[0].tangential_spring;
+      loaded = loaded || (sp[0] * sp[0] + sp[1] * sp[1] + sp[2] * sp[2]) > 0;
+    } else if (loaded) {
+      break;
+    }
+  }
+  ASSERT_TRUE(loaded);
+  ASSERT_TRUE(eng.contacts().empty());
+  const NeighborList& l = eng.neighbor_list();
+  ASSERT_EQ(l.pairs, 1) << "the separated pair must still be listed for this check";
+  auto spring = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), l.tangential_spring);
+  EXPECT_EQ(spring(0, 0), 0.0);
+  EXPECT_EQ(spring(0, 1), 0.0);
+  EXPECT_EQ(spring(0, 2), 0.0);
+}
+
+}  // namespace
+}  // namespace silodem

@@ -1,0 +1,225 @@
+// Scene files: what parses, and that bad input is refused with the key named.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "host/scene.hpp"
+
+namespace silodem {
+namespace {
+
+namespace fs = std::filesystem;
+
+const char* kGood = R"(
+[scene]
+kind = "particles"
+gravity = [0, 0, -9.81]
+domain = {min = [-0.1, -0.1, -0.1], max = [0.1, 0.1, 0.3], periodic = [false, false, true]}
+
+[grain_material]
+density = 2500
+youngs_modulus = 1e7
+poisson_ratio = 0.25
+restitution = 0.6
+friction = 0.4
+
+[wall_material]
+youngs_modulus = 1e8
+
+[[grains]]
+id = 4
+diameter = 0.01
+position = [0, 0, 0.05]
+velocity = [1, 0, 0]
+
+[[grains]]
+id = 9
+diameter = 0.012
+position = [0.03, 0, 0.05]
+
+[[walls]]
+type = "plane"
+point = [0, 0, -0.1]
+normal = [0, 0, 1]
+
+[[walls]]
+type = "rectangle"
+center = [0, 0, 0]
+normal = [0, 0, 1]
+axis_u = [1, 0, 0]
+half_size = [0.05, 0.02]
+
+[[walls]]
+type = "cylinder"
+point = [0, 0, 0]
+axis = [0, 0, 1]
+radius = 0.09
+
+[[walls]]
+type = "floor_with_hole"
+point = [0, 0, 0.0]
+hole = "slot"
+hole_diameter = 0.02
+slot_axis = [0, 1, 0]
+
+[run]
+duration = 0.1
+timestep = 1e-6
+skin = 0.2
+
+[output]
+snapshot_every = 0.01
+)";
+
+Scene parse(const std::string& text, const std::vector<std::string>& sets = {}) {
+  return parse_scene(text, "test.toml", ".", sets);
+}
+
+// The error message of parsing `text`, or "" when it parses.
+std::string error_of(const std::string& text, const std::vector<std::string>& sets = {}) {
+  try {
+    parse(text, sets);
+  } catch (const SceneError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+std::string replace(std::string s, const std::string& from, const std::string& to) {
+  const auto p = s.find(from);
+  EXPECT_NE(p, std::string::npos) << from;
+  return s.replace(p, from.size(), to);
+}
+
+TEST(Scene, GoodSceneParses) {
+  const Scene sc = parse(kGood);
+  EXPECT_EQ(sc.kind, "particles");
+  ASSERT_EQ(sc.system.grains.size(), 2u);
+  EXPECT_EQ(sc.system.grains[1].id, 9);
+  EXPECT_DOUBLE_EQ(sc.system.grains[0].velocity[0], 1.0);
+  EXPECT_DOUBLE_EQ(sc.system.grain_material.density, 2500);
+  EXPECT_DOUBLE_EQ(sc.system.grain_material.restitution, 0.6);
+  EXPECT_DOUBLE_EQ(sc.system.wall_material.poisson_ratio, 0.3);  // default kept
+  ASSERT_EQ(sc.system.walls.size(), 4u);
+  EXPECT_EQ(sc.system.walls[3].type, WallType::floor_with_hole);
+  EXPECT_EQ(sc.system.walls[3].hole, HoleShape::slot);
+  EXPECT_TRUE(sc.system.domain.periodic[2]);
+  EXPECT_DOUBLE_EQ(sc.run.timestep, 1e-6);
+  EXPECT_DOUBLE_EQ(sc.run.skin, 0.2);
+  EXPECT_DOUBLE_EQ(sc.output.snapshot_every, 0.01);
+}
+
+TEST(Scene, OverridesFromTheCommandLine) {
+  const Scene sc = parse(kGood, {"run.duration=0.5", "grain_material.friction=0", "run.timestep=auto",
+                                 "scene.gravity=[0, 0, -1.3]"});
+  EXPECT_DOUBLE_EQ(sc.run.duration, 0.5);
+  EXPECT_DOUBLE_EQ(sc.system.grain_material.friction, 0.0);
+  EXPECT_DOUBLE_EQ(sc.run.timestep, 0.0);  // auto
+  EXPECT_DOUBLE_EQ(sc.system.gravity[2], -1.3);
+  EXPECT_NE(sc.resolved_toml.find("0.5"), std::string::npos);
+  EXPECT_NE(error_of(kGood, {"run.durration=1"}).find("run.durration"), std::string::npos);
+  EXPECT_NE(error_of(kGood, {"noequals"}).find("key=value"), std::string::npos);
+}
+
+struct BadCase {
+  std::string from, to, must_mention;
+};
+
+void PrintTo(const BadCase& c, std::ostream* os) { *os << c.must_mention; }
+
+class BadScene : public ::testing::TestWithParam<BadCase> {};
+
+TEST_P(BadScene, IsRefusedWithTheKeyNamed) {
+  const BadCase c = GetParam();
+  const std::string msg = error_of(replace(kGood, c.from, c.to));
+  ASSERT_FALSE(msg.empty()) << "accepted: " << c.to;
+  EXPECT_NE(msg.find(c.must_mention), std::string::npos) << msg;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Cases, BadScene,
+    ::testing::Values(
+        BadCase{"skin = 0.2", "skn = 0.2", "unknown key 'run.skn'"},
+        BadCase{"skin = 0.2", "skin = \"wide\"", "run.skin"},
+        BadCase{"diameter = 0.012", "diameter = -0.012", "grains[1].diameter"},
+        BadCase{"restitution = 0.6", "restitution = 1.5", "(0, 1]"},
+        BadCase{"restitution = 0.6", "restitution = 0", "grain_material.restitution"},
+        BadCase{"poisson_ratio = 0.25", "poisson_ratio = 0.7", "grain_material.poisson_ratio"},
+        BadCase{"friction = 0.4", "friction = -1", "grain_material.friction"},
+        BadCase{"density = 2500", "density = 0", "grain_material.density"},
+        BadCase{"position = [0.03, 0, 0.05]", "position = [0.5, 0, 0.05]", "grain 9"},
+        BadCase{"position = [0.03, 0, 0.05]", "position = [0.03, 0]", "grains[1].position"},
+        BadCase{"id = 9", "id = 4", "appears more than once"},
+        BadCase{"timestep = 1e-6", "timestep = \"fast\"", "\"auto\""},
+        BadCase{"duration = 0.1", "duration = -1", "run.duration"},
+        BadCase{"type = \"cylinder\"", "type = \"sphere\"", "walls[2].type"},
+        BadCase{"radius = 0.09", "radius = 0", "walls[2].radius"},
+        BadCase{"hole = \"slot\"", "hole = \"square\"", "walls[3].hole"},
+        BadCase{"slot_axis = [0, 1, 0]", "slot_axis = [0, 0, 1]", "walls[3].slot_axis"},
+        BadCase{"normal = [0, 0, 1]\n\n[[walls]]\ntype = \"rectangle\"", "normal = [0, 0, 0]\n\n[[walls]]\ntype = \"rectangle\"", "walls[0].normal"},
+        BadCase{"snapshot_every = 0.01", "snapshot_every = -2", "output.snapshot_every"},
+        BadCase{"kind = \"particles\"", "kind = \"sandpile\"", "scene.kind"},
+        BadCase{"max = [0.1, 0.1, 0.3]", "max = [0.1, -0.2, 0.3]", "scene.domain"},
+        BadCase{"[output]", "[outptu]", "unknown key 'outptu'"}),
+    [](const auto& info) { return "case" + std::to_string(info.index); });
+
+TEST(Scene, CircularHoleNarrowerThanAGrainIsRefused) {
+  std::string t = replace(kGood, "hole = \"slot\"", "hole = \"circle\"");
+  t = replace(t, "hole_diameter = 0.02", "hole_diameter = 0.011");
+  EXPECT_NE(error_of(t).find("walls[3].hole_diameter"), std::string::npos);
+}
+
+TEST(Scene, GrainsFromCsvRelativeToTheSceneFile) {
+  const fs::path dir = fs::temp_directory_path() / "silodem_scene_csv";
+  fs::create_directories(dir);
+  {
+    std::ofstream c(dir / "grains.csv");
+    c << "id,diameter,x,y,z,vx,vy,vz,wx,wy,wz\n"
+      << "1,0.01,0,0,0.05,0,0,0,0,0,0\n"
+      << "2,0.01,0.02,0,0.05,0,0,-1,0,0,3\n";
+  }
+  std::string t = kGood;
+  const auto a = t.find("[[grains]]");
+  const auto b = t.find("[[walls]]");
+  t.erase(a, b - a);
+  t = replace(t, "kind = \"particles\"", "kind = \"particles\"\ngrains_file = \"grains.csv\"");
+  {
+    std::ofstream s(dir / "scene.toml");
+    s << t;
+  }
+  const Scene sc = load_scene((dir / "scene.toml").string());
+  ASSERT_EQ(sc.system.grains.size(), 2u);
+  EXPECT_DOUBLE_EQ(sc.system.grains[1].velocity[2], -1.0);
+  EXPECT_DOUBLE_EQ(sc.system.grains[1].angular_velocity[2], 3.0);
+  {
+    std::ofstream c(dir / "grains.csv");
+    c << "id,diameter,x,y,z\n1,0.01,0,0,0\n";
+  }
+  try {
+    load_scene((dir / "scene.toml").string());
+    FAIL();
+  } catch (const SceneError& e) {
+    EXPECT_NE(std::string(e.what()).find("header"), std::string::npos);
+  }
+  {
+    std::ofstream c(dir / "grains.csv");
+    c << "id,diameter,x,y,z,vx,vy,vz,wx,wy,wz\n1,-0.01,0,0,0.05,0,0,0,0,0,0\n";
+  }
+  try {
+    load_scene((dir / "scene.toml").string());
+    FAIL();
+  } catch (const SceneError& e) {
+    EXPECT_NE(std::string(e.what()).find("diameter"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find(":2"), std::string::npos);  // the line
+  }
+  fs::remove_all(dir);
+}
+
+TEST(Scene, SyntaxErrorsGiveTheLine) {
+  const std::string msg = error_of("[scene]\nkind = \n");
+  EXPECT_NE(msg.find("test.toml:2"), std::string::npos) << msg;
+}
+
+}  // namespace
+}  // namespace silodem
