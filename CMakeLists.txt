@@ -11,6 +11,9 @@ endif()
 
 option(SILODEM_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(SILODEM_BUILD_PERF "Build the benchmarks in perf/" ON)
+# Host instruction set for the CPU kernels: x86-64-v3 (AVX2 + FMA, CPUs since 2013) by
+# default; "native" for this machine only, "" for the compiler's baseline.
+set(SILODEM_CPU_ARCH "x86-64-v3" CACHE STRING "value of -march= for host code ('' for none)")
 
 # Kokkos_ROOT (cache or environment) wins; otherwise the preset's default prefix.
 if(NOT DEFINED Kokkos_ROOT AND NOT DEFINED ENV{Kokkos_ROOT} AND SILODEM_DEFAULT_KOKKOS_ROOT)
@@ -37,6 +40,10 @@ add_library(silodem_engine STATIC
 target_include_directories(silodem_engine PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(silodem_engine PUBLIC Kokkos::kokkos)
 target_compile_options(silodem_engine PRIVATE $<$<CXX_COMPILER_ID:GNU>:-Wall -Wextra>)
+if(SILODEM_CPU_ARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  # For a CUDA Kokkos this reaches the host compiler through nvcc_wrapper.
+  target_compile_options(silodem_engine PUBLIC -march=${SILODEM_CPU_ARCH})
+endif()
 
 # Host code: scenes, I/O, statistics, CLI. Plain C++, no Kokkos headers.
 add_library(silodem_host STATIC

@@ -40,7 +40,7 @@ struct HertzMindlin {
   // overlap > 0, n the unit normal from the partner (or wall) towards grain i, v_rel the
   // velocity of i's contact point relative to the partner's. The tangential spring is
   // advanced by dt (dt = 0 evaluates forces without advancing time).
-  KOKKOS_INLINE_FUNCTION ContactForce operator()(real overlap, Vec3 n, Vec3 v_rel, real r_eff,
+  KOKKOS_FORCEINLINE_FUNCTION ContactForce operator()(real overlap, Vec3 n, Vec3 v_rel, real r_eff,
                                                  real m_eff, Vec3& tangential_spring,
                                                  real dt) const {
     const real sqrt_rd = Kokkos::sqrt(r_eff * overlap);
@@ -49,7 +49,8 @@ struct HertzMindlin {
     const real vn = dot(v_rel, n);
     const real gn = normal_damping * damping_root;
     ContactForce out;
-    out.normal = (kn * overlap - gn * vn) * n;
+    const real fn = kn * overlap - gn * vn;
+    out.normal = fn * n;
     out.tangential = {0, 0, 0};
     if constexpr (Friction) {
       const real kt = 8.0 * g_star * sqrt_rd;
@@ -65,7 +66,7 @@ struct HertzMindlin {
       }
       s += dt * vt;
       Vec3 ft = -kt * s - gt * vt;
-      const real limit = friction * norm(out.normal);
+      const real limit = friction * Kokkos::fabs(fn);
       const real ft2 = norm2(ft);
       if (ft2 > limit * limit) {
         ft = ft * (limit / Kokkos::sqrt(ft2));

@@ -28,6 +28,45 @@ double beta_of(double e) {
 }
 const char* axis_name(int a) { return a == 0 ? "x" : (a == 1 ? "y" : "z"); }
 
+// Device loops used by the Engine's private members live here as free functions: CUDA
+// forbids extended lambdas inside private member functions and constructors.
+
+// Grains outside the non-periodic bounds, or with a NaN coordinate.
+int count_outside(const ExecSpace& exec, const Particles& p, Vec3 lo, Vec3 hi, const CellGrid& g) {
+  int outside = 0;
+  Kokkos::parallel_reduce(
+      "silodem::check_domain", Kokkos::RangePolicy<ExecSpace>(exec, 0, p.count),
+      KOKKOS_LAMBDA(const int i, int& c) {
+        const Vec3 x = load(p.position, i);
+        const bool bad = (!g.periodic[0] && (x.x < lo.x || x.x > hi.x)) ||
+                         (!g.periodic[1] && (x.y < lo.y || x.y > hi.y)) ||
+                         (!g.periodic[2] && (x.z < lo.z || x.z > hi.z)) ||
+                         !(x.x == x.x && x.y == x.y && x.z == x.z);
+        if (bad) ++c;
+      },
+      outside);
+  return outside;
+}
+
+// Largest overlap of any listed pair, as a fraction of the smaller diameter.
+real max_relative_overlap(const ExecSpace& exec, const Particles& p, const NeighborList& l,
+                          const PeriodicBox& box) {
+  real worst = 0;
+  Kokkos::parallel_reduce(
+      "silodem::check_initial_overlaps", Kokkos::RangePolicy<ExecSpace>(exec, 0, p.count),
+      KOKKOS_LAMBDA(const int i, real& w) {
+        for (int s = l.offsets(i); s < l.offsets(i + 1); ++s) {
+          const int j = l.partners(s);
+          const Vec3 d = box.minimum_image(load(p.position, i) - load(p.position, j));
+          const real ri = p.radius(i), rj = p.radius(j);
+          const real rel = (ri + rj - norm(d)) / (2.0 * (ri < rj ? ri : rj));
+          if (rel > w) w = rel;
+        }
+      },
+      Kokkos::Max<real>(worst));
+  return worst;
+}
+
 }  // namespace
 
 ContactConstants grain_grain_constants(const Material& g) {
@@ -71,10 +110,6 @@ Engine::Engine(const SystemSpec& spec, const ExecSpace& exec) : exec_(exec) {
   const int nf = walls_.feature_count();
   p_ = Particles("silodem::grains::", n, nf);
   scratch_ = Particles("silodem::grains_sorted::", n, nf);
-  force_scatter_ = Kokkos::Experimental::create_scatter_view(p_.force);
-  torque_scatter_ = Kokkos::Experimental::create_scatter_view(p_.torque);
-  scratch_force_scatter_ = Kokkos::Experimental::create_scatter_view(scratch_.force);
-  scratch_torque_scatter_ = Kokkos::Experimental::create_scatter_view(scratch_.torque);
   list_.with_springs = old_list_.with_springs = pair_friction_;
 
   auto hx = Kokkos::create_mirror_view(p_.position);
@@ -112,16 +147,6 @@ Engine::Engine(const SystemSpec& spec, const ExecSpace& exec) : exec_(exec) {
   rebuilds_ = 0;
   check_initial_overlaps(spec.overlap_tolerance);
   // Forces at t = 0, without advancing the springs.
-  {
-    const Particles p = p_;
-    const Vec3 g = gravity_;
-    Kokkos::parallel_for(
-        "silodem::initial_gravity", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p.count),
-        KOKKOS_LAMBDA(const int i) {
-          store(p.force, i, (1.0 / p.inv_mass(i)) * g);
-          store(p.torque, i, Vec3{0, 0, 0});
-        });
-  }
   compute_forces(0.0, 0.0);
   exec_.fence("silodem::Engine::Engine");
 }
@@ -230,28 +255,16 @@ void Engine::setup_grid(const SystemSpec& spec) {
   for (int a = 0; a < 3; ++a) {
     const double l = grid_.periodic[a] ? len[a] : 0.0;
     (a == 0 ? box_.length.x : a == 1 ? box_.length.y : box_.length.z) = l;
-    (a == 0 ? box_.inv_length.x : a == 1 ? box_.inv_length.y : box_.inv_length.z) =
-        l > 0 ? 1.0 / l : 0.0;
+    (a == 0 ? box_.half_length.x : a == 1 ? box_.half_length.y : box_.half_length.z) =
+        l > 0 ? 0.5 * l : Kokkos::Experimental::infinity_v<real>;
     periodic_ = periodic_ || grid_.periodic[a];
   }
 }
 
 void Engine::check_domain() const {
-  const Particles p = p_;
   const Vec3 lo = domain_min_, hi = domain_max_;
   const CellGrid g = grid_;
-  int outside = 0;
-  Kokkos::parallel_reduce(
-      "silodem::check_domain", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p.count),
-      KOKKOS_LAMBDA(const int i, int& c) {
-        const Vec3 x = load(p.position, i);
-        const bool bad = (!g.periodic[0] && (x.x < lo.x || x.x > hi.x)) ||
-                         (!g.periodic[1] && (x.y < lo.y || x.y > hi.y)) ||
-                         (!g.periodic[2] && (x.z < lo.z || x.z > hi.z)) ||
-                         !(x.x == x.x && x.y == x.y && x.z == x.z);
-        if (bad) ++c;
-      },
-      outside);
+  const int outside = count_outside(exec_, p_, lo, hi, g);
   if (outside == 0) return;
   const GrainSnapshot s = snapshot();
   for (size_t i = 0; i < s.id.size(); ++i) {
@@ -273,22 +286,7 @@ void Engine::check_domain() const {
 }
 
 void Engine::check_initial_overlaps(double tolerance) const {
-  const Particles p = p_;
-  const NeighborList l = list_;
-  const PeriodicBox box = box_;
-  real worst = 0;
-  Kokkos::parallel_reduce(
-      "silodem::check_initial_overlaps", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p.count),
-      KOKKOS_LAMBDA(const int i, real& w) {
-        for (int s = l.offsets(i); s < l.offsets(i + 1); ++s) {
-          const int j = l.partners(s);
-          const Vec3 d = box.minimum_image(load(p.position, i) - load(p.position, j));
-          const real ri = p.radius(i), rj = p.radius(j);
-          const real rel = (ri + rj - norm(d)) / (2.0 * (ri < rj ? ri : rj));
-          if (rel > w) w = rel;
-        }
-      },
-      Kokkos::Max<real>(worst));
+  const real worst = max_relative_overlap(exec_, p_, list_, box_);
   if (worst <= tolerance) return;
   const GrainSnapshot s = snapshot();
   std::unordered_map<std::int64_t, double> radius_of;
@@ -318,9 +316,9 @@ void Engine::rebuild() {
         "silodem::wrap_periodic", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p.count),
         KOKKOS_LAMBDA(const int i) {
           Vec3 x = load(p.position, i);
-          if (box.length.x > 0) x.x -= box.length.x * Kokkos::floor((x.x - lo.x) * box.inv_length.x);
-          if (box.length.y > 0) x.y -= box.length.y * Kokkos::floor((x.y - lo.y) * box.inv_length.y);
-          if (box.length.z > 0) x.z -= box.length.z * Kokkos::floor((x.z - lo.z) * box.inv_length.z);
+          if (box.length.x > 0) x.x -= box.length.x * Kokkos::floor((x.x - lo.x) / box.length.x);
+          if (box.length.y > 0) x.y -= box.length.y * Kokkos::floor((x.y - lo.y) / box.length.y);
+          if (box.length.z > 0) x.z -= box.length.z * Kokkos::floor((x.z - lo.z) / box.length.z);
           store(p.position, i, x);
         });
   }
@@ -328,10 +326,9 @@ void Engine::rebuild() {
   bins_.bin(exec_, grid_, p_);
   permute_into(exec_, p_, scratch_, bins_.perm);
   std::swap(p_, scratch_);
-  std::swap(force_scatter_, scratch_force_scatter_);
-  std::swap(torque_scatter_, scratch_torque_scatter_);
   std::swap(list_, old_list_);
   list_.build(exec_, grid_, box_, p_, bins_.cell_start, skin_);
+  pair_buffers_.reserve(list_.capacity(), pair_friction_);
   // old_list_ indexes the grains as they were before the sort, i.e. scratch_.
   list_.transfer_springs(exec_, old_list_, scratch_, p_, bins_.perm);
   Kokkos::deep_copy(exec_, p_.position_at_build, p_.position);
@@ -344,21 +341,24 @@ void Engine::shift_cell_grid(const Vec3d& offset) {
 
 template <bool F, bool P>
 void Engine::launch_pairs(real spring_dt) {
-  PairForces<F, P> k;
-  k.p = p_;
-  k.list = list_;
-  k.force = force_scatter_;
-  k.torque = torque_scatter_;
-  k.law = HertzMindlin<F>(pair_constants_);
-  k.box = box_;
-  k.dt = spring_dt;
-  Kokkos::parallel_for("silodem::pair_forces", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count),
+  PairForces<F, P> k{p_, list_, pair_buffers_, HertzMindlin<F>(pair_constants_), box_, spring_dt};
+  Kokkos::parallel_for("silodem::pair_forces", Kokkos::RangePolicy<ExecSpace>(exec_, 0, list_.pairs),
                        k);
 }
 
+template <bool PF, bool WF>
+void Engine::launch_gather(real spring_dt, real half_dt) {
+  GatherAndKick<PF, WF> k{p_,
+                          list_,
+                          pair_buffers_,
+                          WallContacts<WF>{p_, walls_, HertzMindlin<WF>(wall_constants_), spring_dt},
+                          gravity_,
+                          half_dt};
+  Kokkos::parallel_for("silodem::gather_walls_kick",
+                       Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count), k);
+}
+
 void Engine::compute_forces(real spring_dt, real half_dt) {
-  force_scatter_.reset(exec_);
-  torque_scatter_.reset(exec_);
   if (pair_friction_) {
     if (periodic_) launch_pairs<true, true>(spring_dt);
     else launch_pairs<true, false>(spring_dt);
@@ -366,16 +366,12 @@ void Engine::compute_forces(real spring_dt, real half_dt) {
     if (periodic_) launch_pairs<false, true>(spring_dt);
     else launch_pairs<false, false>(spring_dt);
   }
-  Kokkos::Experimental::contribute(exec_, p_.force, force_scatter_);
-  Kokkos::Experimental::contribute(exec_, p_.torque, torque_scatter_);
-  const auto policy = Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count);
-  if (wall_friction_) {
-    WallForcesAndKick<true> k{p_, walls_, HertzMindlin<true>(wall_constants_), spring_dt, half_dt};
-    Kokkos::parallel_for("silodem::wall_forces_and_kick", policy, k);
+  if (pair_friction_) {
+    if (wall_friction_) launch_gather<true, true>(spring_dt, half_dt);
+    else launch_gather<true, false>(spring_dt, half_dt);
   } else {
-    WallForcesAndKick<false> k{p_, walls_, HertzMindlin<false>(wall_constants_), spring_dt,
-                               half_dt};
-    Kokkos::parallel_for("silodem::wall_forces_and_kick", policy, k);
+    if (wall_friction_) launch_gather<false, true>(spring_dt, half_dt);
+    else launch_gather<false, false>(spring_dt, half_dt);
   }
 }
 
@@ -385,7 +381,7 @@ void Engine::advance(long steps) {
     real max_d2 = 0;
     Kokkos::parallel_reduce("silodem::kick_drift",
                             Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count),
-                            KickDrift{p_, gravity_, dt_}, Kokkos::Max<real>(max_d2));
+                            KickDrift{p_, dt_}, Kokkos::Max<real>(max_d2));
     if (max_d2 > half_skin2) rebuild();
     compute_forces(dt_, 0.5 * dt_);
     ++steps_;
@@ -435,7 +431,7 @@ std::vector<ContactRecord> Engine::contacts() const {
   const GrainSnapshot s = snapshot();
   auto off = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.offsets);
   auto part = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.partners);
-  Kokkos::View<real* [3], Kokkos::HostSpace> spring;
+  decltype(Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.tangential_spring)) spring;
   if (pair_friction_ && list_.tangential_spring.extent(0) > 0)
     spring = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.tangential_spring);
   auto wspring = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.wall_spring);

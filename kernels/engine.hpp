@@ -12,6 +12,7 @@
 #include "pair_forces.hpp"
 #include "particles.hpp"
 #include "system.hpp"
+#include "integrator.hpp"
 #include "wall_forces.hpp"
 
 namespace silodem {
@@ -62,12 +63,13 @@ class Engine {
   void check_initial_overlaps(double tolerance) const;
   template <bool F, bool P>
   void launch_pairs(real spring_dt);
+  template <bool PF, bool WF>
+  void launch_gather(real spring_dt, real half_dt);
 
   ExecSpace exec_;
   Particles p_, scratch_;
-  ForceScatter force_scatter_, torque_scatter_;
-  ForceScatter scratch_force_scatter_, scratch_torque_scatter_;
   NeighborList list_, old_list_;
+  PairForceBuffers pair_buffers_;
   CellBins bins_;
   CellGrid grid_;
   PeriodicBox box_;

@@ -1,17 +1,17 @@
-// Velocity-Verlet translation and rotation (spheres need no orientation). The closing
-// half-kick is fused into the wall kernel (wall_forces.hpp).
+// Velocity-Verlet translation and rotation (spheres need no orientation).
 #pragma once
 
+#include "neighbor_list.hpp"
+#include "pair_forces.hpp"
 #include "particles.hpp"
+#include "wall_forces.hpp"
 
 namespace silodem {
 
-// Opening half-kick and drift of velocity Verlet. Also resets the force to gravity, ready for
-// accumulation, and returns the largest squared displacement since the last list build, so
-// the skin criterion costs no pass of its own.
+// Opening half-kick and drift of velocity Verlet. Returns the largest squared displacement
+// since the last list build, so the skin criterion costs no pass of its own.
 struct KickDrift {
   Particles p;
-  Vec3 gravity;
   real dt;
 
   KOKKOS_INLINE_FUNCTION void operator()(const int i, real& max_d2) const {
@@ -23,10 +23,44 @@ struct KickDrift {
     store(p.velocity, i, v);
     store(p.angular_velocity, i, w);
     store(p.position, i, x);
-    store(p.force, i, (1.0 / inv_m) * gravity);
-    store(p.torque, i, Vec3{0, 0, 0});
     const real d2 = norm2(x - load(p.position_at_build, i));
     if (d2 > max_d2) max_d2 = d2;
+  }
+};
+
+// The force on each grain, assembled in a fixed order: gravity, the pairs it owns, the pairs
+// where it is the partner, its walls. Then the closing half-kick. One work item per grain.
+template <bool PairFriction, bool WallFriction>
+struct GatherAndKick {
+  Particles p;
+  NeighborList list;
+  PairForceBuffers pairs;
+  WallContacts<WallFriction> walls;
+  Vec3 gravity;
+  real half_dt;  // 0.5 dt, or 0 for a force evaluation without kick
+
+  KOKKOS_INLINE_FUNCTION void operator()(const int i) const {
+    const Vec3 x = load(p.position, i), v = load(p.velocity, i),
+               omega = load(p.angular_velocity, i);
+    const real inv_m = p.inv_mass(i);
+    const real m = 1.0 / inv_m;
+    Vec3 f = m * gravity, t{0, 0, 0};
+    for (int s = list.offsets(i); s < list.offsets(i + 1); ++s) {
+      f += load(pairs.force, s);
+      if constexpr (PairFriction) t += load(pairs.owner_torque, s);
+    }
+    for (int k = list.reverse_offsets(i); k < list.reverse_offsets(i + 1); ++k) {
+      const int s = list.reverse_slots(k);
+      f -= load(pairs.force, s);
+      if constexpr (PairFriction) t += load(pairs.partner_torque, s);
+    }
+    walls(i, x, v, omega, p.radius(i), m, f, t);
+    store(p.force, i, f);
+    store(p.torque, i, t);
+    if (half_dt != 0) {
+      store(p.velocity, i, v + (half_dt * inv_m) * f);
+      store(p.angular_velocity, i, omega + (half_dt * p.inv_inertia(i)) * t);
+    }
   }
 };
 

@@ -120,25 +120,39 @@ struct CellStencil {
 };
 
 // Half list: pair (i, j) is stored once, in the list of the grain with the smaller id, so
-// the owner of a pair never changes when grains are re-sorted.
+// the owner of a pair never changes when grains are re-sorted. Each slot also knows its owner
+// (a flat loop over pairs needs it), and each grain knows the slots where it is the partner
+// (the reverse list), so that forces are summed per grain in a fixed order: no atomics, and
+// the same sums whatever the number of threads.
 struct NeighborList {
-  IndexView offsets;             // n + 1
+  IndexView offsets;             // n + 1: slots of owner i are offsets(i) .. offsets(i+1)
+  IndexView owners;              // capacity
   IndexView partners;            // capacity
+  IndexView reverse_offsets;     // n + 1
+  IndexView reverse_slots;       // capacity: slots whose partner is j, ascending
+  IndexView reverse_cursor;      // n, workspace of the build
   VectorView tangential_spring;  // capacity, or empty without friction
   int pairs = 0;
+  int grains = 0;  // grains it was built for
   bool with_springs = true;
 
   int capacity() const { return static_cast<int>(partners.extent(0)); }
 
   void reserve(int n, int needed) {
-    if (static_cast<int>(offsets.extent(0)) < n + 1) offsets = IndexView("silodem::nl_offsets", n + 1);
+    if (static_cast<int>(offsets.extent(0)) < n + 1) {
+      offsets = IndexView("silodem::nl_offsets", n + 1);
+      reverse_offsets = IndexView("silodem::nl_reverse_offsets", n + 1);
+      reverse_cursor = IndexView("silodem::nl_reverse_cursor", n);
+    }
     if (capacity() < needed) {
       // Grow with headroom; never cap: a list that cannot hold every pair is an error.
       const long grown = static_cast<long>(needed) + needed / 4 + 64;
       if (grown > 2147483647L)
         throw std::runtime_error("neighbour list would need " + std::to_string(grown) +
                                  " slots, over the 2^31 index limit");
+      owners = IndexView("silodem::nl_owners", grown);
       partners = IndexView("silodem::nl_partners", grown);
+      reverse_slots = IndexView("silodem::nl_reverse_slots", grown);
       if (with_springs) tangential_spring = VectorView("silodem::nl_tangential_spring", grown);
     }
   }
@@ -174,12 +188,50 @@ struct NeighborList {
     if (n == 0) Kokkos::deep_copy(exec, Kokkos::subview(off, 0), 0);
     reserve(n, total);
     pairs = total;
+    grains = n;
     auto part = partners;
+    auto own = owners;
+    auto roff = reverse_offsets;
+    auto rslot = reverse_slots;
+    Kokkos::deep_copy(exec, roff, 0);
     Kokkos::parallel_for(
         "silodem::nl_fill", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
         KOKKOS_LAMBDA(const int i) {
           int s = off(i);
-          visit(i, [&](int j) { part(s++) = j; });
+          visit(i, [&](int j) {
+            own(s) = i;
+            part(s++) = j;
+            Kokkos::atomic_inc(&roff(j));
+          });
+        });
+    // Reverse list: count (above) -> scan -> fill -> order each grain's slots.
+    Kokkos::parallel_scan(
+        "silodem::nl_reverse_scan", Kokkos::RangePolicy<ExecSpace>(exec, 0, n + 1),
+        KOKKOS_LAMBDA(const int j, int& acc, const bool final) {
+          const int c = j < n ? roff(j) : 0;
+          if (final) roff(j) = acc;
+          acc += c;
+        });
+    auto cursor = reverse_cursor;
+    Kokkos::deep_copy(exec, cursor, 0);
+    Kokkos::parallel_for(
+        "silodem::nl_reverse_fill", Kokkos::RangePolicy<ExecSpace>(exec, 0, total),
+        KOKKOS_LAMBDA(const int s) {
+          const int j = part(s);
+          rslot(roff(j) + Kokkos::atomic_fetch_add(&cursor(j), 1)) = s;
+        });
+    Kokkos::parallel_for(
+        "silodem::nl_reverse_order", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
+        KOKKOS_LAMBDA(const int j) {
+          for (int a = roff(j) + 1; a < roff(j + 1); ++a) {
+            const int v = rslot(a);
+            int b = a - 1;
+            while (b >= roff(j) && rslot(b) > v) {
+              rslot(b + 1) = rslot(b);
+              --b;
+            }
+            rslot(b + 1) = v;
+          }
         });
   }
 
@@ -197,14 +249,17 @@ struct NeighborList {
     auto oid = old_p.id;
     auto ids = p.id;
     const bool have_old = old.offsets.extent(0) > 0 && old.pairs > 0;
+    const int old_grains = old.grains;
     const int n = p.count;
     Kokkos::parallel_for(
         "silodem::nl_transfer_springs", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
         KOKKOS_LAMBDA(const int i) {
           const int o = have_old ? perm(i) : 0;
+          // Grains added since the old list was built (o past its end) have no history.
+          const bool listed = have_old && o < old_grains;
           for (int s = off(i); s < off(i + 1); ++s) {
             Vec3 kept{0, 0, 0};
-            if (have_old) {
+            if (listed) {
               const ParticleId pid = ids(part(s));
               for (int so = ooff(o); so < ooff(o + 1); ++so) {
                 if (oid(opart(so)) == pid) {

@@ -1,5 +1,5 @@
-// Grain-wall contacts, fused with the closing half-kick of velocity Verlet: each grain is one
-// work item, so wall forces need no scatter and the force is read and written once.
+// Grain-wall contacts. Each grain is one work item, so wall forces need no scatter; the loop
+// that calls them (integrator.hpp) also gathers the pair forces and kicks.
 #pragma once
 
 #include "contact_law.hpp"
@@ -32,7 +32,7 @@ struct WallContact {
   Vec3 v_rel;
 };
 
-KOKKOS_INLINE_FUNCTION bool wall_contact(const WallProximity& w, real r, Vec3 v, Vec3 omega,
+KOKKOS_FORCEINLINE_FUNCTION bool wall_contact(const WallProximity& w, real r, Vec3 v, Vec3 omega,
                                          WallContact& c) {
   if (w.distance >= r) return false;
   c.overlap = r - w.distance;
@@ -42,20 +42,27 @@ KOKKOS_INLINE_FUNCTION bool wall_contact(const WallProximity& w, real r, Vec3 v,
   return true;
 }
 
+// All wall contacts of one grain: adds their forces and torques and keeps the wall springs.
 template <bool Friction>
-struct WallForcesAndKick {
+struct WallContacts {
   Particles p;
   WallSet walls;
   HertzMindlin<Friction> law;
   real spring_dt;  // dt, or 0 when forces are evaluated without advancing time
-  real half_dt;    // 0.5 dt, or 0 for a force evaluation without kick
 
-  KOKKOS_INLINE_FUNCTION void apply(const int i, int feature, const WallProximity& w, Vec3 v,
-                                    Vec3 omega, real r, real m_eff, Vec3& f, Vec3& t) const {
+  // History of a wall contact that is not (or no longer) touching: gone. Written only when
+  // there is something to erase, so that grains far from walls cost a read, not a write.
+  KOKKOS_FORCEINLINE_FUNCTION void clear_spring(const int i, int feature) const {
+    if (p.wall_spring(i, feature, 0) != 0 || p.wall_spring(i, feature, 1) != 0 ||
+        p.wall_spring(i, feature, 2) != 0)
+      for (int a = 0; a < 3; ++a) p.wall_spring(i, feature, a) = 0;
+  }
+
+  KOKKOS_FORCEINLINE_FUNCTION void apply(const int i, int feature, const WallProximity& w, Vec3 v,
+                                         Vec3 omega, real r, real m_eff, Vec3& f, Vec3& t) const {
     WallContact c;
     if (!wall_contact(w, r, v, omega, c)) {
-      if constexpr (Friction)
-        for (int a = 0; a < 3; ++a) p.wall_spring(i, feature, a) = 0;
+      if constexpr (Friction) clear_spring(i, feature);
       return;
     }
     Vec3 spring{0, 0, 0};
@@ -72,13 +79,8 @@ struct WallForcesAndKick {
     }
   }
 
-  KOKKOS_INLINE_FUNCTION void operator()(const int i) const {
-    const Vec3 x = load(p.position, i), v = load(p.velocity, i),
-               omega = load(p.angular_velocity, i);
-    const real r = p.radius(i);
-    const real inv_m = p.inv_mass(i);
-    const real m = 1.0 / inv_m;
-    Vec3 f = load(p.force, i), t = load(p.torque, i);
+  KOKKOS_INLINE_FUNCTION void operator()(const int i, Vec3 x, Vec3 v, Vec3 omega, real r, real m,
+                                         Vec3& f, Vec3& t) const {
     int feature = 0;
     for (int k = 0; k < walls.n_planes; ++k, ++feature)
       apply(i, feature, walls.planes(k).proximity(x), v, omega, r, m, f, t);
@@ -93,15 +95,9 @@ struct WallForcesAndKick {
         if (q < nf) {
           apply(i, feature, fl.proximity(x, q), v, omega, r, m, f, t);
         } else if constexpr (Friction) {
-          for (int a = 0; a < 3; ++a) p.wall_spring(i, feature, a) = 0;
+          clear_spring(i, feature);
         }
       }
-    }
-    store(p.force, i, f);
-    store(p.torque, i, t);
-    if (half_dt != 0) {
-      store(p.velocity, i, v + (half_dt * inv_m) * f);
-      store(p.angular_velocity, i, omega + (half_dt * p.inv_inertia(i)) * t);
     }
   }
 };

@@ -18,7 +18,7 @@ struct WallProximity {
 struct PlaneWall {
   Vec3 point;
   Vec3 normal;
-  KOKKOS_INLINE_FUNCTION WallProximity proximity(Vec3 x) const {
+  KOKKOS_FORCEINLINE_FUNCTION WallProximity proximity(Vec3 x) const {
     return {normal, dot(x - point, normal)};
   }
 };
@@ -29,7 +29,7 @@ struct RectangleWall {
   Vec3 center;
   Vec3 u, v;
   real half_u, half_v;
-  KOKKOS_INLINE_FUNCTION WallProximity proximity(Vec3 x) const {
+  KOKKOS_FORCEINLINE_FUNCTION WallProximity proximity(Vec3 x) const {
     const Vec3 d = x - center;
     const real a = Kokkos::clamp(dot(d, u), -half_u, half_u);
     const real b = Kokkos::clamp(dot(d, v), -half_v, half_v);
@@ -45,7 +45,7 @@ struct CylinderWall {
   Vec3 point;
   Vec3 axis;  // unit
   real radius;
-  KOKKOS_INLINE_FUNCTION WallProximity proximity(Vec3 x) const {
+  KOKKOS_FORCEINLINE_FUNCTION WallProximity proximity(Vec3 x) const {
     const Vec3 d = x - point;
     const Vec3 rho = d - dot(d, axis) * axis;
     const real r = norm(rho);
@@ -72,9 +72,9 @@ struct FloorWithHoleWall {
   int kind;
   int open;
 
-  KOKKOS_INLINE_FUNCTION int feature_count() const { return (kind == slot && open) ? 2 : 1; }
+  KOKKOS_FORCEINLINE_FUNCTION int feature_count() const { return (kind == slot && open) ? 2 : 1; }
 
-  KOKKOS_INLINE_FUNCTION WallProximity proximity(Vec3 x, int feature) const {
+  KOKKOS_FORCEINLINE_FUNCTION WallProximity proximity(Vec3 x, int feature) const {
     const Vec3 d = x - point;
     const real h = dot(d, normal);
     Vec3 in_plane = d - h * normal;  // foot of the centre on the plane, relative to point
@@ -100,7 +100,7 @@ struct FloorWithHoleWall {
     return {n, dist};
   }
 
-  KOKKOS_INLINE_FUNCTION Vec3 any_perpendicular() const {
+  KOKKOS_FORCEINLINE_FUNCTION Vec3 any_perpendicular() const {
     const Vec3 t = Kokkos::fabs(normal.x) < 0.9 ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
     const Vec3 p = t - dot(t, normal) * normal;
     return (1.0 / norm(p)) * p;

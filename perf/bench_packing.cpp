@@ -1,2 +1,135 @@
+// Benchmark: particle-steps per second of a gravity-settled packing (3D-silo grains: d = 0.092
+// m, rho = 2500, E = 1e8, dt = 1e-4 s as in the LIGGGHTS 3D deck). Grains start on a loose,
+// strongly jittered cubic lattice (spacing 1.2 d) over a floor, periodic in x and y, and
+// collapse under gravity into a random packing before timing starts.
+//
+//   silodem_bench_packing [--grains N] [--settle-steps S] [--steps T] [--skin F] [--repeat R]
+//                         [--profile]
+//
+// Prints one line per repeat and a JSON line with the median, for perf/RESULTS.md.
+#include <Kokkos_Core.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
 #include <cstdio>
-int main() { return 0; }
+#include <cstdlib>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "kernel_timer.hpp"
+#include "kernels/engine.hpp"
+
+namespace {
+
+struct Options {
+  long grains = 16000;
+  long settle_steps = 15000;
+  long steps = 2000;
+  double skin = 0.2;  // diameters
+  int repeat = 3;
+  bool profile = false;  // time per kernel (fenced), after the timed repeats
+};
+
+Options parse(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> const char* {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "missing value after %s\n", a.c_str());
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--grains") o.grains = std::atol(next());
+    else if (a == "--settle-steps") o.settle_steps = std::atol(next());
+    else if (a == "--steps") o.steps = std::atol(next());
+    else if (a == "--skin") o.skin = std::atof(next());
+    else if (a == "--repeat") o.repeat = std::atoi(next());
+    else if (a == "--profile") o.profile = true;
+    else {
+      std::fprintf(stderr, "unknown option %s\n", a.c_str());
+      std::exit(2);
+    }
+  }
+  return o;
+}
+
+silodem::SystemSpec packing(const Options& o) {
+  using namespace silodem;
+  const double d = 0.092, s = 1.2 * d;
+  // Footprint n x n, height twice the width: a silo-like column.
+  const long n = std::max(3L, static_cast<long>(std::lround(std::cbrt(o.grains / 2.0))));
+  const long layers = (o.grains + n * n - 1) / (n * n);
+  SystemSpec sys;
+  sys.grain_material = {2500.0, 1e8, 0.3, 0.9, 0.5};
+  sys.wall_material = sys.grain_material;
+  sys.gravity = {0, 0, -9.81};
+  sys.domain.min = {0, 0, 0};
+  sys.domain.max = {n * s, n * s, (layers + 4) * s};
+  sys.domain.periodic = {true, true, false};
+  sys.timestep = 1e-4;
+  sys.skin = o.skin * d;
+  WallSpec floor;
+  floor.type = WallType::plane;
+  floor.name = "floor";
+  floor.point = {0, 0, 0};
+  floor.normal = {0, 0, 1};
+  sys.walls = {floor};
+  std::mt19937_64 rng(12345);
+  std::uniform_real_distribution<double> jitter(-0.095 * d, 0.095 * d);
+  for (long k = 0; k < o.grains; ++k) {
+    const long ix = k % n, iy = (k / n) % n, iz = k / (n * n);
+    GrainSpec g;
+    g.id = k;
+    g.diameter = d;
+    g.position = {(ix + 0.5) * s + jitter(rng), (iy + 0.5) * s + jitter(rng),
+                  (iz + 0.5) * s + jitter(rng)};
+    sys.grains.push_back(g);
+  }
+  return sys;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Kokkos::ScopeGuard kokkos(argc, argv);
+  const Options o = parse(argc, argv);
+  silodem::Engine eng(packing(o));
+  eng.advance(o.settle_steps);
+  Kokkos::fence();
+  const auto contacts = eng.contacts();
+  long pair_contacts = 0;
+  for (const auto& c : contacts) pair_contacts += c.id_b >= 0;
+  std::vector<double> rates;
+  for (int r = 0; r < o.repeat; ++r) {
+    const long rebuilds0 = eng.rebuild_count();
+    const auto t0 = std::chrono::steady_clock::now();
+    eng.advance(o.steps);
+    Kokkos::fence();
+    const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double rate = static_cast<double>(o.grains) * o.steps / sec;
+    rates.push_back(rate);
+    std::printf("repeat %d: %ld grains x %ld steps in %.3f s = %.4g particle-steps/s (%.4g ms/step, "
+                "%ld rebuilds)\n",
+                r, o.grains, o.steps, sec, rate, 1e3 * sec / o.steps, eng.rebuild_count() - rebuilds0);
+  }
+  if (o.profile) {
+    silodem::perf::KernelTimer::enable();
+    eng.advance(o.steps);
+    std::printf("time per kernel over %ld more steps (fenced), per step:\n", o.steps);
+    silodem::perf::KernelTimer::report(stdout, o.steps * 1e-6, "us");
+  }
+  std::sort(rates.begin(), rates.end());
+  const double median = rates[rates.size() / 2];
+  std::printf(
+      "{\"benchmark\": \"packing\", \"backend\": \"%s\", \"concurrency\": %d, \"grains\": %ld, "
+      "\"steps\": %ld, \"skin_d\": %.3g, \"contacts_per_grain\": %.3f, \"list_pairs_per_grain\": "
+      "%.3f, \"median_particle_steps_per_second\": %.5g, \"max_particle_steps_per_second\": %.5g}\n",
+      silodem::ExecSpace::name(), silodem::ExecSpace().concurrency(), o.grains, o.steps, o.skin,
+      2.0 * pair_contacts / o.grains, static_cast<double>(eng.neighbor_list().pairs) / o.grains,
+      median, rates.back());
+  return 0;
+}

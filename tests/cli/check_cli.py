@@ -1,13 +1,14 @@
 #!/usr/bin/env python3
 """End-to-end checks of the silodem command line.
 
-usage: check_cli.py SILODEM SOURCE_DIR WORK_DIR {outputs|bad_input|info}
+usage: check_cli.py SILODEM SOURCE_DIR WORK_DIR {outputs|bad_input|info|reproducible}
 
 outputs:   a short run of the example hopper; summary.json, particles.h5 (read with h5py)
            and particles.xdmf (every data path it names exists in the HDF5 file).
 bad_input: each malformed scene exits with status 2, names the key and the allowed range,
            and leaves no summary.json behind.
 info:      `silodem info` names the Kokkos version and the default execution space.
+reproducible: 1 and 2 threads give bitwise identical grains.
 """
 import json
 import os
@@ -121,6 +122,27 @@ def bad_input():
     check(json.load(open(os.path.join(out, "summary.json")))["timestep_forced"] is True, "not marked forced")
 
 
+def reproducible():
+    """The same run with 1 and 2 threads gives bitwise the same grains: forces are summed per
+    grain in a fixed order, whatever the thread count."""
+    import h5py
+
+    finals = []
+    for threads in (1, 2):
+        out = os.path.join(work, f"threads{threads}")
+        shutil.rmtree(out, ignore_errors=True)
+        env = dict(os.environ, OMP_NUM_THREADS=str(threads))
+        r = subprocess.run([silodem, "run", example, "--quiet", "--set", "run.duration=0.05", "--out", out],
+                           capture_output=True, text=True, env=env, timeout=600)
+        check(r.returncode == 0, f"{threads} threads: {r.stderr}")
+        with h5py.File(os.path.join(out, "particles.h5"), "r") as f:
+            last = str(max(int(k) for k in f["snapshots"].keys()))
+            g = f["snapshots"][last]
+            finals.append((g["position"][:].tobytes(), g["velocity"][:].tobytes(),
+                           g["angular_velocity"][:].tobytes()))
+    check(finals[0] == finals[1], "1 and 2 threads differ")
+
+
 def info():
     r = run(["info"])
     check(r.returncode == 0, "info failed")
@@ -129,7 +151,7 @@ def info():
 
 
 os.makedirs(work, exist_ok=True)
-{"outputs": outputs, "bad_input": bad_input, "info": info}[mode]()
+{"outputs": outputs, "bad_input": bad_input, "info": info, "reproducible": reproducible}[mode]()
 if failures:
     sys.exit(f"{len(failures)} check(s) failed")
 print("ok")
