@@ -46,14 +46,26 @@ if(SILODEM_CPU_ARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
 endif()
 
 # Host code: scenes, I/O, statistics, CLI. Plain C++, no Kokkos headers.
+# The default scene of `silodem run` with no scene file, compiled in so that the binary
+# works from anywhere.
+file(READ ${PROJECT_SOURCE_DIR}/silo/scenes/quasi2d.toml SILODEM_DEFAULT_SCENE)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/silo/scenes/quasi2d.toml)
+configure_file(cmake/default_scene.cpp.in ${PROJECT_BINARY_DIR}/generated/default_scene.cpp @ONLY)
+
 add_library(silodem_host STATIC
   host/scene.cpp
   host/timestep.cpp
   host/output.cpp
-  host/run.cpp)
+  host/run.cpp
+  host/protocol.cpp
+  host/checkpoint.cpp
+  host/silo_run.cpp
+  silo/geometry.cpp
+  ${PROJECT_BINARY_DIR}/generated/default_scene.cpp)
 target_include_directories(silodem_host PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(silodem_host PUBLIC
-  fmt::fmt nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus hdf5::hdf5 Eigen3::Eigen)
+  fmt::fmt nlohmann_json::nlohmann_json tomlplusplus::tomlplusplus hdf5::hdf5 Eigen3::Eigen
+  $<LINK_ONLY:silodem_engine>)
 target_compile_options(silodem_host PRIVATE -Wall -Wextra)
 target_compile_definitions(silodem_host PRIVATE
   SILODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}" SILODEM_VERSION="${PROJECT_VERSION}")

@@ -8,7 +8,12 @@
 
 #include "host/run.hpp"
 #include "host/scene.hpp"
+#include "host/silo_run.hpp"
 #include "kernels/simulation.hpp"
+
+namespace silodem {
+extern const char* const kDefaultSceneToml;
+}
 
 int main(int argc, char** argv) {
   CLI::App app{"silodem: DEM for silo discharge and clogging studies"};
@@ -17,18 +22,38 @@ int main(int argc, char** argv) {
 
   auto* info = app.add_subcommand("info", "Kokkos version, backends, execution space, threads/devices");
 
-  auto* run = app.add_subcommand("run", "Run a scene");
+  silodem::SiloRunOptions options;
+  options.base.out_dir = "";
+  std::string progress = "text";
+  auto common = [&](CLI::App* c) {
+    c->add_flag("--quiet,-q", options.base.quiet, "No progress output");
+    c->add_option("--progress", progress, "Progress format")
+        ->check(CLI::IsMember({"text", "json"}))
+        ->capture_default_str();
+    c->add_flag("--profile", options.base.profile,
+                "Time every kernel (fenced, so a little slower) and print the table at the end");
+    c->add_option("--checkpoint-every", options.checkpoint_every,
+                  "Silo runs: wall seconds between checkpoints (0: only on SIGINT/SIGTERM)")
+        ->check(CLI::NonNegativeNumber)
+        ->capture_default_str();
+    c->add_option("--stop-after-steps", options.stop_after_steps,
+                  "Silo runs: checkpoint and stop once this many steps are done (for testing restart)")
+        ->check(CLI::NonNegativeNumber);
+  };
+
+  auto* run = app.add_subcommand(
+      "run", "Run a scene; with no scene, the quasi-2D reference silo with 5 avalanches");
   std::string scene_path;
   std::vector<std::string> overrides;
-  silodem::RunOptions options;
-  std::string progress = "text";
-  run->add_option("scene", scene_path, "Scene file (TOML)")->required();
-  run->add_option("--out", options.out_dir, "Output directory")->capture_default_str();
+  run->add_option("scene", scene_path, "Scene file (TOML)");
+  run->add_option("--out", options.base.out_dir, "Output directory (default: silodem-out)");
   run->add_option("--set", overrides, "Override a scene key: table.key=value (repeatable)");
-  run->add_flag("--quiet,-q", options.quiet, "No progress output");
-  run->add_option("--progress", progress, "Progress format")
-      ->check(CLI::IsMember({"text", "json"}))
-      ->capture_default_str();
+  common(run);
+
+  auto* resume = app.add_subcommand("resume", "Continue an interrupted silo run from DIR/checkpoint.h5");
+  std::string resume_dir;
+  resume->add_option("dir", resume_dir, "Output directory of the run")->required();
+  common(resume);
 
   // Kokkos takes its own flags (--kokkos-num-threads, ...) and leaves the rest.
   silodem::Runtime runtime(argc, argv);
@@ -42,14 +67,33 @@ int main(int argc, char** argv) {
     std::cout << "silodem " << SILODEM_VERSION_STRING << "\n" << silodem::Runtime::describe();
     return 0;
   }
-  options.progress =
+  options.base.progress =
       progress == "json" ? silodem::ProgressFormat::json : silodem::ProgressFormat::text;
+  const std::string where = *resume ? resume_dir : (scene_path.empty() ? "the default scene" : scene_path);
+  if (options.base.profile) silodem::Runtime::enable_kernel_timer();
+  struct Report {
+    bool on;
+    ~Report() {
+      if (on) std::fprintf(stderr, "time per kernel:\n%s", silodem::Runtime::kernel_timer_report().c_str());
+    }
+  } report{options.base.profile};
   try {
-    const silodem::Scene scene = silodem::load_scene(scene_path, overrides);
+    if (*resume) return silodem::resume_silo(resume_dir, options);
+    if (options.base.out_dir.empty()) options.base.out_dir = "silodem-out";
+    silodem::Scene scene;
+    if (scene_path.empty()) {
+      // The README's first command: the quasi-2D reference silo, a few avalanches.
+      std::vector<std::string> sets = {"protocol.avalanches=5"};
+      sets.insert(sets.end(), overrides.begin(), overrides.end());
+      scene = silodem::parse_scene(silodem::kDefaultSceneToml, "silo/scenes/quasi2d.toml (built in)", ".", sets);
+    } else {
+      scene = silodem::load_scene(scene_path, overrides);
+    }
+    if (scene.is_silo) return silodem::run_silo(scene, options);
     const silodem::PreparedRun prepared = silodem::prepare_run(scene);
-    return silodem::run_particles(prepared, options);
+    return silodem::run_particles(prepared, options.base);
   } catch (const std::invalid_argument& e) {
-    std::fprintf(stderr, "silodem: error in %s: %s\n", scene_path.c_str(), e.what());
+    std::fprintf(stderr, "silodem: error in %s: %s\n", where.c_str(), e.what());
     return 2;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "silodem: run failed: %s\n", e.what());

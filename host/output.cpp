@@ -52,10 +52,32 @@ std::vector<double> flatten(const std::vector<Vec3d>& v, const std::vector<std::
 
 }  // namespace
 
-SnapshotWriter::SnapshotWriter(std::string dir, std::string stem)
+SnapshotWriter::SnapshotWriter(std::string dir, std::string stem, bool append)
     : dir_(std::move(dir)), stem_(std::move(stem)) {
   fs::create_directories(dir_);
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  if (append && fs::exists(h5_path())) {
+    const hid_t f = checked(H5Fopen(h5_path().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), "opening " + h5_path());
+    for (int k = 0;; ++k) {
+      const std::string name = "/snapshots/" + std::to_string(k);
+      if (H5Lexists(f, name.c_str(), H5P_DEFAULT) <= 0) break;
+      const hid_t g = H5Gopen2(f, name.c_str(), H5P_DEFAULT);
+      double t = 0;
+      const hid_t a = H5Aopen(g, "time", H5P_DEFAULT);
+      H5Aread(a, H5T_NATIVE_DOUBLE, &t);
+      H5Aclose(a);
+      const hid_t d = H5Dopen2(g, "id", H5P_DEFAULT);
+      const hid_t sp = H5Dget_space(d);
+      const auto n = static_cast<std::size_t>(H5Sget_simple_extent_npoints(sp));
+      H5Sclose(sp);
+      H5Dclose(d);
+      H5Gclose(g);
+      entries_.push_back({k, t, n});
+    }
+    H5Fclose(f);
+    write_xdmf();
+    return;
+  }
   const hid_t f = checked(H5Fcreate(h5_path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT),
                           "creating " + h5_path());
   const hid_t g = checked(H5Gcreate2(f, "snapshots", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),

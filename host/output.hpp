@@ -15,7 +15,8 @@ namespace silodem {
 // beside it lists the series as a temporal collection of point clouds.
 class SnapshotWriter {
  public:
-  explicit SnapshotWriter(std::string dir, std::string stem = "particles");
+  // append: continue the series of an existing file (a resumed run) instead of starting anew.
+  explicit SnapshotWriter(std::string dir, std::string stem = "particles", bool append = false);
   // Returns the index of the new snapshot group.
   int write(const GrainSnapshot& s, const std::vector<ContactRecord>* contacts = nullptr);
   int count() const { return static_cast<int>(entries_.size()); }

@@ -14,6 +14,7 @@ struct RunOptions {
   bool quiet = false;
   ProgressFormat progress = ProgressFormat::text;
   double progress_interval = 2.0;  // wall seconds between progress lines
+  bool profile = false;            // time per kernel, printed at the end
 };
 
 // Everything that can be known before the first step: throws SceneError (or

@@ -405,6 +405,143 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
   return sc;
 }
 
+Scene build_silo_scene(const toml::table& root, const std::string& source, const std::string& kind) {
+  Scene sc;
+  sc.source = source;
+  sc.kind = kind;
+  sc.is_silo = true;
+  const bool q2d = kind == "silo_quasi2d";
+  const Section top(root, "", {"scene", "grain_material", "wall_material", "protocol", "run", "output"});
+  const toml::table* scene_t = top.table("scene");
+  if (!scene_t) throw SceneError("missing table [scene]");
+  std::vector<std::string> keys = {"kind", "grain_diameter", "orifice_diameter", "height",
+                                   "grain_count", "gravity", "outlet_depth", "detector_depth",
+                                   "fill_bottom"};
+  if (q2d) {
+    keys.push_back("width");
+    keys.push_back("thickness");
+  } else {
+    keys.push_back("diameter");
+  }
+  const Section scene(*scene_t, "scene", keys);
+  SiloGeometry& g = sc.silo.geometry;
+  g.kind = q2d ? SiloKind::quasi2d : SiloKind::cylindrical;
+  const double d = positive(scene, "grain_diameter", q2d ? 0.01 : 0.092, "m");
+  g.grain_diameter = d;
+  g.orifice_diameter = positive(scene, "orifice_diameter", 3 * d, "m");
+  if (q2d) {
+    g.width = positive(scene, "width", 40.2 * d, "m");
+    g.thickness = positive(scene, "thickness", 1.1 * d, "m");
+    require(g.thickness >= d, "scene.thickness", g.thickness,
+            fmt::format("must be at least one grain diameter ({} m)", d));
+  } else {
+    g.width = positive(scene, "diameter", 21.7 * d, "m");
+  }
+  g.height = positive(scene, "height", (q2d ? 65.0 : 65.2) * d, "m");
+  const double wide = q2d ? g.width : g.width;
+  require(g.orifice_diameter < wide - d, "scene.orifice_diameter", g.orifice_diameter,
+          fmt::format("must be narrower than the silo {} ({} m) minus a grain", q2d ? "width" : "diameter", wide));
+  if (!q2d)
+    require(g.orifice_diameter > d, "scene.orifice_diameter", g.orifice_diameter,
+            fmt::format("must exceed the grain diameter ({} m): the rim is a point contact", d));
+  require(g.width >= 3 * d, q2d ? "scene.width" : "scene.diameter", g.width, "must be at least 3 grain diameters");
+  const double grain_count = scene.number("grain_count", q2d ? 2500 : 16000);
+  require(grain_count >= 1 && grain_count == std::floor(grain_count), "scene.grain_count", grain_count,
+          "must be a whole number >= 1");
+  g.gravity = scene.number("gravity", 9.81);
+  require(g.gravity > 0 && std::isfinite(g.gravity), "scene.gravity", g.gravity,
+          "must be > 0 (m/s^2, along -z): without gravity the silo never discharges nor clogs");
+  g.outlet_depth = positive(scene, "outlet_depth", 5 * d, "m below the floor");
+  g.detector_depth = positive(scene, "detector_depth", d, "m below the floor");
+  require(g.detector_depth < g.outlet_depth, "scene.detector_depth", g.detector_depth,
+          fmt::format("must be above the re-injection depth scene.outlet_depth = {} m", g.outlet_depth));
+  g.fill_bottom = scene.number("fill_bottom", (q2d ? 30.0 : 42.0) * d);
+  require(g.fill_bottom >= 0 && g.fill_bottom < g.height - 2 * d, "scene.fill_bottom", g.fill_bottom,
+          fmt::format("must lie in [0, height - 2 d) = [0, {}) m", g.height - 2 * d));
+  const long capacity = g.capacity();
+  require(grain_count <= capacity, "scene.grain_count", grain_count,
+          fmt::format("does not fit the silo at random close packing (at most {} grains of {} m in "
+                      "this silo); lower it or enlarge the silo",
+                      capacity, d));
+
+  Material grain{q2d ? 1500.0 : 2500.0, 1e8, 0.3, 0.9, 0.5};
+  sc.system.grain_material = parse_material(top.table("grain_material"), "grain_material", grain);
+  sc.system.wall_material =
+      parse_material(top.table("wall_material"), "wall_material", Material{grain.density, 1e8, 0.3, 0.9, 0.5});
+
+  ProtocolParams& pp = sc.silo.protocol;
+  pp.grain_count = static_cast<long>(grain_count);
+  pp.t_wait = 10 * std::sqrt(g.orifice_diameter / g.gravity);
+  pp.t_relax = std::sqrt(12 * d / g.gravity);
+  pp.fill_interval = q2d ? 0.02 : 0.05;
+  pp.fill_batch = q2d ? 60 : 400;
+  sc.silo.fill_velocity = q2d ? 1.0 : 2.0;
+  sc.silo.perturb_width = 20 * d;
+  sc.silo.perturb_height = 6 * d;
+  if (const toml::table* pt = top.table("protocol")) {
+    const Section pr(*pt, "protocol",
+                     {"avalanches", "count_first", "t_wait", "t_pert", "t_relax", "seed",
+                      "settle_kinetic_energy", "settle_max_time", "fill_interval", "fill_batch",
+                      "fill_velocity", "fill_max_time", "max_avalanche_time", "perturb_width",
+                      "perturb_height", "perturb_velocity", "check_interval"});
+    if (pr.has("avalanches")) {
+      const double a = pr.number("avalanches");
+      require(a >= 1 && a == std::floor(a), "protocol.avalanches", a, "must be a whole number >= 1");
+      pp.avalanches = static_cast<long>(a);
+    }
+    pp.count_first = pr.boolean("count_first", false);
+    pp.t_wait = positive(pr, "t_wait", pp.t_wait, "s");
+    pp.t_pert = positive(pr, "t_pert", pp.t_pert, "s");
+    pp.t_relax = positive(pr, "t_relax", pp.t_relax, "s");
+    if (pr.has("seed")) {
+      const std::int64_t seed = pr.integer("seed");
+      require(seed >= 0, "protocol.seed", static_cast<double>(seed), "must be >= 0");
+      sc.silo.seed = static_cast<std::uint64_t>(seed);
+    }
+    pp.settle_kinetic_energy = positive(pr, "settle_kinetic_energy", pp.settle_kinetic_energy, "J");
+    pp.settle_max_time = positive(pr, "settle_max_time", pp.settle_max_time, "s");
+    pp.fill_interval = positive(pr, "fill_interval", pp.fill_interval, "s");
+    if (pr.has("fill_batch")) {
+      const double b = pr.number("fill_batch");
+      require(b >= 1 && b == std::floor(b), "protocol.fill_batch", b, "must be a whole number >= 1");
+      pp.fill_batch = static_cast<long>(b);
+    }
+    sc.silo.fill_velocity = pr.number("fill_velocity", sc.silo.fill_velocity);
+    require(sc.silo.fill_velocity >= 0, "protocol.fill_velocity", sc.silo.fill_velocity, "must be >= 0 (m/s, downwards)");
+    pp.fill_max_time = positive(pr, "fill_max_time", pp.fill_max_time, "s");
+    pp.max_avalanche_time = positive(pr, "max_avalanche_time", pp.max_avalanche_time, "s");
+    sc.silo.perturb_width = positive(pr, "perturb_width", sc.silo.perturb_width, "m");
+    sc.silo.perturb_height = positive(pr, "perturb_height", sc.silo.perturb_height, "m");
+    if (pr.has("perturb_velocity"))
+      sc.silo.perturb_velocity = positive(pr, "perturb_velocity", 0.0, "m/s, upwards");
+    pp.check_interval = positive(pr, "check_interval", pp.check_interval, "s");
+  }
+  if (sc.silo.perturb_velocity == 0) sc.silo.perturb_velocity = 6 * d / pp.t_pert;
+  require(sc.silo.perturb_width >= g.orifice_diameter, "protocol.perturb_width", sc.silo.perturb_width,
+          fmt::format("the perturbation region must contain the orifice: at least "
+                      "scene.orifice_diameter = {} m",
+                      g.orifice_diameter));
+  require(sc.silo.perturb_height >= d, "protocol.perturb_height", sc.silo.perturb_height,
+          fmt::format("must be at least one grain diameter ({} m) to reach the arch", d));
+
+  if (const toml::table* run_t = top.table("run")) {
+    const Section run(*run_t, "run", {"timestep", "force_timestep", "skin", "initial_overlap_tolerance"});
+    sc.run.timestep = parse_timestep(run);
+    sc.run.force_timestep = run.boolean("force_timestep", false);
+    sc.run.skin = run.number("skin", sc.run.skin);
+    require(sc.run.skin >= 0 && sc.run.skin <= 10, "run.skin", sc.run.skin, "must lie in [0, 10] grain diameters");
+  }
+  if (const toml::table* out_t = top.table("output")) {
+    const Section out(*out_t, "output", {"snapshot_at_clog"});
+    sc.silo.snapshot_at_clog = out.boolean("snapshot_at_clog", false);
+  }
+  sc.system = [&] {
+    SystemSpec sys = silo_system(g, sc.system.grain_material, sc.system.wall_material);
+    return sys;
+  }();
+  return sc;
+}
+
 }  // namespace
 
 std::vector<GrainSpec> read_grains_csv(const std::string& path) {
@@ -477,14 +614,17 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
   std::string kind = "particles";
   if (scene && scene->contains("kind")) {
     auto k = (*scene)["kind"].value<std::string>();
-    if (!k) throw SceneError("scene.kind: must be a string; allowed values are particles");
+    if (!k) throw SceneError("scene.kind: must be a string; allowed values are particles, silo_quasi2d, silo3d");
     kind = *k;
   }
   Scene sc;
   if (kind == "particles") {
     sc = build_particles_scene(root, source, base_dir);
+  } else if (kind == "silo_quasi2d" || kind == "silo3d") {
+    sc = build_silo_scene(root, source, kind);
   } else {
-    throw SceneError(fmt::format("scene.kind = \"{}\": allowed values are particles", kind));
+    throw SceneError(fmt::format(
+        "scene.kind = \"{}\": allowed values are particles, silo_quasi2d, silo3d", kind));
   }
   std::ostringstream o;
   o << root;

@@ -5,7 +5,9 @@
 #include <string>
 #include <vector>
 
+#include "host/protocol.hpp"
 #include "kernels/system.hpp"
+#include "silo/geometry.hpp"
 
 namespace silodem {
 
@@ -27,13 +29,27 @@ struct OutputSettings {
   double snapshot_every = 0;  // simulated seconds; 0: first and last state only
 };
 
+// A silo scene: geometry, the protocol and its perturbation region.
+struct SiloSpec {
+  SiloGeometry geometry;
+  ProtocolParams protocol;
+  std::uint64_t seed = 1;
+  double fill_velocity = 1.0;  // m/s, downwards
+  double perturb_width = 0;    // quasi-2D: width of the rectangle; 3D: cylinder diameter
+  double perturb_height = 0;
+  double perturb_velocity = 0;  // vz = 6 d / t_pert by default
+  bool snapshot_at_clog = false;
+};
+
 struct Scene {
-  std::string kind;    // "particles"
+  std::string kind;    // "particles", "silo_quasi2d" or "silo3d"
   std::string source;  // the file it came from
   SystemSpec system;   // timestep and skin not yet resolved
   RunSettings run;
   OutputSettings output;
   std::string resolved_toml;  // the scene after --set, as TOML, for the record
+  bool is_silo = false;
+  SiloSpec silo;
 };
 
 // Reads a scene file and applies overrides of the form "table.key=value" (value in TOML

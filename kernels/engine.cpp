@@ -31,6 +31,40 @@ const char* axis_name(int a) { return a == 0 ? "x" : (a == 1 ? "y" : "z"); }
 // Device loops used by the Engine's private members live here as free functions: CUDA
 // forbids extended lambdas inside private member functions and constructors.
 
+// Force and torque of new grains: gravity and nothing else until the next evaluation; no
+// wall history.
+void reset_new_grains(const ExecSpace& exec, const Particles& p, int begin, int end, Vec3 g) {
+  Kokkos::parallel_for(
+      "silodem::new_grain_forces", Kokkos::RangePolicy<ExecSpace>(exec, begin, end),
+      KOKKOS_LAMBDA(const int i) {
+        store(p.force, i, (1.0 / p.inv_mass(i)) * g);
+        store(p.torque, i, Vec3{0, 0, 0});
+        for (int f = 0; f < static_cast<int>(p.wall_spring.extent(1)); ++f)
+          for (int a = 0; a < 3; ++a) p.wall_spring(i, f, a) = 0;
+      });
+}
+
+// Copies the first `n` grains of src into dst (same arrays, maybe larger).
+void copy_grains(const ExecSpace& exec, const Particles& src, const Particles& dst, int n) {
+  const int nf = static_cast<int>(src.wall_spring.extent(1));
+  Kokkos::parallel_for(
+      "silodem::copy_grains", Kokkos::RangePolicy<ExecSpace>(exec, 0, n), KOKKOS_LAMBDA(const int i) {
+        for (int a = 0; a < 3; ++a) {
+          dst.position(i, a) = src.position(i, a);
+          dst.velocity(i, a) = src.velocity(i, a);
+          dst.angular_velocity(i, a) = src.angular_velocity(i, a);
+          dst.force(i, a) = src.force(i, a);
+          dst.torque(i, a) = src.torque(i, a);
+          dst.position_at_build(i, a) = src.position_at_build(i, a);
+          for (int f = 0; f < nf; ++f) dst.wall_spring(i, f, a) = src.wall_spring(i, f, a);
+        }
+        dst.radius(i) = src.radius(i);
+        dst.inv_mass(i) = src.inv_mass(i);
+        dst.inv_inertia(i) = src.inv_inertia(i);
+        dst.id(i) = src.id(i);
+      });
+}
+
 // Grains outside the non-periodic bounds, or with a NaN coordinate.
 int count_outside(const ExecSpace& exec, const Particles& p, Vec3 lo, Vec3 hi, const CellGrid& g) {
   int outside = 0;
@@ -91,6 +125,158 @@ ContactConstants grain_wall_constants(const Material& g, const Material& w) {
 }
 
 Engine::Engine(const SystemSpec& spec, const ExecSpace& exec) : exec_(exec) {
+  init_common(spec);
+  allocate(static_cast<int>(spec.grains.size()));
+  upload_grains(spec.grains, 0);
+  rebuild();
+  rebuilds_ = 0;
+  check_initial_overlaps(spec.overlap_tolerance);
+  // Forces at t = 0, without advancing the springs.
+  compute_forces(0.0, 0.0);
+  exec_.fence("silodem::Engine::Engine");
+}
+
+Engine::Engine(const SystemSpec& spec, const EngineState& state, const ExecSpace& exec)
+    : exec_(exec) {
+  init_common(spec);
+  restore(state);
+  exec_.fence("silodem::Engine::Engine(state)");
+}
+
+EngineState Engine::save_state() const {
+  exec_.fence("silodem::Engine::save_state");
+  EngineState st;
+  st.steps = steps_;
+  st.rebuilds = rebuilds_;
+  st.time = time_;
+  st.grid_origin = to_array(grid_.origin);
+  const GrainSnapshot g = snapshot();
+  st.id = g.id;
+  st.radius = g.radius;
+  st.position = g.position;
+  st.velocity = g.velocity;
+  st.angular_velocity = g.angular_velocity;
+  st.force = g.force;
+  st.torque = g.torque;
+  auto hb = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.position_at_build);
+  auto hs = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.wall_spring);
+  const int n = p_.count, nf = static_cast<int>(p_.wall_spring.extent(1));
+  st.position_at_build.resize(n);
+  st.wall_features = nf;
+  st.wall_spring.resize(static_cast<size_t>(n) * nf * 3);
+  for (int i = 0; i < n; ++i)
+    for (int a = 0; a < 3; ++a) {
+      st.position_at_build[i][a] = hb(i, a);
+      for (int f = 0; f < nf; ++f) st.wall_spring[(static_cast<size_t>(i) * nf + f) * 3 + a] = hs(i, f, a);
+    }
+  const int pairs = list_.pairs;
+  if (pairs > 0) {
+    auto hp = Kokkos::create_mirror_view_and_copy(
+        Kokkos::HostSpace(), Kokkos::subview(list_.partners, Kokkos::make_pair(0, pairs)));
+    st.list_partners.assign(hp.data(), hp.data() + pairs);
+    if (pair_friction_) {
+      auto hsp = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.tangential_spring);
+      st.list_springs.resize(static_cast<size_t>(pairs) * 3);
+      for (int k = 0; k < pairs; ++k)
+        for (int a = 0; a < 3; ++a) st.list_springs[static_cast<size_t>(k) * 3 + a] = hsp(k, a);
+    }
+  }
+  st.silo = silo_;
+  if (silo_) {
+    st.counters = silo_counters();
+    st.planes = {hooks_.detector_z, hooks_.reinject_z};
+    auto hid = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), hooks_.reinject_ids);
+    for (long long k = 0; k < st.counters.reinjected; ++k) st.reinject_ids.push_back(hid(k));
+  }
+  st.perturbation = perturbation_;
+  for (const FloorWithHoleWall& f : floors_host_) st.floor_open.push_back(static_cast<char>(f.open));
+  return st;
+}
+
+void Engine::restore(const EngineState& st) {
+  const int n = static_cast<int>(st.id.size());
+  if (st.wall_features != std::max(walls_.feature_count(), 1))
+    throw std::invalid_argument("checkpoint has " + std::to_string(st.wall_features) +
+                                " wall features, the scene " + std::to_string(walls_.feature_count()));
+  allocate(n);
+  std::vector<GrainSpec> grains(n);
+  for (int i = 0; i < n; ++i) {
+    grains[i].id = st.id[i];
+    grains[i].diameter = 2.0 * st.radius[i];
+    grains[i].position = st.position_at_build[i];  // the list is rebuilt where it was built
+    grains[i].velocity = st.velocity[i];
+    grains[i].angular_velocity = st.angular_velocity[i];
+  }
+  upload_grains(grains, 0);
+  for (size_t k = 0; k < floors_host_.size() && k < st.floor_open.size(); ++k)
+    floors_host_[k].open = st.floor_open[k];
+  set_orifice_open(!floors_host_.empty() && floors_host_[0].open);
+  grid_.origin = to_vec(st.grid_origin);
+  // Binning at the build positions must give back the saved order: the saved grains are
+  // sorted by the cells of those positions, ties by id.
+  bins_.bin(exec_, grid_, p_);
+  {
+    auto perm = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), bins_.perm);
+    for (int i = 0; i < n; ++i)
+      if (perm(i) != i)
+        throw std::invalid_argument("checkpoint grains are not in the order of their last list "
+                                    "build; the checkpoint is inconsistent");
+  }
+  list_.build(exec_, grid_, box_, p_, bins_.cell_start, skin_);
+  pair_buffers_.reserve(list_.capacity(), pair_friction_);
+  if (list_.pairs != static_cast<int>(st.list_partners.size()))
+    throw std::invalid_argument("rebuilt neighbour list differs from the checkpoint's (" +
+                                std::to_string(list_.pairs) + " vs " +
+                                std::to_string(st.list_partners.size()) + " pairs)");
+  if (list_.pairs > 0) {
+    auto hp = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.partners);
+    for (int k = 0; k < list_.pairs; ++k)
+      if (hp(k) != st.list_partners[k])
+        throw std::invalid_argument("rebuilt neighbour list differs from the checkpoint's");
+    if (pair_friction_) {
+      auto hsp = Kokkos::create_mirror_view(list_.tangential_spring);
+      for (int k = 0; k < list_.pairs; ++k)
+        for (int a = 0; a < 3; ++a) hsp(k, a) = st.list_springs[static_cast<size_t>(k) * 3 + a];
+      Kokkos::deep_copy(exec_, list_.tangential_spring, hsp);
+    }
+  }
+  // Now the state of the moment: positions, forces, wall springs.
+  auto hx = Kokkos::create_mirror_view(p_.position);
+  auto hf = Kokkos::create_mirror_view(p_.force);
+  auto ht = Kokkos::create_mirror_view(p_.torque);
+  auto hs = Kokkos::create_mirror_view(p_.wall_spring);
+  const int nf = static_cast<int>(p_.wall_spring.extent(1));
+  for (int i = 0; i < n; ++i)
+    for (int a = 0; a < 3; ++a) {
+      hx(i, a) = st.position[i][a];
+      hf(i, a) = st.force[i][a];
+      ht(i, a) = st.torque[i][a];
+      for (int f = 0; f < nf; ++f) hs(i, f, a) = st.wall_spring[(static_cast<size_t>(i) * nf + f) * 3 + a];
+    }
+  Kokkos::deep_copy(exec_, p_.position_at_build, p_.position);
+  Kokkos::deep_copy(exec_, p_.position, hx);
+  Kokkos::deep_copy(exec_, p_.force, hf);
+  Kokkos::deep_copy(exec_, p_.torque, ht);
+  Kokkos::deep_copy(exec_, p_.wall_spring, hs);
+  steps_ = st.steps;
+  rebuilds_ = st.rebuilds;
+  time_ = st.time;
+  if (st.silo) {
+    enable_silo(st.planes);
+    auto h = Kokkos::create_mirror_view(hooks_.counters);
+    h(crossings_down) = st.counters.crossings_down;
+    h(crossings_up) = st.counters.crossings_up;
+    h(last_crossing_step) = st.counters.last_crossing_step;
+    h(reinject_count) = static_cast<long long>(st.reinject_ids.size());
+    Kokkos::deep_copy(exec_, hooks_.counters, h);
+    auto hid = Kokkos::create_mirror_view(hooks_.reinject_ids);
+    for (size_t k = 0; k < st.reinject_ids.size(); ++k) hid(k) = st.reinject_ids[k];
+    Kokkos::deep_copy(exec_, hooks_.reinject_ids, hid);
+  }
+  set_perturbation(st.perturbation);
+}
+
+void Engine::init_common(const SystemSpec& spec) {
   if (!(spec.timestep > 0)) throw std::invalid_argument("timestep must be > 0");
   if (!(spec.skin >= 0)) throw std::invalid_argument("skin must be >= 0");
   dt_ = spec.timestep;
@@ -98,30 +284,45 @@ Engine::Engine(const SystemSpec& spec, const ExecSpace& exec) : exec_(exec) {
   gravity_ = to_vec(spec.gravity);
   domain_min_ = to_vec(spec.domain.min);
   domain_max_ = to_vec(spec.domain.max);
+  grain_material_ = spec.grain_material;
   pair_constants_ = grain_grain_constants(spec.grain_material);
   wall_constants_ = grain_wall_constants(spec.grain_material, spec.wall_material);
-  pair_law_ = HertzMindlin<true>(pair_constants_);
-  wall_law_ = HertzMindlin<true>(wall_constants_);
   pair_friction_ = spec.grain_material.friction > 0;
   wall_friction_ = spec.wall_material.friction > 0;
-
+  list_.with_springs = old_list_.with_springs = pair_friction_;
   build_walls(spec);
-  const int n = static_cast<int>(spec.grains.size());
+  setup_grid(spec);
+}
+
+void Engine::allocate(int n) {
   const int nf = walls_.feature_count();
   p_ = Particles("silodem::grains::", n, nf);
   scratch_ = Particles("silodem::grains_sorted::", n, nf);
-  list_.with_springs = old_list_.with_springs = pair_friction_;
+}
 
-  auto hx = Kokkos::create_mirror_view(p_.position);
-  auto hv = Kokkos::create_mirror_view(p_.velocity);
-  auto hw = Kokkos::create_mirror_view(p_.angular_velocity);
-  auto hr = Kokkos::create_mirror_view(p_.radius);
-  auto him = Kokkos::create_mirror_view(p_.inv_mass);
-  auto hii = Kokkos::create_mirror_view(p_.inv_inertia);
-  auto hid = Kokkos::create_mirror_view(p_.id);
-  const double rho = spec.grain_material.density;
+// Writes grains[k] into slot offset + k; masses and inertias from the grain material.
+void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset) {
+  const int n = static_cast<int>(grains.size());
+  if (n == 0) return;
+  const auto range = Kokkos::make_pair(offset, offset + n);
+  auto sub3 = [&](const VectorView& v) { return Kokkos::subview(v, range, Kokkos::ALL); };
+  auto sub1 = [&](const auto& v) { return Kokkos::subview(v, range); };
+  auto hx = Kokkos::create_mirror_view(sub3(p_.position));
+  auto hv = Kokkos::create_mirror_view(sub3(p_.velocity));
+  auto hw = Kokkos::create_mirror_view(sub3(p_.angular_velocity));
+  auto hr = Kokkos::create_mirror_view(sub1(p_.radius));
+  auto him = Kokkos::create_mirror_view(sub1(p_.inv_mass));
+  auto hii = Kokkos::create_mirror_view(sub1(p_.inv_inertia));
+  auto hid = Kokkos::create_mirror_view(sub1(p_.id));
+  const double rho = grain_material_.density;
+  const double max_d = 2.0 * max_radius_;
   for (int i = 0; i < n; ++i) {
-    const GrainSpec& g = spec.grains[i];
+    const GrainSpec& g = grains[i];
+    if (g.diameter > max_d * (1 + 1e-12))
+      throw std::invalid_argument("grain " + std::to_string(g.id) + " of diameter " +
+                                  std::to_string(g.diameter) +
+                                  " m is larger than the cell grid was made for (" +
+                                  std::to_string(max_d) + " m)");
     const double r = 0.5 * g.diameter;
     const double m = rho * 4.0 / 3.0 * kPi * r * r * r;
     for (int a = 0; a < 3; ++a) {
@@ -134,21 +335,14 @@ Engine::Engine(const SystemSpec& spec, const ExecSpace& exec) : exec_(exec) {
     hii(i) = 1.0 / (0.4 * m * r * r);
     hid(i) = g.id;
   }
-  Kokkos::deep_copy(exec_, p_.position, hx);
-  Kokkos::deep_copy(exec_, p_.velocity, hv);
-  Kokkos::deep_copy(exec_, p_.angular_velocity, hw);
-  Kokkos::deep_copy(exec_, p_.radius, hr);
-  Kokkos::deep_copy(exec_, p_.inv_mass, him);
-  Kokkos::deep_copy(exec_, p_.inv_inertia, hii);
-  Kokkos::deep_copy(exec_, p_.id, hid);
-  setup_grid(spec);
-
-  rebuild();
-  rebuilds_ = 0;
-  check_initial_overlaps(spec.overlap_tolerance);
-  // Forces at t = 0, without advancing the springs.
-  compute_forces(0.0, 0.0);
-  exec_.fence("silodem::Engine::Engine");
+  Kokkos::deep_copy(exec_, sub3(p_.position), hx);
+  Kokkos::deep_copy(exec_, sub3(p_.velocity), hv);
+  Kokkos::deep_copy(exec_, sub3(p_.angular_velocity), hw);
+  Kokkos::deep_copy(exec_, sub1(p_.radius), hr);
+  Kokkos::deep_copy(exec_, sub1(p_.inv_mass), him);
+  Kokkos::deep_copy(exec_, sub1(p_.inv_inertia), hii);
+  Kokkos::deep_copy(exec_, sub1(p_.id), hid);
+  reset_new_grains(exec_, p_, offset, offset + n, gravity_);
 }
 
 void Engine::build_walls(const SystemSpec& spec) {
@@ -210,13 +404,15 @@ void Engine::build_walls(const SystemSpec& spec) {
   walls_.n_rectangles = static_cast<int>(rects.size());
   walls_.n_cylinders = static_cast<int>(cyls.size());
   walls_.n_floors = static_cast<int>(floors.size());
+  floors_host_ = floors;
   wall_scene_index_.clear();
   for (const auto& o : order) wall_scene_index_.insert(wall_scene_index_.end(), o.begin(), o.end());
 }
 
 void Engine::setup_grid(const SystemSpec& spec) {
-  double r_max = 0;
+  double r_max = 0.5 * spec.max_grain_diameter;
   for (const GrainSpec& g : spec.grains) r_max = std::max(r_max, 0.5 * g.diameter);
+  max_radius_ = r_max;
   const double cutoff = std::max(2.0 * r_max + skin_, 1e-300);
   const double lo[3] = {domain_min_.x, domain_min_.y, domain_min_.z};
   const double hi[3] = {domain_max_.x, domain_max_.y, domain_max_.z};
@@ -379,15 +575,154 @@ void Engine::advance(long steps) {
   const real half_skin2 = 0.25 * skin_ * skin_;
   for (long s = 0; s < steps; ++s) {
     real max_d2 = 0;
-    Kokkos::parallel_reduce("silodem::kick_drift",
-                            Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count),
-                            KickDrift{p_, dt_}, Kokkos::Max<real>(max_d2));
+    const auto policy = Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count);
+    if (silo_) {
+      hooks_.step = steps_ + 1;
+      hooks_.perturb.key = mix64(perturbation_.seed ^ mix64(static_cast<std::uint64_t>(steps_ + 1)));
+      Kokkos::parallel_reduce("silodem::kick_drift", policy, KickDrift<true>{p_, dt_, hooks_},
+                              Kokkos::Max<real>(max_d2));
+    } else {
+      Kokkos::parallel_reduce("silodem::kick_drift", policy, KickDrift<false>{p_, dt_, hooks_},
+                              Kokkos::Max<real>(max_d2));
+    }
     if (max_d2 > half_skin2) rebuild();
     compute_forces(dt_, 0.5 * dt_);
     ++steps_;
     time_ = steps_ * static_cast<double>(dt_);
   }
   exec_.fence("silodem::Engine::advance");
+}
+
+void Engine::enable_silo(const SiloPlanes& planes) {
+  silo_ = true;
+  hooks_.detector_z = planes.detector_z;
+  hooks_.reinject_z = planes.reinject_z;
+  if (hooks_.counters.extent(0) == 0) {
+    hooks_.counters = CounterView("silodem::silo_counters", silo_counter_count);
+    auto h = Kokkos::create_mirror_view(hooks_.counters);
+    for (int k = 0; k < silo_counter_count; ++k) h(k) = 0;
+    h(last_crossing_step) = -1;
+    Kokkos::deep_copy(exec_, hooks_.counters, h);
+  }
+  if (static_cast<int>(hooks_.reinject_ids.extent(0)) < std::max(p_.count, 1))
+    hooks_.reinject_ids = IdView("silodem::reinject_ids", std::max(p_.count, 1));
+}
+
+SiloCounters Engine::silo_counters() const {
+  SiloCounters c;
+  if (!silo_) return c;
+  auto h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), hooks_.counters);
+  c.crossings_down = h(crossings_down);
+  c.crossings_up = h(crossings_up);
+  c.last_crossing_step = h(last_crossing_step);
+  c.reinjected = h(reinject_count);
+  return c;
+}
+
+std::vector<ParticleId> Engine::take_reinjected() {
+  std::vector<ParticleId> out;
+  if (!silo_) return out;
+  auto h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), hooks_.counters);
+  const long long n = h(reinject_count);
+  if (n == 0) return out;
+  if (n > static_cast<long long>(hooks_.reinject_ids.extent(0)))
+    throw SimulationError("more grains reached the re-injection plane (" + std::to_string(n) +
+                          ") than there are grains: counter corrupted");
+  auto ids = Kokkos::create_mirror_view_and_copy(
+      Kokkos::HostSpace(), Kokkos::subview(hooks_.reinject_ids, Kokkos::make_pair(0, static_cast<int>(n))));
+  out.assign(ids.data(), ids.data() + n);
+  // Atomics filled the list in no set order: sort, so that what follows is deterministic.
+  std::sort(out.begin(), out.end());
+  h(reinject_count) = 0;
+  Kokkos::deep_copy(exec_, Kokkos::subview(hooks_.counters, static_cast<int>(reinject_count)),
+                    Kokkos::subview(h, static_cast<int>(reinject_count)));
+  return out;
+}
+
+void Engine::set_perturbation(const PerturbationSpec& q) {
+  perturbation_ = q;
+  PerturbationRegion& r = hooks_.perturb;
+  r.active = q.active ? 1 : 0;
+  r.cylindrical = q.cylindrical ? 1 : 0;
+  r.center = to_vec(q.center);
+  r.half_width = q.half_width;
+  r.z_low = q.z_low;
+  r.z_high = q.z_high;
+  r.vz = q.vz;
+  r.horizontal = q.horizontal;
+}
+
+void Engine::set_orifice_open(bool open) {
+  if (floors_host_.empty()) return;
+  for (FloorWithHoleWall& f : floors_host_) f.open = open ? 1 : 0;
+  auto h = Kokkos::create_mirror_view(walls_.floors);
+  for (size_t k = 0; k < floors_host_.size(); ++k) h(k) = floors_host_[k];
+  Kokkos::deep_copy(exec_, walls_.floors, h);
+}
+
+void Engine::add_grains(const std::vector<GrainSpec>& grains) {
+  if (grains.empty()) return;
+  exec_.fence("silodem::Engine::add_grains");
+  const int n0 = p_.count, n1 = n0 + static_cast<int>(grains.size());
+  const int nf = walls_.feature_count();
+  Particles grown("silodem::grains::", n1, nf);
+  copy_grains(exec_, p_, grown, n0);
+  p_ = grown;
+  scratch_ = Particles("silodem::grains_sorted::", n1, nf);
+  upload_grains(grains, n0);
+  // The new grains sit far from where they were "built": any position_at_build triggers the
+  // rebuild below anyway.
+  rebuild();
+  if (silo_) enable_silo({hooks_.detector_z, hooks_.reinject_z});
+  // Forces on the new grains from their contacts, without advancing any spring.
+  compute_forces(0.0, 0.0);
+}
+
+void Engine::relocate(const std::vector<GrainMove>& moves) {
+  if (moves.empty()) return;
+  const int k = static_cast<int>(moves.size());
+  Kokkos::View<ParticleId*, MemSpace> ids("silodem::relocate_ids", k);
+  VectorView x("silodem::relocate_position", k), v("silodem::relocate_velocity", k);
+  auto hid = Kokkos::create_mirror_view(ids);
+  auto hx = Kokkos::create_mirror_view(x);
+  auto hv = Kokkos::create_mirror_view(v);
+  for (int q = 0; q < k; ++q) {
+    hid(q) = moves[q].id;
+    for (int a = 0; a < 3; ++a) {
+      hx(q, a) = moves[q].position[a];
+      hv(q, a) = moves[q].velocity[a];
+    }
+  }
+  Kokkos::deep_copy(exec_, ids, hid);
+  Kokkos::deep_copy(exec_, x, hx);
+  Kokkos::deep_copy(exec_, v, hv);
+  const Particles p = p_;
+  Kokkos::parallel_for(
+      "silodem::relocate", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p.count), KOKKOS_LAMBDA(const int i) {
+        for (int q = 0; q < k; ++q) {
+          if (p.id(i) != ids(q)) continue;
+          for (int a = 0; a < 3; ++a) {
+            p.position(i, a) = x(q, a);
+            p.velocity(i, a) = v(q, a);
+          }
+          for (int f = 0; f < static_cast<int>(p.wall_spring.extent(1)); ++f)
+            for (int a = 0; a < 3; ++a) p.wall_spring(i, f, a) = 0;
+        }
+      });
+  // The jump exceeds the skin: the next step rebuilds the list before any force is computed.
+}
+
+double Engine::kinetic_energy() const {
+  const Particles p = p_;
+  real e = 0;
+  Kokkos::parallel_reduce(
+      "silodem::kinetic_energy", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p.count),
+      KOKKOS_LAMBDA(const int i, real& acc) {
+        acc += 0.5 * norm2(load(p.velocity, i)) / p.inv_mass(i) +
+               0.5 * norm2(load(p.angular_velocity, i)) / p.inv_inertia(i);
+      },
+      e);
+  return e;
 }
 
 GrainSnapshot Engine::snapshot() const {

@@ -11,6 +11,7 @@
 #include "neighbor_list.hpp"
 #include "pair_forces.hpp"
 #include "particles.hpp"
+#include "silo_hooks.hpp"
 #include "system.hpp"
 #include "integrator.hpp"
 #include "wall_forces.hpp"
@@ -29,6 +30,26 @@ ContactConstants grain_wall_constants(const Material& g, const Material& w);
 class Engine {
  public:
   explicit Engine(const SystemSpec& spec, const ExecSpace& exec = ExecSpace());
+  // Continue from a saved state: `spec` gives walls, materials, domain, step and skin; its
+  // grains are ignored. The list is rebuilt exactly as it was, so the run continues bitwise.
+  Engine(const SystemSpec& spec, const EngineState& state, const ExecSpace& exec = ExecSpace());
+  EngineState save_state() const;
+
+  // --- what the discharge protocol uses ---
+  void enable_silo(const SiloPlanes& planes);
+  SiloCounters silo_counters() const;
+  // Ids of the grains that reached the re-injection plane since the last call; resets the
+  // count on the device.
+  std::vector<ParticleId> take_reinjected();
+  void set_perturbation(const PerturbationSpec& p);
+  // Opens or closes the orifice of every floor_with_hole wall.
+  void set_orifice_open(bool open);
+  // Adds grains (their ids must be new) and rebuilds; existing springs are kept.
+  void add_grains(const std::vector<GrainSpec>& grains);
+  // Moves grains (by id) to new positions and velocities; their wall springs are dropped,
+  // and their pair springs open with the contacts they leave.
+  void relocate(const std::vector<GrainMove>& moves);
+  double kinetic_energy() const;  // translational + rotational, on the device
 
   void advance(long steps);
   // Rebuild the list and re-sort the grains now, whatever the displacement.
@@ -61,6 +82,10 @@ class Engine {
   void compute_forces(real spring_dt, real half_dt);
   void check_domain() const;
   void check_initial_overlaps(double tolerance) const;
+  void init_common(const SystemSpec& spec);
+  void restore(const EngineState& state);
+  void allocate(int n);
+  void upload_grains(const std::vector<GrainSpec>& grains, int offset);
   template <bool F, bool P>
   void launch_pairs(real spring_dt);
   template <bool PF, bool WF>
@@ -74,15 +99,19 @@ class Engine {
   CellGrid grid_;
   PeriodicBox box_;
   WallSet walls_;
-  HertzMindlin<true> pair_law_, wall_law_;
   ContactConstants pair_constants_, wall_constants_;
   bool pair_friction_ = true, wall_friction_ = true, periodic_ = false;
   Vec3 gravity_{0, 0, 0};
   Vec3 domain_min_{0, 0, 0}, domain_max_{0, 0, 0};
-  real dt_ = 0, skin_ = 0;
+  real dt_ = 0, skin_ = 0, max_radius_ = 0;
   double time_ = 0;
   long steps_ = 0, rebuilds_ = 0;
   std::vector<int> wall_scene_index_;  // WallSet order -> SystemSpec::walls order
+  std::vector<FloorWithHoleWall> floors_host_;
+  Material grain_material_;
+  bool silo_ = false;
+  SiloHooks hooks_;
+  PerturbationSpec perturbation_;
 };
 
 }  // namespace silodem

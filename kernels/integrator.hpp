@@ -4,22 +4,29 @@
 #include "neighbor_list.hpp"
 #include "pair_forces.hpp"
 #include "particles.hpp"
+#include "silo_hooks.hpp"
 #include "wall_forces.hpp"
 
 namespace silodem {
 
 // Opening half-kick and drift of velocity Verlet. Returns the largest squared displacement
-// since the last list build, so the skin criterion costs no pass of its own.
+// since the last list build, so the skin criterion costs no pass of its own. With Silo, the
+// drift also imposes the perturbation velocities and feeds the protocol's counters.
+template <bool Silo>
 struct KickDrift {
   Particles p;
   real dt;
+  SiloHooks silo;
 
   KOKKOS_INLINE_FUNCTION void operator()(const int i, real& max_d2) const {
     const real half_dt = 0.5 * dt;
     const real inv_m = p.inv_mass(i);
     Vec3 v = load(p.velocity, i) + (half_dt * inv_m) * load(p.force, i);
     Vec3 w = load(p.angular_velocity, i) + (half_dt * p.inv_inertia(i)) * load(p.torque, i);
-    const Vec3 x = load(p.position, i) + dt * v;
+    const Vec3 x_old = load(p.position, i);
+    if constexpr (Silo) silo.perturbed(x_old, p.id(i), v);
+    const Vec3 x = x_old + dt * v;
+    if constexpr (Silo) silo.crossings(p.id(i), x_old.z, x.z);
     store(p.velocity, i, v);
     store(p.angular_velocity, i, w);
     store(p.position, i, x);

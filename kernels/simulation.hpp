@@ -23,6 +23,10 @@ class Runtime {
   // Human-readable description: version, backends, default space, threads or devices.
   static std::string describe();
   static int concurrency();
+  // Time per kernel (fenced at each kernel's end; see kernel_timer.hpp) from now on, and the
+  // table so far, slowest first.
+  static void enable_kernel_timer();
+  static std::string kernel_timer_report();
 };
 
 class Engine;
@@ -30,6 +34,8 @@ class Engine;
 class Simulation {
  public:
   explicit Simulation(const SystemSpec& spec);
+  // Continue a saved run (see Engine): bitwise the same as if it had never stopped.
+  Simulation(const SystemSpec& spec, const EngineState& state);
   ~Simulation();
   Simulation(const Simulation&) = delete;
   Simulation& operator=(const Simulation&) = delete;
@@ -47,6 +53,17 @@ class Simulation {
   std::vector<ContactRecord> contacts() const;
   EnergyReport energy() const;
   Vec3d momentum() const;
+  double kinetic_energy() const;
+  EngineState save_state() const;
+
+  // The discharge protocol's hooks (kernels/silo_hooks.hpp).
+  void enable_silo(const SiloPlanes& planes);
+  SiloCounters silo_counters() const;
+  std::vector<std::int64_t> take_reinjected();
+  void set_perturbation(const PerturbationSpec& p);
+  void set_orifice_open(bool open);
+  void add_grains(const std::vector<GrainSpec>& grains);
+  void relocate(const std::vector<GrainMove>& moves);
 
  private:
   std::unique_ptr<Engine> engine_;

@@ -65,6 +65,8 @@ struct SystemSpec {
   double skin = 0;      // absolute neighbour skin, metres
   // Largest initial overlap accepted, as a fraction of the smaller diameter of the pair.
   double overlap_tolerance = 0.05;
+  // Largest diameter the cell grid must serve, for grains added later (0: from `grains`).
+  double max_grain_diameter = 0;
 };
 
 // Host copy of the grain state, in the engine's current order.
@@ -88,6 +90,60 @@ struct ContactRecord {
   Vec3d normal_force{0, 0, 0};
   Vec3d tangential_force{0, 0, 0};
   Vec3d tangential_spring{0, 0, 0};
+};
+
+// Protocol counters kept on the device (silo_hooks.hpp), as the host reads them.
+struct SiloCounters {
+  long long crossings_down = 0;
+  long long crossings_up = 0;
+  long long last_crossing_step = -1;
+  long long reinjected = 0;  // grains that reached the re-injection plane since the last take
+};
+
+// Where the discharge protocol watches and acts.
+struct SiloPlanes {
+  double detector_z = 0;  // crossings of this plane are counted
+  double reinject_z = 0;  // grains reaching it are handed to the host for re-injection
+};
+
+// The perturbation of SPEC §4: grains inside the region get vz up and random horizontal
+// velocities, every step while active.
+struct PerturbationSpec {
+  bool active = false;
+  bool cylindrical = false;  // false: |x - centre_x| <= half_width (all y); true: a cylinder
+  Vec3d center{0, 0, 0};
+  double half_width = 0;
+  double z_low = 0, z_high = 0;
+  double vz = 0;
+  double horizontal = 0;
+  std::uint64_t seed = 0;
+};
+
+struct GrainMove {
+  std::int64_t id = 0;
+  Vec3d position{0, 0, 0};
+  Vec3d velocity{0, 0, 0};
+};
+
+// Everything needed to continue a run bitwise: grains in the engine's order, forces, the
+// positions of the last list build, all springs, counters.
+struct EngineState {
+  long steps = 0, rebuilds = 0;
+  double time = 0;
+  Vec3d grid_origin{0, 0, 0};
+  std::vector<std::int64_t> id;
+  std::vector<double> radius;
+  std::vector<Vec3d> position, velocity, angular_velocity, force, torque, position_at_build;
+  int wall_features = 0;
+  std::vector<double> wall_spring;  // grain-major: (grain, feature, component)
+  std::vector<int> list_partners;   // the list at the last build, to check the rebuilt one
+  std::vector<double> list_springs;  // slot-major: (slot, component)
+  SiloCounters counters;
+  std::vector<std::int64_t> reinject_ids;
+  bool silo = false;
+  SiloPlanes planes;
+  PerturbationSpec perturbation;
+  std::vector<char> floor_open;  // per floor wall, in scene order of floors
 };
 
 struct EnergyReport {

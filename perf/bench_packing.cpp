@@ -18,7 +18,7 @@
 #include <string>
 #include <vector>
 
-#include "kernel_timer.hpp"
+#include "kernels/kernel_timer.hpp"
 #include "kernels/engine.hpp"
 
 namespace {

@@ -18,10 +18,17 @@ gtest_discover_tests(silodem_engine_tests DISCOVERY_MODE PRE_TEST
 add_executable(silodem_host_tests
   host/test_scene.cpp
   host/test_timestep.cpp
-  host/test_output.cpp)
+  host/test_output.cpp
+  host/test_protocol.cpp)
 target_link_libraries(silodem_host_tests PRIVATE silodem_host GTest::gtest_main)
 target_compile_definitions(silodem_host_tests PRIVATE SILODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(silodem_host_tests DISCOVERY_MODE PRE_TEST)
+
+# Silo scenes on the real engine, through the Kokkos-free facade. Plain C++.
+add_executable(silodem_silo_tests silo/main.cpp silo/test_silo.cpp)
+target_link_libraries(silodem_silo_tests PRIVATE silodem_host GTest::gtest)
+gtest_discover_tests(silodem_silo_tests DISCOVERY_MODE PRE_TEST
+  PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
 
 # The command line, end to end: good input runs and writes readable outputs, bad input fails
 # with a clear message. Debian's python3 has h5py (python3-h5py).
@@ -29,7 +36,7 @@ find_program(SILODEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(NOT SILODEM_PYTHON)
   find_program(SILODEM_PYTHON NAMES python3 REQUIRED)
 endif()
-foreach(mode outputs bad_input info reproducible)
+foreach(mode outputs bad_input info reproducible silo)
   add_test(NAME cli.${mode} COMMAND ${SILODEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli/check_cli.py
     $<TARGET_FILE:silodem> ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/cli_${mode} ${mode})
   set_tests_properties(cli.${mode} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """End-to-end checks of the silodem command line.
 
-usage: check_cli.py SILODEM SOURCE_DIR WORK_DIR {outputs|bad_input|info|reproducible}
+usage: check_cli.py SILODEM SOURCE_DIR WORK_DIR {outputs|bad_input|info|reproducible|silo}
 
 outputs:   a short run of the example hopper; summary.json, particles.h5 (read with h5py)
            and particles.xdmf (every data path it names exists in the HDF5 file).
@@ -9,6 +9,8 @@ bad_input: each malformed scene exits with status 2, names the key and the allow
            and leaves no summary.json behind.
 info:      `silodem info` names the Kokkos version and the default execution space.
 reproducible: 1 and 2 threads give bitwise identical grains.
+silo:      a tiny silo through the whole protocol; interrupted and resumed, it gives the same
+           avalanche list; silo input errors.
 """
 import json
 import os
@@ -143,6 +145,75 @@ def reproducible():
     check(finals[0] == finals[1], "1 and 2 threads differ")
 
 
+tiny_silo = os.path.join(source, "tests", "cli", "tiny_silo.toml")
+
+
+def silo():
+    """A tiny silo runs the whole protocol; an interrupted and resumed run gives exactly the
+    same avalanche list as an uninterrupted one; clog snapshots hold the contact network."""
+    import h5py
+
+    full = os.path.join(work, "full")
+    shutil.rmtree(full, ignore_errors=True)
+    r = run(["run", tiny_silo, "--quiet"], full)
+    check(r.returncode == 0, f"tiny silo failed ({r.returncode}): {r.stderr}")
+    s = json.load(open(os.path.join(full, "summary.json")))
+    for key in ["pi2", "pi3", "mean_avalanche", "std_avalanche", "stderr_avalanche", "n_avalanches",
+                "mean_flow_rate", "state_time", "steps", "particle_steps_per_second"]:
+        check(key in s, f"summary lacks {key}")
+    check(s["complete"] is True, f"not complete: {s.get('stop_reason')}")
+    check(s["n_avalanches"] == 4, f"n_avalanches {s['n_avalanches']}")
+    check(s["grains"] == 200, "grain count changed")
+    check(abs(s["pi2"] - 2.5) < 1e-12, "pi2")
+    check(abs(s["pi3"] - 1500 * 98.1 * 0.01 / 1e8) < 1e-15, "pi3")
+    for st in ["fill", "settle", "flow", "clog", "perturb", "relax"]:
+        check(st in s["state_time"], f"state_time lacks {st}")
+    check(abs(sum(s["state_time"].values()) - s["simulated_time"]) < 1e-9, "state times do not add up")
+    rows = open(os.path.join(full, "avalanches.csv")).read().splitlines()
+    check(rows[0] == "index,size,t_start,t_clog,duration,flow_rate,counted", f"header {rows[0]}")
+    check(len(rows) == 1 + 5, f"{len(rows) - 1} avalanches recorded, expected 5 (first not counted)")
+    check(rows[1].endswith(",false") and all(r.endswith(",true") for r in rows[2:]), "counted column")
+    sizes = [int(r.split(",")[1]) for r in rows[2:]]
+    mean = sum(sizes) / len(sizes)
+    check(abs(s["mean_avalanche"] - mean) < 1e-9, "mean_avalanche does not match the CSV")
+    with h5py.File(os.path.join(full, "particles.h5"), "r") as f:
+        snaps = sorted(f["snapshots"].keys(), key=int)
+        # the settled pile, one per clog (5), the end
+        check(len(snaps) == 7, f"{len(snaps)} snapshots")
+        c = f["snapshots/1/contacts"]
+        n = c["id_a"].shape[0]
+        check(n > 100, f"{n} contacts in a clog snapshot")
+        check(c["normal_force"].shape == (n, 3) and c["tangential_force"].shape == (n, 3), "contact shapes")
+        check((c["id_b"][:] == -1).any(), "no wall contacts (id_b = -1) in the clog snapshot")
+
+    # Interrupted at a step inside the second avalanche cycle, then resumed.
+    part = os.path.join(work, "resumed")
+    shutil.rmtree(part, ignore_errors=True)
+    r = run(["run", tiny_silo, "--quiet", "--stop-after-steps", str(s["steps"] // 2)], part)
+    check(r.returncode == 0, f"stop-after-steps failed: {r.stderr}")
+    check(os.path.exists(os.path.join(part, "checkpoint.h5")), "no checkpoint written")
+    check(not os.path.exists(os.path.join(part, "summary.json")), "an interrupted run wrote summary.json")
+    r = subprocess.run([silodem, "resume", part, "--quiet"], capture_output=True, text=True, timeout=600)
+    check(r.returncode == 0, f"resume failed: {r.stderr}")
+    a = open(os.path.join(full, "avalanches.csv")).read()
+    b = open(os.path.join(part, "avalanches.csv")).read()
+    check(a == b, "resumed avalanche list differs from the uninterrupted one:\n" + a + "\n---\n" + b)
+    s2 = json.load(open(os.path.join(part, "summary.json")))
+    check(s2["steps"] == s["steps"], "step counts differ")
+
+    # Silo input errors, before anything runs.
+    for args, must in [(["--set", "scene.orifice_diameter=0.2"], "scene.orifice_diameter"),
+                       (["--set", "scene.grain_count=100000"], "random close packing"),
+                       (["--set", "scene.gravity=0"], "scene.gravity"),
+                       (["--set", "protocol.avalanches=0"], "protocol.avalanches"),
+                       (["--set", "protocol.perturb_width=0.01"], "contain the orifice")]:
+        out = os.path.join(work, "bad_silo")
+        shutil.rmtree(out, ignore_errors=True)
+        r = run(["run", tiny_silo, "--quiet"] + args, out)
+        check(r.returncode == 2 and must in r.stderr, f"{args}: {r.returncode} {r.stderr}")
+        check(not os.path.exists(out), f"{args}: created the output directory")
+
+
 def info():
     r = run(["info"])
     check(r.returncode == 0, "info failed")
@@ -151,7 +222,8 @@ def info():
 
 
 os.makedirs(work, exist_ok=True)
-{"outputs": outputs, "bad_input": bad_input, "info": info, "reproducible": reproducible}[mode]()
+{"outputs": outputs, "bad_input": bad_input, "info": info, "reproducible": reproducible,
+ "silo": silo}[mode]()
 if failures:
     sys.exit(f"{len(failures)} check(s) failed")
 print("ok")

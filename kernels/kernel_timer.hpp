@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <map>
 #include <string>
+#include <cstdio>
 #include <vector>
 
 namespace silodem::perf {
@@ -26,6 +27,22 @@ class KernelTimer {
     KT::set_end_parallel_scan_callback(&end);
   }
   static void reset() { totals().clear(); }
+  static std::string report_string() {
+    std::string s;
+    char line[256];
+    double sum = 0;
+    for (const auto& r : totals()) sum += r.second.first;
+    std::vector<std::pair<std::string, std::pair<double, long>>> rows(totals().begin(), totals().end());
+    std::sort(rows.begin(), rows.end(),
+              [](const auto& a, const auto& b) { return a.second.first > b.second.first; });
+    for (const auto& r : rows) {
+      std::snprintf(line, sizeof line, "  %-44s %10.4g s %6.1f %%  %9ld calls  %9.3g us/call\n",
+                    r.first.c_str(), r.second.first, 100 * r.second.first / sum, r.second.second,
+                    1e6 * r.second.first / r.second.second);
+      s += line;
+    }
+    return s;
+  }
   static void report(FILE* out, double per = 1.0, const char* unit = "s") {
     std::vector<std::pair<std::string, std::pair<double, long>>> rows(totals().begin(), totals().end());
     std::sort(rows.begin(), rows.end(),

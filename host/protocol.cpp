@@ -1,0 +1,249 @@
+#include "host/protocol.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include <fmt/core.h>
+
+namespace silodem {
+
+const char* state_name(ProtocolState s) {
+  switch (s) {
+    case ProtocolState::fill: return "fill";
+    case ProtocolState::settle: return "settle";
+    case ProtocolState::flow: return "flow";
+    case ProtocolState::clog: return "clog";
+    case ProtocolState::perturb: return "perturb";
+    case ProtocolState::relax: return "relax";
+    case ProtocolState::done: return "done";
+  }
+  return "?";
+}
+
+namespace {
+long long net(const SiloCounters& c) { return c.crossings_down - c.crossings_up; }
+}  // namespace
+
+Protocol::Protocol(const ProtocolParams& params, ProtocolDevice& device) : p_(params), dev_(device) {
+  wait_steps_ = steps_of(p_.t_wait);
+  pert_steps_ = steps_of(p_.t_pert);
+  relax_steps_ = steps_of(p_.t_relax);
+  check_steps_ = std::max(1L, static_cast<long>(std::floor(p_.check_interval / dev_.timestep())));
+  state_start_ = dev_.step();
+  next_insert_ = dev_.step();
+}
+
+long Protocol::steps_of(double seconds) const {
+  return std::max(1L, static_cast<long>(std::ceil(seconds / dev_.timestep() - 1e-9)));
+}
+
+long Protocol::counted() const {
+  return std::count_if(avalanches_.begin(), avalanches_.end(), [](const Avalanche& a) { return a.counted; });
+}
+
+std::array<double, kProtocolStates> Protocol::state_time() const {
+  std::array<double, kProtocolStates> t{};
+  for (int k = 0; k < kProtocolStates; ++k) t[k] = state_steps_[k] * dev_.timestep();
+  // The state in progress, up to now.
+  if (state_ != ProtocolState::done)
+    t[static_cast<int>(state_)] += (dev_.step() - state_start_) * dev_.timestep();
+  return t;
+}
+
+void Protocol::enter(ProtocolState s) {
+  const long now = dev_.step();
+  state_steps_[static_cast<int>(state_)] += now - state_start_;
+  state_ = s;
+  state_start_ = now;
+}
+
+void Protocol::record(long size, long start_step, long clog_step, long detected_step) {
+  const double dt = dev_.timestep();
+  Avalanche a;
+  a.index = static_cast<long>(avalanches_.size());
+  a.size = size;
+  a.t_start = start_step * dt;
+  a.t_clog = clog_step * dt;
+  a.duration = a.t_clog - a.t_start;
+  a.flow_rate = a.duration > 0 ? a.size / a.duration : 0.0;
+  a.counted = a.index > 0 || p_.count_first;
+  avalanches_.push_back(a);
+  // The time from the last crossing to the confirmation belongs to CLOG.
+  state_steps_[static_cast<int>(state_)] += clog_step - state_start_;
+  state_steps_[static_cast<int>(ProtocolState::clog)] += detected_step - clog_step;
+  state_start_ = detected_step;
+  dev_.on_clog(a);
+  if (counted() >= p_.avalanches) {
+    state_ = ProtocolState::done;
+    return;
+  }
+  state_ = ProtocolState::perturb;
+  dev_.set_perturbation(true);
+}
+
+bool Protocol::advance() {
+  const double dt = dev_.timestep();
+  long now = dev_.step();
+  switch (state_) {
+    case ProtocolState::fill: {
+      const long missing = p_.grain_count - dev_.grain_count();
+      if (missing > 0 && now >= next_insert_) {
+        dev_.insert(std::min(missing, p_.fill_batch));
+        next_insert_ = now + steps_of(p_.fill_interval);
+      }
+      if (dev_.grain_count() >= p_.grain_count) {
+        enter(ProtocolState::settle);
+        return true;
+      }
+      if ((now - state_start_) * dt > p_.fill_max_time) {
+        stop_reason_ = fmt::format(
+            "fill: only {} of {} grains found room in the insertion region after "
+            "protocol.fill_max_time = {} s; lower scene.grain_count or raise the silo",
+            dev_.grain_count(), p_.grain_count, p_.fill_max_time);
+        enter(ProtocolState::done);
+        throw ProtocolError(stop_reason_);
+      }
+      dev_.advance(std::max(1L, next_insert_ - now));
+      dev_.reinject();
+      return true;
+    }
+    case ProtocolState::settle: {
+      dev_.advance(steps_of(p_.settle_check_interval));
+      dev_.reinject();
+      now = dev_.step();
+      const double ke = dev_.kinetic_energy();
+      if (ke < p_.settle_kinetic_energy) {
+        dev_.set_orifice_open(true);
+        enter(ProtocolState::flow);
+        window_start_ = now;
+        last_activity_ = -1;
+        net_base_ = net(dev_.counters());
+      } else if ((now - state_start_) * dt >= p_.settle_max_time) {
+        stop_reason_ = fmt::format(
+            "settle: the kinetic energy is still {:.3g} J after protocol.settle_max_time = {} s, "
+            "above protocol.settle_kinetic_energy = {:.3g} J; raise either, or check the "
+            "materials (a higher restitution settles more slowly)",
+            ke, p_.settle_max_time, p_.settle_kinetic_energy);
+        enter(ProtocolState::done);
+        throw ProtocolError(stop_reason_);
+      }
+      return true;
+    }
+    case ProtocolState::flow: {
+      const long cap = window_start_ + steps_of(p_.max_avalanche_time);
+      long deadline = std::max(window_start_, last_activity_) + wait_steps_;
+      dev_.advance(std::max(1L, std::min({check_steps_, deadline - now, cap - now})));
+      dev_.reinject();
+      now = dev_.step();
+      const SiloCounters c = dev_.counters();
+      if (c.last_crossing_step > std::max(window_start_, last_activity_)) last_activity_ = c.last_crossing_step;
+      deadline = std::max(window_start_, last_activity_) + wait_steps_;
+      if (now >= deadline) {
+        record(static_cast<long>(net(c) - net_base_), window_start_,
+               std::max(window_start_, last_activity_), now);
+      } else if (now >= cap) {
+        stop_reason_ = fmt::format(
+            "flow: no clog within protocol.max_avalanche_time = {} s (avalanche {}, {} grains so "
+            "far); this orifice may not clog at all; lower scene.orifice_diameter or raise the cap",
+            p_.max_avalanche_time, avalanches_.size(), net(c) - net_base_);
+        enter(ProtocolState::done);
+      }
+      return state_ != ProtocolState::done;
+    }
+    case ProtocolState::perturb: {
+      const long end = state_start_ + pert_steps_;
+      dev_.advance(std::max(1L, std::min(check_steps_, end - now)));
+      dev_.reinject();
+      if (dev_.step() >= end) {
+        dev_.set_perturbation(false);
+        enter(ProtocolState::relax);
+        window_start_ = dev_.step();
+        last_activity_ = -1;
+      }
+      return true;
+    }
+    case ProtocolState::relax: {
+      const long end = state_start_ + relax_steps_;
+      long deadline = std::max(window_start_, last_activity_) + wait_steps_;
+      dev_.advance(std::max(1L, std::min({check_steps_, end - now, deadline - now})));
+      dev_.reinject();
+      now = dev_.step();
+      const SiloCounters c = dev_.counters();
+      if (c.last_crossing_step > std::max(window_start_, last_activity_)) last_activity_ = c.last_crossing_step;
+      deadline = std::max(window_start_, last_activity_) + wait_steps_;
+      if (now >= deadline) {
+        // Clogged again before counting resumed: the perturbation freed nothing that lasted.
+        record(0, window_start_, std::max(window_start_, last_activity_), now);
+      } else if (now >= end) {
+        enter(ProtocolState::flow);
+        window_start_ = now;
+        last_activity_ = -1;
+        net_base_ = net(c);
+      }
+      return state_ != ProtocolState::done;
+    }
+    case ProtocolState::clog:  // instantaneous: record() moves on at once
+    case ProtocolState::done:
+      return false;
+  }
+  return false;
+}
+
+nlohmann::json Protocol::save() const {
+  nlohmann::json a = nlohmann::json::array();
+  for (const Avalanche& v : avalanches_)
+    a.push_back({v.index, v.size, v.t_start, v.t_clog, v.duration, v.flow_rate, v.counted});
+  return {{"state", static_cast<int>(state_)}, {"state_start", state_start_},
+          {"window_start", window_start_},     {"last_activity", last_activity_},
+          {"net_base", net_base_},             {"next_insert", next_insert_},
+          {"state_steps", state_steps_},       {"avalanches", a},
+          {"stop_reason", stop_reason_}};
+}
+
+void Protocol::restore(const nlohmann::json& j) {
+  state_ = static_cast<ProtocolState>(j.at("state").get<int>());
+  state_start_ = j.at("state_start");
+  window_start_ = j.at("window_start");
+  last_activity_ = j.at("last_activity");
+  net_base_ = j.at("net_base");
+  next_insert_ = j.at("next_insert");
+  state_steps_ = j.at("state_steps");
+  stop_reason_ = j.at("stop_reason");
+  avalanches_.clear();
+  for (const auto& v : j.at("avalanches")) {
+    Avalanche a;
+    a.index = v[0];
+    a.size = v[1];
+    a.t_start = v[2];
+    a.t_clog = v[3];
+    a.duration = v[4];
+    a.flow_rate = v[5];
+    a.counted = v[6];
+    avalanches_.push_back(a);
+  }
+}
+
+AvalancheStatistics statistics(const std::vector<Avalanche>& all) {
+  AvalancheStatistics s;
+  double sum = 0, sizes = 0, durations = 0;
+  for (const Avalanche& a : all) {
+    if (!a.counted) continue;
+    ++s.n;
+    sum += a.size;
+    if (a.duration > 0) {
+      sizes += a.size;
+      durations += a.duration;
+    }
+  }
+  if (s.n == 0) return s;
+  s.mean = sum / s.n;
+  double ss = 0;
+  for (const Avalanche& a : all)
+    if (a.counted) ss += (a.size - s.mean) * (a.size - s.mean);
+  s.std = s.n > 1 ? std::sqrt(ss / (s.n - 1)) : 0.0;
+  s.stderr_ = s.n > 1 ? s.std / std::sqrt(static_cast<double>(s.n)) : 0.0;
+  s.mean_flow_rate = durations > 0 ? sizes / durations : 0.0;
+  return s;
+}
+
+}  // namespace silodem

@@ -1,0 +1,119 @@
+// The discharge protocol of SPEC §4 as an explicit state machine:
+//   FILL -> SETTLE -> FLOW <-> (CLOG -> PERTURB -> RELAX) -> DONE
+// It sees the simulation only through ProtocolDevice, so it runs the same against the engine
+// and against a scripted fake (tests). It works in whole steps and advances in chunks whose
+// length depends only on the simulation's state, never on the wall clock, so that a run
+// resumed from a checkpoint takes exactly the same chunks as one that never stopped.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "kernels/system.hpp"
+
+namespace silodem {
+
+enum class ProtocolState { fill, settle, flow, clog, perturb, relax, done };
+constexpr int kProtocolStates = 7;
+const char* state_name(ProtocolState s);
+
+struct ProtocolParams {
+  long avalanches = 200;        // counted avalanches to record
+  bool count_first = false;     // does the avalanche after the first opening count?
+  double t_wait = 0;            // s without a crossing that make a clog
+  double t_pert = 0.5;          // s of perturbation
+  double t_relax = 0;           // s after the perturbation before counting again
+  double settle_kinetic_energy = 1e-9;  // J
+  double settle_max_time = 20;          // s; beyond it the run stops with an error
+  double settle_check_interval = 0.01;  // s between kinetic-energy checks
+  long grain_count = 0;                 // grains to insert
+  double fill_interval = 0.02;          // s between insertion batches
+  long fill_batch = 60;                 // grains per batch, at most
+  double fill_max_time = 30;            // s; beyond it the run stops with an error
+  double max_avalanche_time = 100;      // s; a flow that never clogs stops the run here
+  double check_interval = 0.005;        // s between reads of the device counters in FLOW
+};
+
+struct Avalanche {
+  long index = 0;
+  long size = 0;        // net grains across the detection plane
+  double t_start = 0;   // flow (re)started
+  double t_clog = 0;    // last crossing (t_start if none)
+  double duration = 0;  // t_clog - t_start
+  double flow_rate = 0;  // size / duration, 0 for an instantaneous one
+  bool counted = true;
+};
+
+class ProtocolDevice {
+ public:
+  virtual ~ProtocolDevice() = default;
+  virtual long step() const = 0;
+  virtual double timestep() const = 0;
+  virtual void advance(long steps) = 0;
+  virtual SiloCounters counters() const = 0;
+  virtual double kinetic_energy() const = 0;
+  virtual long grain_count() const = 0;
+  // Inserts up to `count` grains; returns how many found room.
+  virtual long insert(long count) = 0;
+  virtual void set_orifice_open(bool open) = 0;
+  virtual void set_perturbation(bool active) = 0;
+  // Called after every chunk: grains that reached the re-injection plane go back on top.
+  virtual void reinject() = 0;
+  virtual void on_clog(const Avalanche&) {}
+};
+
+// Why a run stopped before its avalanches were done: the protocol ends in DONE and says so.
+struct ProtocolError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+class Protocol {
+ public:
+  Protocol(const ProtocolParams& params, ProtocolDevice& device);
+
+  // Runs one chunk. Returns false once the protocol is DONE.
+  bool advance();
+  ProtocolState state() const { return state_; }
+  const std::vector<Avalanche>& avalanches() const { return avalanches_; }
+  long counted() const;
+  // Simulated seconds spent in each state.
+  std::array<double, kProtocolStates> state_time() const;
+  // Empty when the run ended as asked; otherwise why it stopped (also when it threw).
+  const std::string& stop_reason() const { return stop_reason_; }
+  const ProtocolParams& params() const { return p_; }
+
+  nlohmann::json save() const;
+  void restore(const nlohmann::json& j);
+
+ private:
+  void enter(ProtocolState s);
+  void record(long size, long start_step, long clog_step, long detected_step);
+  long steps_of(double seconds) const;
+  long chunk_in_flow() const;
+
+  ProtocolParams p_;
+  ProtocolDevice& dev_;
+  ProtocolState state_ = ProtocolState::fill;
+  long state_start_ = 0;     // step at which the state began
+  long window_start_ = 0;    // FLOW: flow start; RELAX: perturbation end
+  long last_activity_ = -1;  // latest crossing step seen in the current window
+  long long net_base_ = 0;   // net crossings at the start of the window
+  long next_insert_ = 0;     // FILL: step of the next batch
+  std::array<long, kProtocolStates> state_steps_{};
+  std::vector<Avalanche> avalanches_;
+  std::string stop_reason_;
+  long wait_steps_ = 0, pert_steps_ = 0, relax_steps_ = 0, check_steps_ = 0;
+};
+
+struct AvalancheStatistics {
+  long n = 0;
+  double mean = 0, std = 0, stderr_ = 0;  // sample standard deviation (n - 1)
+  double mean_flow_rate = 0;             // sum of sizes / sum of durations
+};
+AvalancheStatistics statistics(const std::vector<Avalanche>& all);
+
+}  // namespace silodem

@@ -1,0 +1,145 @@
+// The protocol's view of the engine (ProtocolDevice over Simulation): counters, insertion of
+// grains, re-injection at the top, the perturbation.
+#pragma once
+
+#include <chrono>
+#include <random>
+#include <sstream>
+#include <unordered_map>
+
+#include <fmt/core.h>
+#include <nlohmann/json.hpp>
+
+#include "host/output.hpp"
+#include "host/protocol.hpp"
+#include "host/scene.hpp"
+#include "host/timestep.hpp"
+#include "kernels/simulation.hpp"
+
+namespace silodem {
+
+// The protocol's view of the engine: counters, insertion, re-injection, perturbation.
+class SiloDevice : public ProtocolDevice {
+ public:
+  SiloDevice(Simulation& sim, const SiloSpec& spec) : sim_(sim), spec_(spec), rng_(spec.seed) {}
+
+  long step() const override { return sim_.step_count(); }
+  double timestep() const override { return sim_.timestep(); }
+  void advance(long n) override {
+    const auto t0 = std::chrono::steady_clock::now();
+    sim_.advance(n);
+    compute_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    particle_steps_ += static_cast<double>(n) * sim_.grain_count();
+  }
+  SiloCounters counters() const override { return sim_.silo_counters(); }
+  double kinetic_energy() const override { return sim_.kinetic_energy(); }
+  long grain_count() const override { return sim_.grain_count(); }
+
+  long insert(long count) override {
+    const GrainSnapshot s = sim_.snapshot();
+    const std::vector<Vec3d> spots = insertion_spots(spec_.geometry, s.position, static_cast<int>(count), rng_);
+    std::vector<GrainSpec> grains;
+    for (const Vec3d& p : spots) {
+      GrainSpec g;
+      g.id = next_id_++;
+      g.diameter = spec_.geometry.grain_diameter;
+      g.position = p;
+      g.velocity = {0, 0, -spec_.fill_velocity};
+      grains.push_back(g);
+    }
+    sim_.add_grains(grains);
+    return static_cast<long>(grains.size());
+  }
+
+  void set_orifice_open(bool open) override { sim_.set_orifice_open(open); }
+
+  void set_perturbation(bool active) override {
+    const SiloGeometry& g = spec_.geometry;
+    PerturbationSpec p;
+    p.active = active;
+    p.cylindrical = g.kind == SiloKind::cylindrical;
+    p.center = {0, 0, 0};
+    p.half_width = 0.5 * spec_.perturb_width;
+    p.z_low = 0;
+    p.z_high = spec_.perturb_height;
+    p.vz = spec_.perturb_velocity;
+    p.horizontal = 0.5 * spec_.perturb_velocity;
+    p.seed = spec_.seed;
+    sim_.set_perturbation(p);
+  }
+
+  void reinject() override {
+    const std::vector<std::int64_t> ids = sim_.take_reinjected();
+    if (ids.empty()) return;
+    const GrainSnapshot s = sim_.snapshot();
+    const SiloGeometry& g = spec_.geometry;
+    std::unordered_map<std::int64_t, size_t> where;
+    for (size_t i = 0; i < s.id.size(); ++i) where[s.id[i]] = i;
+    std::vector<Vec3d> taken;
+    const double top = reinjection_height(g) - 4 * g.grain_diameter;
+    for (const Vec3d& p : s.position)
+      if (p[2] > top) taken.push_back(p);
+    std::vector<GrainMove> moves;
+    for (std::int64_t id : ids) {
+      const size_t i = where.at(id);
+      Vec3d spot;
+      if (!reinjection_spot(g, s.position[i][0], s.position[i][1], taken, spot))
+        throw std::runtime_error(fmt::format(
+            "no free spot at the top of the silo to re-inject grain {} at t = {} s", id, s.time));
+      taken.push_back(spot);
+      // The grain keeps its velocity, as in the reference decks.
+      moves.push_back({id, spot, s.velocity[i]});
+    }
+    sim_.relocate(moves);
+    reinjected_ += static_cast<long>(moves.size());
+    last_moves_ = moves;
+  }
+
+  void on_clog(const Avalanche&) override {
+    if (spec_.snapshot_at_clog && writer_) {
+      const std::vector<ContactRecord> c = sim_.contacts();
+      writer_->write(sim_.snapshot(), &c);
+    }
+  }
+
+  void set_writer(SnapshotWriter* w) { writer_ = w; }
+  double compute_seconds() const { return compute_seconds_; }
+  double particle_steps() const { return particle_steps_; }
+  long reinjected() const { return reinjected_; }
+  // The grains the last re-injection placed, where it placed them.
+  const std::vector<GrainMove>& last_moves() const { return last_moves_; }
+
+  nlohmann::json save() const {
+    std::ostringstream r;
+    r << rng_;
+    return {{"rng", r.str()}, {"next_id", next_id_}, {"reinjected", reinjected_},
+            {"compute_seconds", compute_seconds_}, {"particle_steps", particle_steps_}};
+  }
+  void restore(const nlohmann::json& j) {
+    std::istringstream r(j.at("rng").get<std::string>());
+    r >> rng_;
+    next_id_ = j.at("next_id");
+    reinjected_ = j.at("reinjected");
+    compute_seconds_ = j.at("compute_seconds");
+    particle_steps_ = j.at("particle_steps");
+  }
+
+ private:
+  Simulation& sim_;
+  const SiloSpec& spec_;
+  std::mt19937_64 rng_;
+  std::int64_t next_id_ = 0;
+  long reinjected_ = 0;
+  double compute_seconds_ = 0, particle_steps_ = 0;
+  SnapshotWriter* writer_ = nullptr;
+  std::vector<GrainMove> last_moves_;
+};
+
+// A silo scene made ready to run: the system with its step and skin resolved.
+struct PreparedSilo {
+  SystemSpec system;
+  TimestepReport timestep;
+};
+PreparedSilo prepare_silo(const Scene& scene);
+
+}  // namespace silodem

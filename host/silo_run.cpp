@@ -1,0 +1,278 @@
+#include "host/silo_run.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <sstream>
+#include <unordered_map>
+
+#include <fmt/core.h>
+
+#include "host/checkpoint.hpp"
+#include "host/output.hpp"
+#include "host/protocol.hpp"
+#include "host/silo_device.hpp"
+#include "host/timestep.hpp"
+#include "kernels/simulation.hpp"
+
+namespace silodem {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+std::atomic<int> g_signal{0};
+extern "C" void on_signal(int s) { g_signal = s; }
+
+}  // namespace
+
+PreparedSilo prepare_silo(const Scene& scene) {
+  PreparedSilo p;
+  p.system = scene.system;
+  const SiloGeometry& g = scene.silo.geometry;
+  // The time scales of one grain in this silo: free fall from the lid is the fastest impact.
+  SystemSpec probe = scene.system;
+  GrainSpec grain;
+  grain.diameter = g.grain_diameter;
+  grain.position = {0, 0, g.height - g.grain_diameter};
+  grain.velocity = {0, 0, -scene.silo.fill_velocity};
+  probe.grains = {grain};
+  p.timestep = resolve_timestep(probe, scene.run.timestep, scene.run.force_timestep);
+  p.system.timestep = p.timestep.timestep;
+  p.system.skin = scene.run.skin * g.grain_diameter;
+  return p;
+}
+
+namespace {
+
+std::string avalanches_csv(const std::vector<Avalanche>& all) {
+  std::string s = "index,size,t_start,t_clog,duration,flow_rate,counted\n";
+  for (const Avalanche& a : all)
+    s += fmt::format("{},{},{:.17g},{:.17g},{:.17g},{:.17g},{}\n", a.index, a.size, a.t_start, a.t_clog,
+                     a.duration, a.flow_rate, a.counted ? "true" : "false");
+  return s;
+}
+
+struct DriverClock {
+  double wall_before = 0;  // wall seconds of earlier sessions of this run (resume)
+  Clock::time_point start = Clock::now();
+  double wall() const { return wall_before + std::chrono::duration<double>(Clock::now() - start).count(); }
+};
+
+void save_checkpoint(const std::string& dir, const Scene& scene, const Simulation& sim,
+                     const SiloDevice& dev, const Protocol& proto, const DriverClock& clock) {
+  Checkpoint c;
+  c.scene_toml = scene.resolved_toml;
+  c.scene_source = scene.source;
+  c.meta["protocol"] = proto.save();
+  c.meta["device"] = dev.save();
+  c.meta["driver"] = {{"wall_seconds", clock.wall()}};
+  c.engine = sim.save_state();
+  write_checkpoint((fs::path(dir) / "checkpoint.h5").string(), c);
+}
+
+std::string format_eta(double s) {
+  if (!std::isfinite(s) || s < 0) return "?";
+  if (s < 90) return fmt::format("{:.0f} s", s);
+  if (s < 5400) return fmt::format("{:.1f} min", s / 60);
+  return fmt::format("{:.1f} h", s / 3600);
+}
+
+int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDevice& dev,
+          Protocol& proto, const SiloRunOptions& options, DriverClock& clock, bool resumed) {
+  const std::string& dir = options.base.out_dir;
+  fs::create_directories(dir);
+  const fs::path summary_path = fs::path(dir) / "summary.json";
+  fs::remove(summary_path);
+  SnapshotWriter writer(dir, "particles", resumed);
+  dev.set_writer(&writer);
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+  const SiloGeometry& g = scene.silo.geometry;
+  const Material& m = scene.system.grain_material;
+  const double pi2 = g.orifice_diameter / g.grain_diameter;
+  const double pi3 = m.density * g.gravity * g.grain_diameter / m.youngs_modulus;
+  const bool quiet = options.base.quiet;
+  const bool json_progress = options.base.progress == ProgressFormat::json;
+  if (!quiet && !json_progress)
+    std::fprintf(stderr,
+                 "silodem: %s, %ld grains, D/d = %.3g, Pi3 = %.3g, dt = %.4g s (%.3g Rayleigh "
+                 "times), %ld avalanches, backend %s%s\n",
+                 scene.kind.c_str(), scene.silo.protocol.grain_count, pi2, pi3, prep.timestep.timestep,
+                 prep.timestep.timestep / prep.timestep.rayleigh_time, scene.silo.protocol.avalanches,
+                 Runtime::backend().c_str(), resumed ? " (resumed)" : "");
+
+  auto last_report = Clock::now() - std::chrono::hours(1);
+  auto last_checkpoint = Clock::now();
+  const double wall_at_start = clock.wall();
+  const long counted_at_start = proto.counted();
+  ProtocolState last_state = proto.state();
+  std::string error;
+  int exit_code = 0;
+  bool more = true;
+  while (more) {
+    try {
+      more = proto.advance();
+    } catch (const ProtocolError& e) {
+      error = e.what();
+      more = false;
+    }
+    if (last_state == ProtocolState::settle && proto.state() == ProtocolState::flow)
+      writer.write(sim.snapshot());  // the settled pile, orifice just opened
+    last_state = proto.state();
+    const auto now = Clock::now();
+    if (!quiet && (std::chrono::duration<double>(now - last_report).count() >= options.base.progress_interval || !more)) {
+      last_report = now;
+      const AvalancheStatistics st = statistics(proto.avalanches());
+      const double rate = dev.particle_steps() / std::max(dev.compute_seconds(), 1e-12);
+      const long done = proto.counted() - counted_at_start;
+      const double per = done > 0 ? (clock.wall() - wall_at_start) / done : NAN;
+      const double eta = per * (scene.silo.protocol.avalanches - proto.counted());
+      if (json_progress) {
+        nlohmann::json p{{"state", state_name(proto.state())},
+                         {"avalanches", proto.counted()},
+                         {"avalanches_target", scene.silo.protocol.avalanches},
+                         {"mean_avalanche", st.mean},
+                         {"stderr_avalanche", st.stderr_},
+                         {"simulated_time", sim.time()},
+                         {"particle_steps_per_second", rate},
+                         {"eta_seconds", std::isfinite(eta) ? eta : -1.0}};
+        std::fprintf(stderr, "%s\n", p.dump().c_str());
+      } else {
+        const bool before = proto.state() == ProtocolState::fill || proto.state() == ProtocolState::settle;
+        const std::string what =
+            before ? fmt::format("grains {}/{}  kinetic energy {:.3g} J (settled below {:.3g})", sim.grain_count(),
+                                 scene.silo.protocol.grain_count, sim.kinetic_energy(),
+                                 scene.silo.protocol.settle_kinetic_energy)
+                   : fmt::format("avalanches {}/{}  <s> = {}", proto.counted(), scene.silo.protocol.avalanches,
+                                 st.n > 0 ? fmt::format("{:.4g} +- {:.2g}", st.mean, st.stderr_) : std::string("-"));
+        std::fprintf(stderr, "  %-7s %s  t = %.4g s  %.3g particle-steps/s  ETA %s\n", state_name(proto.state()),
+                     what.c_str(), sim.time(), rate, format_eta(eta).c_str());
+      }
+    }
+    if (!more) break;
+    if (g_signal != 0) {
+      save_checkpoint(dir, scene, sim, dev, proto, clock);
+      const int sig = g_signal;
+      std::fprintf(stderr, "silodem: interrupted (signal %d) at t = %.6g s; checkpoint written to %s; "
+                           "continue with: silodem resume %s\n",
+                   sig, sim.time(), (fs::path(dir) / "checkpoint.h5").c_str(), dir.c_str());
+      return 128 + sig;
+    }
+    if (options.checkpoint_every > 0 &&
+        std::chrono::duration<double>(now - last_checkpoint).count() >= options.checkpoint_every) {
+      save_checkpoint(dir, scene, sim, dev, proto, clock);
+      last_checkpoint = Clock::now();
+    }
+    if (options.stop_after_steps > 0 && sim.step_count() >= options.stop_after_steps) {
+      save_checkpoint(dir, scene, sim, dev, proto, clock);
+      if (!quiet)
+        std::fprintf(stderr, "silodem: stopped after step %ld as asked; continue with: silodem resume %s\n",
+                     sim.step_count(), dir.c_str());
+      return 0;
+    }
+  }
+  if (error.empty() && !proto.stop_reason().empty()) error = proto.stop_reason();
+  if (!error.empty()) exit_code = 3;
+
+  writer.write(sim.snapshot());
+  write_text_atomically((fs::path(dir) / "avalanches.csv").string(), avalanches_csv(proto.avalanches()));
+  const AvalancheStatistics st = statistics(proto.avalanches());
+  const auto times = proto.state_time();
+  nlohmann::json state_time;
+  for (int k = 0; k < kProtocolStates; ++k)
+    if (static_cast<ProtocolState>(k) != ProtocolState::done)
+      state_time[state_name(static_cast<ProtocolState>(k))] = times[k];
+  const double wall = clock.wall();
+  nlohmann::json j;
+  j["complete"] = error.empty();
+  if (!error.empty()) j["stop_reason"] = error;
+  j["silodem_version"] = SILODEM_VERSION;
+  j["scene"] = scene.source;
+  j["kind"] = scene.kind;
+  j["backend"] = Runtime::backend();
+  j["concurrency"] = Runtime::concurrency();
+  j["grains"] = sim.grain_count();
+  j["steps"] = sim.step_count();
+  j["simulated_time"] = sim.time();
+  j["wall_seconds"] = wall;
+  j["compute_seconds"] = dev.compute_seconds();
+  j["host_fraction"] = wall > 0 ? std::max(0.0, 1.0 - dev.compute_seconds() / wall) : 0.0;
+  j["particle_steps_per_second"] = dev.particle_steps() / std::max(dev.compute_seconds(), 1e-12);
+  j["simulated_seconds_per_wall_second"] = sim.time() / std::max(wall, 1e-12);
+  j["timestep"] = prep.timestep.timestep;
+  j["timestep_auto"] = prep.timestep.automatic;
+  j["timestep_forced"] = prep.timestep.forced;
+  j["rayleigh_time"] = prep.timestep.rayleigh_time;
+  j["timestep_over_rayleigh"] = prep.timestep.timestep / prep.timestep.rayleigh_time;
+  j["hertz_time"] = prep.timestep.hertz_time;
+  j["neighbour_rebuilds"] = sim.rebuild_count();
+  j["pi2"] = pi2;
+  j["pi3"] = pi3;
+  j["orifice_diameter"] = g.orifice_diameter;
+  j["grain_diameter"] = g.grain_diameter;
+  j["gravity"] = g.gravity;
+  j["mean_avalanche"] = st.mean;
+  j["std_avalanche"] = st.std;
+  j["stderr_avalanche"] = st.stderr_;
+  j["n_avalanches"] = st.n;
+  j["avalanches_recorded"] = proto.avalanches().size();
+  j["first_avalanche_counted"] = scene.silo.protocol.count_first;
+  j["mean_flow_rate"] = st.mean_flow_rate;
+  j["state_time"] = state_time;
+  j["t_wait"] = scene.silo.protocol.t_wait;
+  j["t_pert"] = scene.silo.protocol.t_pert;
+  j["t_relax"] = scene.silo.protocol.t_relax;
+  j["reinjected"] = dev.reinjected();
+  j["seed"] = scene.silo.seed;
+  j["outputs"] = {{"avalanches", "avalanches.csv"}, {"particles", "particles.h5"}, {"xdmf", "particles.xdmf"}};
+  write_json_atomically(summary_path.string(), j);
+  if (!quiet) {
+    std::fprintf(stderr, "silodem: %ld avalanches (first %s): <s> = %.4g +- %.2g (std %.3g), flow rate %.4g grains/s\n",
+                 st.n, scene.silo.protocol.count_first ? "counted" : "not counted", st.mean, st.stderr_, st.std,
+                 st.mean_flow_rate);
+    std::fprintf(stderr, "silodem: %.4g s simulated in %.4g s wall (%.3g particle-steps/s); outputs in %s\n",
+                 sim.time(), wall, j["particle_steps_per_second"].get<double>(), dir.c_str());
+    if (!error.empty()) std::fprintf(stderr, "silodem: stopped early: %s\n", error.c_str());
+  }
+  return exit_code;
+}
+
+}  // namespace
+
+int run_silo(const Scene& scene, const SiloRunOptions& options) {
+  const PreparedSilo prep = prepare_silo(scene);
+  Simulation sim(prep.system);
+  sim.enable_silo(silo_planes(scene.silo.geometry));
+  SiloDevice dev(sim, scene.silo);
+  Protocol proto(scene.silo.protocol, dev);
+  DriverClock clock;
+  return drive(scene, prep, sim, dev, proto, options, clock, false);
+}
+
+int resume_silo(const std::string& dir, const SiloRunOptions& options) {
+  const std::string path = (fs::path(dir) / "checkpoint.h5").string();
+  const Checkpoint c = read_checkpoint(path);
+  const Scene scene = parse_scene(c.scene_toml, c.scene_source, dir);
+  if (!scene.is_silo) throw std::invalid_argument(path + " is not a silo run");
+  const PreparedSilo prep = prepare_silo(scene);
+  Simulation sim(prep.system, c.engine);
+  SiloDevice dev(sim, scene.silo);
+  dev.restore(c.meta.at("device"));
+  Protocol proto(scene.silo.protocol, dev);
+  proto.restore(c.meta.at("protocol"));
+  DriverClock clock;
+  clock.wall_before = c.meta.at("driver").at("wall_seconds");
+  SiloRunOptions o = options;
+  o.base.out_dir = dir;
+  return drive(scene, prep, sim, dev, proto, o, clock, true);
+}
+
+}  // namespace silodem

@@ -1,0 +1,24 @@
+// `silodem run` and `silodem resume` for the silo scenes: the protocol on the engine, with
+// outputs, progress, checkpoints and signals.
+#pragma once
+
+#include <string>
+
+#include "host/run.hpp"
+#include "host/scene.hpp"
+
+namespace silodem {
+
+struct SiloRunOptions {
+  RunOptions base;
+  double checkpoint_every = 600;  // wall seconds between checkpoints; 0: only on a signal
+  long stop_after_steps = 0;      // > 0: checkpoint and stop at the first chunk past it (tests)
+};
+
+// Exit codes: 0 done; 2 bad input; 3 the protocol stopped early (e.g. a flow that never
+// clogs; outputs written, summary marked incomplete); 130/143 interrupted by SIGINT/SIGTERM
+// (checkpoint written).
+int run_silo(const Scene& scene, const SiloRunOptions& options);
+int resume_silo(const std::string& dir, const SiloRunOptions& options);
+
+}  // namespace silodem

@@ -1,0 +1,82 @@
+// What the discharge protocol needs from the time loop, evaluated inside the drift on the
+// device: crossings of the detection plane, grains that reach the re-injection plane, and the
+// imposed velocities of the perturbation. The host reads the counters in batches.
+#pragma once
+
+#include <cstdint>
+
+#include "types.hpp"
+
+namespace silodem {
+
+// Counter-based random numbers: a pure function of (key, grain id, stream), so that the
+// perturbation does not depend on thread scheduling, grain order or a stored generator state.
+KOKKOS_FORCEINLINE_FUNCTION std::uint64_t mix64(std::uint64_t z) {
+  z += 0x9E3779B97F4A7C15ull;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+// Uniform in [-1, 1).
+KOKKOS_FORCEINLINE_FUNCTION real uniform_pm1(std::uint64_t key, ParticleId id, int stream) {
+  const std::uint64_t h = mix64(key ^ mix64(static_cast<std::uint64_t>(id) * 4 + stream));
+  return static_cast<real>(h >> 11) * (2.0 / 9007199254740992.0) - 1.0;
+}
+
+enum SiloCounter : int {
+  crossings_down = 0,      // grains that crossed the detection plane downwards
+  crossings_up = 1,        // ... upwards (bounces in the outlet)
+  last_crossing_step = 2,  // step of the latest crossing either way, -1 if none
+  reinject_count = 3,      // grains that reached the re-injection plane since the last reset
+  silo_counter_count = 4
+};
+
+using CounterView = Kokkos::View<long long*, MemSpace>;
+
+struct PerturbationRegion {
+  int active = 0;
+  int cylindrical = 0;       // 0: box |x - cx| <= half_width; 1: radius <= half_width
+  Vec3 center{0, 0, 0};      // horizontal centre; z ignored
+  real half_width = 0;
+  real z_low = 0, z_high = 0;
+  real vz = 0;               // imposed vertical velocity (up)
+  real horizontal = 0;       // horizontal velocities uniform in [-horizontal, horizontal]
+  std::uint64_t key = 0;     // changes every step
+};
+
+struct SiloHooks {
+  real detector_z = 0;
+  real reinject_z = 0;
+  PerturbationRegion perturb;
+  CounterView counters;
+  IdView reinject_ids;  // ids of grains that reached the re-injection plane, reinject_count of them
+  long long step = 0;   // the step being computed
+
+  // Old and new position of a grain in one drift; returns the velocity to use.
+  KOKKOS_INLINE_FUNCTION void crossings(ParticleId id, real z_old, real z_new) const {
+    if (z_old > detector_z && z_new <= detector_z) {
+      Kokkos::atomic_inc(&counters(crossings_down));
+      Kokkos::atomic_max(&counters(last_crossing_step), step);
+    } else if (z_old <= detector_z && z_new > detector_z) {
+      Kokkos::atomic_inc(&counters(crossings_up));
+      Kokkos::atomic_max(&counters(last_crossing_step), step);
+    }
+    if (z_old >= reinject_z && z_new < reinject_z) {
+      const long long k = Kokkos::atomic_fetch_add(&counters(reinject_count), 1LL);
+      if (k < static_cast<long long>(reinject_ids.extent(0))) reinject_ids(k) = id;
+    }
+  }
+
+  KOKKOS_INLINE_FUNCTION bool perturbed(Vec3 x, ParticleId id, Vec3& v) const {
+    if (!perturb.active || x.z < perturb.z_low || x.z > perturb.z_high) return false;
+    const real dx = x.x - perturb.center.x, dy = x.y - perturb.center.y;
+    const bool inside = perturb.cylindrical ? dx * dx + dy * dy <= perturb.half_width * perturb.half_width
+                                            : Kokkos::fabs(dx) <= perturb.half_width;
+    if (!inside) return false;
+    v = {perturb.horizontal * uniform_pm1(perturb.key, id, 0),
+         perturb.horizontal * uniform_pm1(perturb.key, id, 1), perturb.vz};
+    return true;
+  }
+};
+
+}  // namespace silodem

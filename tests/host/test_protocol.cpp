@@ -1,0 +1,283 @@
+// The protocol state machine on a scripted fake of the device: every edge, the caps, the
+// statistics.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+
+#include "host/protocol.hpp"
+
+namespace silodem {
+namespace {
+
+// A device whose crossings happen at scripted steps, whose kinetic energy is a scripted
+// function of the step, and which fits at most `room` grains.
+class FakeDevice : public ProtocolDevice {
+ public:
+  double dt = 1e-3;
+  long now = 0;
+  long grains = 0;
+  long room = 1 << 30;
+  std::vector<long> crossings;  // steps of downward crossings, sorted
+  std::function<double(long)> ke = [](long) { return 0.0; };
+  bool open = false, perturbing = false;
+  std::vector<std::pair<long, bool>> perturb_log;  // (step, active)
+  long open_step = -1;
+  long advanced_chunks = 0;
+  std::vector<Avalanche> clogs;
+
+  long step() const override { return now; }
+  double timestep() const override { return dt; }
+  void advance(long n) override {
+    ASSERT_GT(n, 0);
+    now += n;
+    ++advanced_chunks;
+  }
+  SiloCounters counters() const override {
+    SiloCounters c;
+    for (long s : crossings)
+      if (s <= now) {
+        ++c.crossings_down;
+        c.last_crossing_step = s;
+      }
+    return c;
+  }
+  double kinetic_energy() const override { return ke(now); }
+  long grain_count() const override { return grains; }
+  long insert(long count) override {
+    const long n = std::min(count, room - grains);
+    grains += n;
+    return n;
+  }
+  void set_orifice_open(bool o) override {
+    open = o;
+    open_step = now;
+  }
+  void set_perturbation(bool a) override {
+    perturbing = a;
+    perturb_log.push_back({now, a});
+  }
+  void reinject() override {}
+  void on_clog(const Avalanche& a) override { clogs.push_back(a); }
+
+  // Crossings every `every` steps in [from, to).
+  void flow(long from, long to, long every) {
+    for (long s = from; s < to; s += every) crossings.push_back(s);
+    std::sort(crossings.begin(), crossings.end());
+  }
+};
+
+ProtocolParams params() {
+  ProtocolParams p;
+  p.avalanches = 3;
+  p.t_wait = 0.1;   // 100 steps
+  p.t_pert = 0.05;  // 50 steps
+  p.t_relax = 0.02;  // 20 steps
+  p.grain_count = 100;
+  p.fill_batch = 30;
+  p.fill_interval = 0.01;  // 10 steps
+  p.settle_kinetic_energy = 1e-9;
+  p.settle_check_interval = 0.005;
+  p.check_interval = 0.004;
+  p.max_avalanche_time = 5;
+  return p;
+}
+
+void run_to_end(Protocol& proto, long guard = 100000) {
+  while (proto.advance() && --guard > 0) {
+  }
+  ASSERT_GT(guard, 0) << "protocol did not finish";
+}
+
+TEST(Protocol, FullCycleThroughEveryState) {
+  FakeDevice dev;
+  // Settles at step 200; the orifice opens at the first settle check after that.
+  dev.ke = [](long s) { return s < 200 ? 1.0 : 1e-12; };
+  Protocol proto(params(), dev);
+  EXPECT_EQ(proto.state(), ProtocolState::fill);
+  while (proto.state() == ProtocolState::fill) proto.advance();
+  EXPECT_EQ(dev.grains, 100);  // four batches of at most 30
+  EXPECT_EQ(proto.state(), ProtocolState::settle);
+  while (proto.state() == ProtocolState::settle) proto.advance();
+  EXPECT_EQ(proto.state(), ProtocolState::flow);
+  EXPECT_TRUE(dev.open);
+  const long t0 = dev.open_step;
+  EXPECT_GE(t0, 200);
+  EXPECT_EQ(t0 % 5, 0);  // at a settle check
+  // Avalanche 0: 12 grains, then a clog. Every later window gets its own crossings.
+  dev.flow(t0 + 10, t0 + 70, 5);  // 12 crossings, last at t0 + 65
+  while (dev.clogs.empty()) proto.advance();
+  const Avalanche a0 = dev.clogs[0];
+  EXPECT_EQ(a0.size, 12);
+  EXPECT_FALSE(a0.counted);  // the first avalanche after the first opening
+  EXPECT_DOUBLE_EQ(a0.t_start, t0 * dev.dt);
+  EXPECT_DOUBLE_EQ(a0.t_clog, (t0 + 65) * dev.dt);
+  EXPECT_NEAR(a0.flow_rate, 12 / (65 * dev.dt), 1e-9);
+  EXPECT_EQ(dev.now, t0 + 65 + 100);  // confirmed exactly t_wait after the last crossing
+  EXPECT_EQ(proto.state(), ProtocolState::perturb);
+  ASSERT_EQ(dev.perturb_log.size(), 1u);
+  EXPECT_TRUE(dev.perturb_log[0].second);
+  // Perturbation: 50 steps; relaxation: 20; then counting resumes.
+  const long p0 = dev.now;
+  while (proto.state() == ProtocolState::perturb) proto.advance();
+  EXPECT_EQ(dev.now, p0 + 50);
+  EXPECT_FALSE(dev.perturbing);
+  EXPECT_EQ(proto.state(), ProtocolState::relax);
+  // Crossings during relaxation are not counted.
+  dev.flow(p0 + 55, p0 + 65, 2);
+  while (proto.state() == ProtocolState::relax) proto.advance();
+  EXPECT_EQ(dev.now, p0 + 70);
+  EXPECT_EQ(proto.state(), ProtocolState::flow);
+  const long f1 = dev.now;
+  dev.flow(f1 + 1, f1 + 31, 3);  // 10 crossings
+  while (dev.clogs.size() < 2) proto.advance();
+  EXPECT_EQ(dev.clogs[1].size, 10);
+  EXPECT_TRUE(dev.clogs[1].counted);
+  EXPECT_DOUBLE_EQ(dev.clogs[1].t_start, f1 * dev.dt);
+  // Two more counted avalanches of 4 and 7, then DONE without a further perturbation.
+  while (proto.state() != ProtocolState::flow) proto.advance();
+  dev.flow(dev.now + 1, dev.now + 9, 2);
+  while (dev.clogs.size() < 3) proto.advance();
+  while (proto.state() != ProtocolState::flow) proto.advance();
+  dev.flow(dev.now + 1, dev.now + 15, 2);
+  run_to_end(proto);
+  EXPECT_EQ(proto.state(), ProtocolState::done);
+  ASSERT_EQ(proto.avalanches().size(), 4u);
+  EXPECT_EQ(proto.avalanches()[2].size, 4);
+  EXPECT_EQ(proto.avalanches()[3].size, 7);
+  EXPECT_EQ(proto.counted(), 3);
+  EXPECT_TRUE(proto.stop_reason().empty());
+  EXPECT_EQ(dev.perturb_log.size(), 6u);  // on/off after avalanches 0, 1, 2; none after 3
+  // Simulated time by state adds up to the whole run; CLOG holds t_wait per avalanche.
+  const auto t = proto.state_time();
+  double sum = 0;
+  for (double v : t) sum += v;
+  EXPECT_NEAR(sum, dev.now * dev.dt, 1e-12);
+  EXPECT_NEAR(t[static_cast<int>(ProtocolState::clog)], 4 * 0.1, 1e-12);
+  EXPECT_NEAR(t[static_cast<int>(ProtocolState::perturb)], 3 * 0.05, 1e-12);
+  EXPECT_NEAR(t[static_cast<int>(ProtocolState::relax)], 3 * 0.02, 1e-12);
+}
+
+TEST(Protocol, ClogDuringRelaxationRecordsAnEmptyAvalanche) {
+  FakeDevice dev;
+  ProtocolParams p = params();
+  p.t_relax = 0.3;  // longer than t_wait: the silo can clog again before counting resumes
+  p.avalanches = 2;
+  p.count_first = true;
+  Protocol proto(p, dev);
+  while (proto.state() != ProtocolState::flow) proto.advance();
+  dev.flow(dev.now + 1, dev.now + 20, 4);
+  while (proto.state() != ProtocolState::relax) proto.advance();
+  const long r0 = dev.now;
+  dev.flow(r0 + 10, r0 + 11, 1);  // one grain falls during relaxation, then nothing
+  while (proto.state() == ProtocolState::relax) proto.advance();
+  ASSERT_EQ(proto.avalanches().size(), 2u);
+  const Avalanche& a = proto.avalanches()[1];
+  EXPECT_EQ(a.size, 0);
+  EXPECT_DOUBLE_EQ(a.t_clog, (r0 + 10) * dev.dt);
+  EXPECT_EQ(dev.now, r0 + 10 + 100);
+  EXPECT_EQ(proto.state(), ProtocolState::done);
+}
+
+TEST(Protocol, FlowThatNeverClogsStopsAtTheCap) {
+  FakeDevice dev;
+  ProtocolParams p = params();
+  p.max_avalanche_time = 2.0;
+  Protocol proto(p, dev);
+  while (proto.state() != ProtocolState::flow) proto.advance();
+  const long f0 = dev.now;
+  dev.flow(f0 + 1, f0 + 100000, 7);  // never a gap of t_wait
+  run_to_end(proto);
+  EXPECT_EQ(proto.state(), ProtocolState::done);
+  EXPECT_TRUE(proto.avalanches().empty());
+  EXPECT_EQ(dev.now, f0 + 2000);
+  EXPECT_NE(proto.stop_reason().find("max_avalanche_time"), std::string::npos) << proto.stop_reason();
+}
+
+TEST(Protocol, SettleThatNeverEndsIsAnError) {
+  FakeDevice dev;
+  dev.ke = [](long) { return 1.0; };
+  ProtocolParams p = params();
+  p.settle_max_time = 0.5;
+  Protocol proto(p, dev);
+  try {
+    run_to_end(proto);
+    FAIL() << "no error";
+  } catch (const ProtocolError& e) {
+    EXPECT_NE(std::string(e.what()).find("settle_max_time"), std::string::npos);
+  }
+  EXPECT_EQ(proto.state(), ProtocolState::done);
+}
+
+TEST(Protocol, FillWithoutRoomIsAnError) {
+  FakeDevice dev;
+  dev.room = 70;
+  ProtocolParams p = params();
+  p.fill_max_time = 1.0;
+  Protocol proto(p, dev);
+  try {
+    run_to_end(proto);
+    FAIL() << "no error";
+  } catch (const ProtocolError& e) {
+    EXPECT_NE(std::string(e.what()).find("70 of 100"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("grain_count"), std::string::npos);
+  }
+}
+
+TEST(Protocol, SaveAndRestoreContinueExactly) {
+  // Two protocols on identical devices; one is saved and restored into a fresh object
+  // mid-run. Both must take the same chunks and record the same avalanches.
+  auto script = [](FakeDevice& d) {
+    d.ke = [](long s) { return s < 100 ? 1.0 : 0.0; };
+    for (long k = 0; k < 40; ++k) d.flow(300 + 400 * k, 300 + 400 * k + 11 * (k % 5 + 1), 3);
+  };
+  ProtocolParams p = params();
+  p.avalanches = 6;
+  FakeDevice a, b;
+  script(a);
+  script(b);
+  Protocol pa(p, a);
+  run_to_end(pa);
+  auto pb = std::make_unique<Protocol>(p, b);
+  for (int k = 0; k < 57; ++k) pb->advance();
+  const nlohmann::json saved = pb->save();
+  pb = std::make_unique<Protocol>(p, b);
+  pb->restore(saved);
+  run_to_end(*pb);
+  ASSERT_EQ(pa.avalanches().size(), pb->avalanches().size());
+  for (size_t k = 0; k < pa.avalanches().size(); ++k) {
+    EXPECT_EQ(pa.avalanches()[k].size, pb->avalanches()[k].size);
+    EXPECT_EQ(pa.avalanches()[k].t_clog, pb->avalanches()[k].t_clog);
+  }
+  EXPECT_EQ(a.now, b.now);
+  EXPECT_EQ(a.advanced_chunks, b.advanced_chunks);
+}
+
+TEST(Statistics, AgainstHandComputedValues) {
+  std::vector<Avalanche> v;
+  auto add = [&](long size, double duration, bool counted) {
+    Avalanche a;
+    a.size = size;
+    a.duration = duration;
+    a.counted = counted;
+    v.push_back(a);
+  };
+  add(100, 1.0, false);  // the first one: recorded, not counted
+  add(3, 0.5, true);
+  add(5, 1.0, true);
+  add(10, 2.0, true);
+  add(2, 0.5, true);
+  const AvalancheStatistics s = statistics(v);
+  EXPECT_EQ(s.n, 4);
+  EXPECT_DOUBLE_EQ(s.mean, 5.0);
+  // Sample variance: (4 + 0 + 25 + 9) / 3 = 38/3.
+  EXPECT_NEAR(s.std, std::sqrt(38.0 / 3.0), 1e-14);
+  EXPECT_NEAR(s.stderr_, std::sqrt(38.0 / 3.0) / 2.0, 1e-14);
+  EXPECT_NEAR(s.mean_flow_rate, 20.0 / 4.0, 1e-14);
+  v[0].counted = true;  // count_first
+  EXPECT_DOUBLE_EQ(statistics(v).mean, 24.0);
+}
+
+}  // namespace
+}  // namespace silodem

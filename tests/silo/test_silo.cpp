@@ -1,0 +1,137 @@
+// Silo scenes on the real engine (through the Kokkos-free facade): geometry, filling,
+// re-injection.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <set>
+
+#include "host/protocol.hpp"
+#include "host/scene.hpp"
+#include "host/silo_device.hpp"
+
+namespace silodem {
+namespace {
+
+// A tiny quasi-2D silo that flows (D/d = 5) and runs fast (g = 98, short perturbation).
+const char* kTiny = R"(
+[scene]
+kind = "silo_quasi2d"
+grain_diameter = 0.01
+orifice_diameter = 0.05
+width = 0.12
+height = 0.3
+grain_count = 200
+gravity = 98.1
+fill_bottom = 0.15
+[protocol]
+avalanches = 3
+t_pert = 0.1
+settle_kinetic_energy = 1e-6
+fill_interval = 0.005
+[run]
+timestep = 1e-5
+)";
+
+TEST(SiloScene, DefaultsFollowTheSpec) {
+  const Scene sc = parse_scene(kTiny, "tiny.toml", ".");
+  ASSERT_TRUE(sc.is_silo);
+  const double d = 0.01, g = 98.1;
+  EXPECT_NEAR(sc.silo.protocol.t_wait, 10 * std::sqrt(0.05 / g), 1e-12);
+  EXPECT_NEAR(sc.silo.protocol.t_relax, std::sqrt(12 * d / g), 1e-12);
+  EXPECT_NEAR(sc.silo.perturb_velocity, 6 * d / 0.1, 1e-12);
+  EXPECT_NEAR(sc.silo.perturb_width, 20 * d, 1e-12);
+  EXPECT_NEAR(sc.silo.perturb_height, 6 * d, 1e-12);
+  EXPECT_NEAR(sc.silo.geometry.thickness, 1.1 * d, 1e-12);
+  const Scene s3 = parse_scene("[scene]\nkind = \"silo3d\"\n", "3d.toml", ".");
+  EXPECT_NEAR(s3.silo.geometry.width, 21.7 * 0.092, 1e-12);
+  EXPECT_NEAR(s3.silo.geometry.height, 65.2 * 0.092, 1e-12);
+  EXPECT_EQ(s3.silo.protocol.grain_count, 16000);
+  EXPECT_DOUBLE_EQ(s3.system.grain_material.density, 2500);
+}
+
+std::string error_of(const std::string& text) {
+  try {
+    parse_scene(text, "bad.toml", ".");
+  } catch (const SceneError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(SiloScene, BadInputIsRefusedBeforeAnythingRuns) {
+  const std::string base = kTiny;
+  auto with = [&](const std::string& from, const std::string& to) {
+    std::string t = base;
+    t.replace(t.find(from), from.size(), to);
+    return error_of(t);
+  };
+  EXPECT_NE(with("orifice_diameter = 0.05", "orifice_diameter = 0.2").find("scene.orifice_diameter"), std::string::npos);
+  EXPECT_NE(with("grain_count = 200", "grain_count = 5000").find("random close packing"), std::string::npos);
+  EXPECT_NE(with("gravity = 98.1", "gravity = 0").find("scene.gravity"), std::string::npos);
+  EXPECT_NE(with("avalanches = 3", "avalanches = 0").find("protocol.avalanches"), std::string::npos);
+  EXPECT_NE(with("t_pert = 0.1", "t_pert = 0.1\nperturb_width = 0.03").find("contain the orifice"), std::string::npos);
+  EXPECT_NE(with("t_pert = 0.1", "t_pert = 0.1\nt_wiat = 1").find("unknown key 'protocol.t_wiat'"), std::string::npos);
+  EXPECT_NE(with("height = 0.3", "height = 0.3\nduration = 1").find("unknown key 'scene.duration'"), std::string::npos);
+}
+
+TEST(SiloGeometry, InsertionSpotsDoNotOverlap) {
+  const Scene sc = parse_scene(kTiny, "tiny.toml", ".");
+  std::mt19937_64 rng(3);
+  const auto spots = insertion_spots(sc.silo.geometry, {}, 60, rng);
+  EXPECT_EQ(spots.size(), 60u);
+  for (size_t a = 0; a < spots.size(); ++a) {
+    EXPECT_TRUE(sc.silo.geometry.inside(spots[a][0], spots[a][1]));
+    EXPECT_GE(spots[a][2], sc.silo.geometry.fill_bottom);
+    for (size_t b = a + 1; b < spots.size(); ++b) {
+      const double dx = spots[a][0] - spots[b][0], dy = spots[a][1] - spots[b][1], dz = spots[a][2] - spots[b][2];
+      EXPECT_GE(std::sqrt(dx * dx + dy * dy + dz * dz), 0.01);
+    }
+  }
+}
+
+// Runs the tiny silo through fill, settle and discharge and checks, after every chunk, that
+// no grain is lost and that no re-injected grain lands on another.
+TEST(SiloRun, ReinjectionConservesGrainsWithoutOverlap) {
+  const Scene sc = parse_scene(kTiny, "tiny.toml", ".");
+  const PreparedSilo prep = prepare_silo(sc);
+  Simulation sim(prep.system);
+  sim.enable_silo(silo_planes(sc.silo.geometry));
+  SiloDevice dev(sim, sc.silo);
+  Protocol proto(sc.silo.protocol, dev);
+  const double d = sc.silo.geometry.grain_diameter;
+  long last_reinjected = 0;
+  int chunks = 0;
+  while (proto.advance() && ++chunks < 200000) {
+    if (proto.state() == ProtocolState::fill) continue;
+    ASSERT_EQ(sim.grain_count(), 200);
+    if (dev.reinjected() != last_reinjected) {
+      last_reinjected = dev.reinjected();
+      // The grains just re-injected sit at the top, where they were put, on nobody.
+      const GrainSnapshot s = sim.snapshot();
+      for (const GrainMove& m : dev.last_moves()) {
+        EXPECT_GT(m.position[2], sc.silo.geometry.height - 4 * d);
+        for (size_t b = 0; b < s.id.size(); ++b) {
+          if (s.id[b] == m.id) {
+            for (int k = 0; k < 3; ++k) ASSERT_EQ(s.position[b][k], m.position[k]);
+            continue;
+          }
+          double r2 = 0;
+          for (int k = 0; k < 3; ++k) r2 += std::pow(m.position[k] - s.position[b][k], 2);
+          ASSERT_GE(std::sqrt(r2), d) << "grains " << m.id << ", " << s.id[b];
+        }
+      }
+      std::set<std::int64_t> ids(s.id.begin(), s.id.end());
+      ASSERT_EQ(ids.size(), 200u);
+    }
+    if (dev.reinjected() > 100) break;
+  }
+  EXPECT_GT(dev.reinjected(), 100) << "the silo did not discharge";
+  for (const Vec3d& x : sim.snapshot().position) {
+    EXPECT_GT(x[2], -sc.silo.geometry.outlet_depth - 10 * d);
+    EXPECT_LT(x[2], sc.silo.geometry.height);
+  }
+}
+
+}  // namespace
+}  // namespace silodem
