@@ -473,6 +473,10 @@ Scene build_silo_scene(const toml::table& root, const std::string& source, const
   pp.grain_count = static_cast<long>(grain_count);
   pp.t_wait = 10 * std::sqrt(g.orifice_diameter / g.gravity);
   pp.t_relax = std::sqrt(12 * d / g.gravity);
+  // 1e-9 J is the reference study's threshold for the quasi-2D silo; a 3D pile of 16 000
+  // grains of a kilogram keeps ringing near 1e-3 J for tens of seconds (measured).
+  pp.settle_kinetic_energy = q2d ? 1e-9 : 1e-3;
+  pp.settle_max_time = q2d ? 20 : 30;
   pp.fill_interval = q2d ? 0.02 : 0.05;
   pp.fill_batch = q2d ? 60 : 400;
   sc.silo.fill_velocity = q2d ? 1.0 : 2.0;

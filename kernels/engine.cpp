@@ -240,6 +240,10 @@ void Engine::restore(const EngineState& st) {
       Kokkos::deep_copy(exec_, list_.tangential_spring, hsp);
     }
   }
+  // The list was built here. (Before filling the mirrors below: on a host backend a mirror
+  // is the view itself.)
+  Kokkos::deep_copy(exec_, p_.position_at_build, p_.position);
+  exec_.fence("silodem::Engine::restore");
   // Now the state of the moment: positions, forces, wall springs.
   auto hx = Kokkos::create_mirror_view(p_.position);
   auto hf = Kokkos::create_mirror_view(p_.force);
@@ -253,7 +257,6 @@ void Engine::restore(const EngineState& st) {
       ht(i, a) = st.torque[i][a];
       for (int f = 0; f < nf; ++f) hs(i, f, a) = st.wall_spring[(static_cast<size_t>(i) * nf + f) * 3 + a];
     }
-  Kokkos::deep_copy(exec_, p_.position_at_build, p_.position);
   Kokkos::deep_copy(exec_, p_.position, hx);
   Kokkos::deep_copy(exec_, p_.force, hf);
   Kokkos::deep_copy(exec_, p_.torque, ht);

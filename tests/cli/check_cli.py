@@ -186,20 +186,41 @@ def silo():
         check(c["normal_force"].shape == (n, 3) and c["tangential_force"].shape == (n, 3), "contact shapes")
         check((c["id_b"][:] == -1).any(), "no wall contacts (id_b = -1) in the clog snapshot")
 
-    # Interrupted at a step inside the second avalanche cycle, then resumed.
-    part = os.path.join(work, "resumed")
-    shutil.rmtree(part, ignore_errors=True)
-    r = run(["run", tiny_silo, "--quiet", "--stop-after-steps", str(s["steps"] // 2)], part)
-    check(r.returncode == 0, f"stop-after-steps failed: {r.stderr}")
-    check(os.path.exists(os.path.join(part, "checkpoint.h5")), "no checkpoint written")
-    check(not os.path.exists(os.path.join(part, "summary.json")), "an interrupted run wrote summary.json")
-    r = subprocess.run([silodem, "resume", part, "--quiet"], capture_output=True, text=True, timeout=600)
-    check(r.returncode == 0, f"resume failed: {r.stderr}")
+    # Interrupted, then resumed: at step 45 000 (inside the first perturbation: t = 0.45 s) and
+    # half-way through the run.
     a = open(os.path.join(full, "avalanches.csv")).read()
-    b = open(os.path.join(part, "avalanches.csv")).read()
-    check(a == b, "resumed avalanche list differs from the uninterrupted one:\n" + a + "\n---\n" + b)
-    s2 = json.load(open(os.path.join(part, "summary.json")))
-    check(s2["steps"] == s["steps"], "step counts differ")
+    for stop in (45000, s["steps"] // 2):
+        part = os.path.join(work, f"resumed_{stop}")
+        shutil.rmtree(part, ignore_errors=True)
+        r = run(["run", tiny_silo, "--quiet", "--stop-after-steps", str(stop)], part)
+        check(r.returncode == 0, f"stop-after-steps failed: {r.stderr}")
+        check(os.path.exists(os.path.join(part, "checkpoint.h5")), "no checkpoint written")
+        check(not os.path.exists(os.path.join(part, "summary.json")), "an interrupted run wrote summary.json")
+        r = subprocess.run([silodem, "resume", part, "--quiet"], capture_output=True, text=True, timeout=600)
+        check(r.returncode == 0, f"resume failed: {r.stderr}")
+        b = open(os.path.join(part, "avalanches.csv")).read()
+        check(a == b, f"resumed at {stop}: avalanche list differs from the uninterrupted one:\n" + a + "\n---\n" + b)
+        s2 = json.load(open(os.path.join(part, "summary.json")))
+        check(s2["steps"] == s["steps"], "step counts differ")
+
+    # SIGINT in the middle of the discharge: a checkpoint, exit status 130, and a resume that
+    # again gives the uninterrupted avalanche list.
+    import signal
+    sig = os.path.join(work, "sigint")
+    shutil.rmtree(sig, ignore_errors=True)
+    p = subprocess.Popen([silodem, "run", tiny_silo, "--progress", "json", "--out", sig],
+                         stderr=subprocess.PIPE, text=True)
+    for line in p.stderr:
+        if line.startswith("{") and json.loads(line)["state"] in ("flow", "perturb", "relax"):
+            p.send_signal(signal.SIGINT)
+            break
+    p.stderr.read()
+    rc = p.wait(timeout=600)
+    check(rc == 130, f"SIGINT: exit status {rc}, expected 130")
+    check(os.path.exists(os.path.join(sig, "checkpoint.h5")), "SIGINT: no checkpoint")
+    r = subprocess.run([silodem, "resume", sig, "--quiet"], capture_output=True, text=True, timeout=600)
+    check(r.returncode == 0, f"resume after SIGINT failed: {r.stderr}")
+    check(open(os.path.join(sig, "avalanches.csv")).read() == a, "resume after SIGINT differs")
 
     # Silo input errors, before anything runs.
     for args, must in [(["--set", "scene.orifice_diameter=0.2"], "scene.orifice_diameter"),
