@@ -21,17 +21,24 @@ hid_t ok(hid_t h, const std::string& what) {
 template <class T>
 hid_t h5type();
 template <>
-hid_t h5type<double>() { return H5T_NATIVE_DOUBLE; }
+hid_t h5type<double>() {
+  return H5T_NATIVE_DOUBLE;
+}
 template <>
-hid_t h5type<std::int64_t>() { return H5T_NATIVE_INT64; }
+hid_t h5type<std::int64_t>() {
+  return H5T_NATIVE_INT64;
+}
 template <>
-hid_t h5type<int>() { return H5T_NATIVE_INT; }
+hid_t h5type<int>() {
+  return H5T_NATIVE_INT;
+}
 
 template <class T>
 void put(hid_t f, const char* name, const std::vector<T>& v) {
   const hsize_t n = v.size();
   const hid_t space = ok(H5Screate_simple(1, &n, nullptr), name);
-  const hid_t d = ok(H5Dcreate2(f, name, h5type<T>(), space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
+  const hid_t d =
+      ok(H5Dcreate2(f, name, h5type<T>(), space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
   if (n > 0 && H5Dwrite(d, h5type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) < 0)
     throw std::runtime_error(std::string("checkpoint: writing ") + name + " failed");
   H5Dclose(d);
@@ -55,7 +62,8 @@ void put_text(hid_t f, const char* name, const std::string& s) {
   std::vector<char> bytes(s.begin(), s.end());
   const hsize_t n = bytes.size();
   const hid_t space = ok(H5Screate_simple(1, &n, nullptr), name);
-  const hid_t d = ok(H5Dcreate2(f, name, H5T_NATIVE_CHAR, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
+  const hid_t d =
+      ok(H5Dcreate2(f, name, H5T_NATIVE_CHAR, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
   if (n > 0) H5Dwrite(d, H5T_NATIVE_CHAR, H5S_ALL, H5S_ALL, H5P_DEFAULT, bytes.data());
   H5Dclose(d);
   H5Sclose(space);
@@ -89,7 +97,8 @@ std::vector<Vec3d> unflat(const std::vector<double>& v) {
 void write_checkpoint(const std::string& path, const Checkpoint& c) {
   const std::string tmp = path + ".tmp";
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-  const hid_t f = ok(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), "creating " + tmp);
+  const hid_t f =
+      ok(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), "creating " + tmp);
   const EngineState& e = c.engine;
   nlohmann::json meta = c.meta;
   meta["format"] = kFormat;
@@ -101,8 +110,8 @@ void write_checkpoint(const std::string& path, const Checkpoint& c) {
                     {"wall_features", e.wall_features},
                     {"silo", e.silo},
                     {"counters",
-                     {e.counters.crossings_down, e.counters.crossings_up, e.counters.last_crossing_step,
-                      e.counters.reinjected}},
+                     {e.counters.crossings_down, e.counters.crossings_up,
+                      e.counters.last_crossing_step, e.counters.reinjected}},
                     {"planes", {e.planes.detector_z, e.planes.reinject_z}},
                     {"perturbation",
                      {{"active", e.perturbation.active},
@@ -143,7 +152,8 @@ Checkpoint read_checkpoint(const std::string& path) {
   try {
     c.meta = nlohmann::json::parse(get_text(f, "meta"));
     if (c.meta.value("format", 0) != kFormat)
-      throw std::invalid_argument(path + ": checkpoint format " + std::to_string(c.meta.value("format", 0)) +
+      throw std::invalid_argument(path + ": checkpoint format " +
+                                  std::to_string(c.meta.value("format", 0)) +
                                   ", this silodem reads format " + std::to_string(kFormat));
     c.scene_toml = get_text(f, "scene");
     c.scene_source = c.meta.value("scene_source", std::string("checkpoint"));
@@ -168,7 +178,8 @@ Checkpoint read_checkpoint(const std::string& path) {
     e.perturbation.vz = p.at("vz");
     e.perturbation.horizontal = p.at("horizontal");
     e.perturbation.seed = p.at("seed");
-    for (int v : m.at("floor_open").get<std::vector<int>>()) e.floor_open.push_back(static_cast<char>(v));
+    for (int v : m.at("floor_open").get<std::vector<int>>())
+      e.floor_open.push_back(static_cast<char>(v));
     e.id = get<std::int64_t>(f, "id");
     e.radius = get<double>(f, "radius");
     e.position = unflat(get<double>(f, "position"));

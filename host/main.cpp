@@ -20,7 +20,8 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", SILODEM_VERSION_STRING);
 
-  auto* info = app.add_subcommand("info", "Kokkos version, backends, execution space, threads/devices");
+  auto* info =
+      app.add_subcommand("info", "Kokkos version, backends, execution space, threads/devices");
 
   silodem::SiloRunOptions options;
   options.base.out_dir = "";
@@ -36,8 +37,9 @@ int main(int argc, char** argv) {
                   "Silo runs: wall seconds between checkpoints (0: only on SIGINT/SIGTERM)")
         ->check(CLI::NonNegativeNumber)
         ->capture_default_str();
-    c->add_option("--stop-after-steps", options.stop_after_steps,
-                  "Silo runs: checkpoint and stop once this many steps are done (for testing restart)")
+    c->add_option(
+         "--stop-after-steps", options.stop_after_steps,
+         "Silo runs: checkpoint and stop once this many steps are done (for testing restart)")
         ->check(CLI::NonNegativeNumber);
   };
 
@@ -50,7 +52,8 @@ int main(int argc, char** argv) {
   run->add_option("--set", overrides, "Override a scene key: table.key=value (repeatable)");
   common(run);
 
-  auto* resume = app.add_subcommand("resume", "Continue an interrupted silo run from DIR/checkpoint.h5");
+  auto* resume =
+      app.add_subcommand("resume", "Continue an interrupted silo run from DIR/checkpoint.h5");
   std::string resume_dir;
   resume->add_option("dir", resume_dir, "Output directory of the run")->required();
   common(resume);
@@ -69,12 +72,15 @@ int main(int argc, char** argv) {
   }
   options.base.progress =
       progress == "json" ? silodem::ProgressFormat::json : silodem::ProgressFormat::text;
-  const std::string where = *resume ? resume_dir : (scene_path.empty() ? "the default scene" : scene_path);
+  const std::string where =
+      *resume ? resume_dir : (scene_path.empty() ? "the default scene" : scene_path);
   if (options.base.profile) silodem::Runtime::enable_kernel_timer();
   struct Report {
     bool on;
     ~Report() {
-      if (on) std::fprintf(stderr, "time per kernel:\n%s", silodem::Runtime::kernel_timer_report().c_str());
+      if (on)
+        std::fprintf(stderr, "time per kernel:\n%s",
+                     silodem::Runtime::kernel_timer_report().c_str());
     }
   } report{options.base.profile};
   try {
@@ -85,7 +91,8 @@ int main(int argc, char** argv) {
       // The README's first command: the quasi-2D reference silo, a few avalanches.
       std::vector<std::string> sets = {"protocol.avalanches=5"};
       sets.insert(sets.end(), overrides.begin(), overrides.end());
-      scene = silodem::parse_scene(silodem::kDefaultSceneToml, "silo/scenes/quasi2d.toml (built in)", ".", sets);
+      scene = silodem::parse_scene(silodem::kDefaultSceneToml,
+                                   "silo/scenes/quasi2d.toml (built in)", ".", sets);
     } else {
       scene = silodem::load_scene(scene_path, overrides);
     }

@@ -28,8 +28,8 @@ void dataset(hid_t group, const char* name, hid_t type, const void* data, hsize_
              hsize_t cols) {
   const hsize_t dims[2] = {rows, cols};
   const hid_t space = checked(H5Screate_simple(cols > 1 ? 2 : 1, dims, nullptr), "H5Screate");
-  const hid_t d = checked(
-      H5Dcreate2(group, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
+  const hid_t d =
+      checked(H5Dcreate2(group, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
   if (rows > 0) check(H5Dwrite(d, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), name);
   H5Dclose(d);
   H5Sclose(space);
@@ -57,7 +57,8 @@ SnapshotWriter::SnapshotWriter(std::string dir, std::string stem, bool append)
   fs::create_directories(dir_);
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   if (append && fs::exists(h5_path())) {
-    const hid_t f = checked(H5Fopen(h5_path().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), "opening " + h5_path());
+    const hid_t f =
+        checked(H5Fopen(h5_path().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), "opening " + h5_path());
     for (int k = 0;; ++k) {
       const std::string name = "/snapshots/" + std::to_string(k);
       if (H5Lexists(f, name.c_str(), H5P_DEFAULT) <= 0) break;
@@ -87,7 +88,9 @@ SnapshotWriter::SnapshotWriter(std::string dir, std::string stem, bool append)
   write_xdmf();
 }
 
-std::string SnapshotWriter::h5_path() const { return (fs::path(dir_) / (stem_ + ".h5")).string(); }
+std::string SnapshotWriter::h5_path() const {
+  return (fs::path(dir_) / (stem_ + ".h5")).string();
+}
 std::string SnapshotWriter::xdmf_path() const {
   return (fs::path(dir_) / (stem_ + ".xdmf")).string();
 }
@@ -97,14 +100,16 @@ int SnapshotWriter::write(const GrainSnapshot& s, const std::vector<ContactRecor
   const std::size_t n = s.id.size();
   std::vector<std::size_t> order(n);
   std::iota(order.begin(), order.end(), 0);
-  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return s.id[a] < s.id[b]; });
+  std::sort(order.begin(), order.end(),
+            [&](std::size_t a, std::size_t b) { return s.id[a] < s.id[b]; });
   std::vector<std::int64_t> id(n);
   std::vector<double> radius(n);
   for (std::size_t k = 0; k < n; ++k) {
     id[k] = s.id[order[k]];
     radius[k] = s.radius[order[k]];
   }
-  const hid_t f = checked(H5Fopen(h5_path().c_str(), H5F_ACC_RDWR, H5P_DEFAULT), "opening " + h5_path());
+  const hid_t f =
+      checked(H5Fopen(h5_path().c_str(), H5F_ACC_RDWR, H5P_DEFAULT), "opening " + h5_path());
   const std::string name = "/snapshots/" + std::to_string(index);
   const hid_t g = checked(H5Gcreate2(f, name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
   attribute(g, "time", H5T_NATIVE_DOUBLE, &s.time);
@@ -113,9 +118,11 @@ int SnapshotWriter::write(const GrainSnapshot& s, const std::vector<ContactRecor
   dataset(g, "radius", H5T_NATIVE_DOUBLE, radius.data(), n, 1);
   dataset(g, "position", H5T_NATIVE_DOUBLE, flatten(s.position, order).data(), n, 3);
   dataset(g, "velocity", H5T_NATIVE_DOUBLE, flatten(s.velocity, order).data(), n, 3);
-  dataset(g, "angular_velocity", H5T_NATIVE_DOUBLE, flatten(s.angular_velocity, order).data(), n, 3);
+  dataset(g, "angular_velocity", H5T_NATIVE_DOUBLE, flatten(s.angular_velocity, order).data(), n,
+          3);
   if (contacts) {
-    const hid_t c = checked(H5Gcreate2(g, "contacts", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), "contacts");
+    const hid_t c =
+        checked(H5Gcreate2(g, "contacts", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), "contacts");
     const std::size_t m = contacts->size();
     std::vector<std::int64_t> a(m), b(m);
     std::vector<double> fn(3 * m), ft(3 * m), ov(m);
@@ -161,9 +168,11 @@ void SnapshotWriter::write_xdmf() const {
     x += fmt::format("   <Grid Name=\"snapshot_{}\" GridType=\"Uniform\">\n", e.index);
     x += fmt::format("    <Time Value=\"{:.17g}\"/>\n", e.time);
     x += fmt::format(
-        "    <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"{}\" NodesPerElement=\"1\"/>\n",
+        "    <Topology TopologyType=\"Polyvertex\" NumberOfElements=\"{}\" "
+        "NodesPerElement=\"1\"/>\n",
         e.n);
-    x += "    <Geometry GeometryType=\"XYZ\">\n" + item("position", "Float", 8, 3) + "    </Geometry>\n";
+    x += "    <Geometry GeometryType=\"XYZ\">\n" + item("position", "Float", 8, 3) +
+         "    </Geometry>\n";
     x += "    <Attribute Name=\"radius\" AttributeType=\"Scalar\" Center=\"Node\">\n" +
          item("radius", "Float", 8, 1) + "    </Attribute>\n";
     x += "    <Attribute Name=\"id\" AttributeType=\"Scalar\" Center=\"Node\">\n" +

@@ -9,22 +9,32 @@ namespace silodem {
 
 const char* state_name(ProtocolState s) {
   switch (s) {
-    case ProtocolState::fill: return "fill";
-    case ProtocolState::settle: return "settle";
-    case ProtocolState::flow: return "flow";
-    case ProtocolState::clog: return "clog";
-    case ProtocolState::perturb: return "perturb";
-    case ProtocolState::relax: return "relax";
-    case ProtocolState::done: return "done";
+    case ProtocolState::fill:
+      return "fill";
+    case ProtocolState::settle:
+      return "settle";
+    case ProtocolState::flow:
+      return "flow";
+    case ProtocolState::clog:
+      return "clog";
+    case ProtocolState::perturb:
+      return "perturb";
+    case ProtocolState::relax:
+      return "relax";
+    case ProtocolState::done:
+      return "done";
   }
   return "?";
 }
 
 namespace {
-long long net(const SiloCounters& c) { return c.crossings_down - c.crossings_up; }
+long long net(const SiloCounters& c) {
+  return c.crossings_down - c.crossings_up;
+}
 }  // namespace
 
-Protocol::Protocol(const ProtocolParams& params, ProtocolDevice& device) : p_(params), dev_(device) {
+Protocol::Protocol(const ProtocolParams& params, ProtocolDevice& device)
+    : p_(params), dev_(device) {
   wait_steps_ = steps_of(p_.t_wait);
   pert_steps_ = steps_of(p_.t_pert);
   relax_steps_ = steps_of(p_.t_relax);
@@ -38,7 +48,8 @@ long Protocol::steps_of(double seconds) const {
 }
 
 long Protocol::counted() const {
-  return std::count_if(avalanches_.begin(), avalanches_.end(), [](const Avalanche& a) { return a.counted; });
+  return std::count_if(avalanches_.begin(), avalanches_.end(),
+                       [](const Avalanche& a) { return a.counted; });
 }
 
 std::array<double, kProtocolStates> Protocol::state_time() const {
@@ -136,7 +147,8 @@ bool Protocol::advance() {
       dev_.reinject();
       now = dev_.step();
       const SiloCounters c = dev_.counters();
-      if (c.last_crossing_step > std::max(window_start_, last_activity_)) last_activity_ = c.last_crossing_step;
+      if (c.last_crossing_step > std::max(window_start_, last_activity_))
+        last_activity_ = c.last_crossing_step;
       deadline = std::max(window_start_, last_activity_) + wait_steps_;
       if (now >= deadline) {
         record(static_cast<long>(net(c) - net_base_), window_start_,
@@ -169,7 +181,8 @@ bool Protocol::advance() {
       dev_.reinject();
       now = dev_.step();
       const SiloCounters c = dev_.counters();
-      if (c.last_crossing_step > std::max(window_start_, last_activity_)) last_activity_ = c.last_crossing_step;
+      if (c.last_crossing_step > std::max(window_start_, last_activity_))
+        last_activity_ = c.last_crossing_step;
       deadline = std::max(window_start_, last_activity_) + wait_steps_;
       if (now >= deadline) {
         // Clogged again before counting resumed: the perturbation freed nothing that lasted.
@@ -193,10 +206,14 @@ nlohmann::json Protocol::save() const {
   nlohmann::json a = nlohmann::json::array();
   for (const Avalanche& v : avalanches_)
     a.push_back({v.index, v.size, v.t_start, v.t_clog, v.duration, v.flow_rate, v.counted});
-  return {{"state", static_cast<int>(state_)}, {"state_start", state_start_},
-          {"window_start", window_start_},     {"last_activity", last_activity_},
-          {"net_base", net_base_},             {"next_insert", next_insert_},
-          {"state_steps", state_steps_},       {"avalanches", a},
+  return {{"state", static_cast<int>(state_)},
+          {"state_start", state_start_},
+          {"window_start", window_start_},
+          {"last_activity", last_activity_},
+          {"net_base", net_base_},
+          {"next_insert", next_insert_},
+          {"state_steps", state_steps_},
+          {"avalanches", a},
           {"stop_reason", stop_reason_}};
 }
 

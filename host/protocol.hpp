@@ -22,11 +22,11 @@ constexpr int kProtocolStates = 7;
 const char* state_name(ProtocolState s);
 
 struct ProtocolParams {
-  long avalanches = 200;        // counted avalanches to record
-  bool count_first = false;     // does the avalanche after the first opening count?
-  double t_wait = 0;            // s without a crossing that make a clog
-  double t_pert = 0.5;          // s of perturbation
-  double t_relax = 0;           // s after the perturbation before counting again
+  long avalanches = 200;                // counted avalanches to record
+  bool count_first = false;             // does the avalanche after the first opening count?
+  double t_wait = 0;                    // s without a crossing that make a clog
+  double t_pert = 0.5;                  // s of perturbation
+  double t_relax = 0;                   // s after the perturbation before counting again
   double settle_kinetic_energy = 1e-9;  // J
   double settle_max_time = 20;          // s; beyond it the run stops with an error
   double settle_check_interval = 0.01;  // s between kinetic-energy checks
@@ -40,10 +40,10 @@ struct ProtocolParams {
 
 struct Avalanche {
   long index = 0;
-  long size = 0;        // net grains across the detection plane
-  double t_start = 0;   // flow (re)started
-  double t_clog = 0;    // last crossing (t_start if none)
-  double duration = 0;  // t_clog - t_start
+  long size = 0;         // net grains across the detection plane
+  double t_start = 0;    // flow (re)started
+  double t_clog = 0;     // last crossing (t_start if none)
+  double duration = 0;   // t_clog - t_start
   double flow_rate = 0;  // size / duration, 0 for an instantaneous one
   bool counted = true;
 };
@@ -112,7 +112,7 @@ class Protocol {
 struct AvalancheStatistics {
   long n = 0;
   double mean = 0, std = 0, stderr_ = 0;  // sample standard deviation (n - 1)
-  double mean_flow_rate = 0;             // sum of sizes / sum of durations
+  double mean_flow_rate = 0;              // sum of sizes / sum of durations
 };
 AvalancheStatistics statistics(const std::vector<Avalanche>& all);
 

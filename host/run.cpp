@@ -22,8 +22,7 @@ PreparedRun prepare_run(const Scene& scene) {
   PreparedRun r;
   r.scene = scene;
   SystemSpec& sys = r.scene.system;
-  const TimestepReport ts =
-      resolve_timestep(sys, scene.run.timestep, scene.run.force_timestep);
+  const TimestepReport ts = resolve_timestep(sys, scene.run.timestep, scene.run.force_timestep);
   sys.timestep = ts.timestep;
   double d_max = 0;
   for (const GrainSpec& g : sys.grains) d_max = std::max(d_max, g.diameter);
@@ -60,7 +59,8 @@ int run_particles(const PreparedRun& run, const RunOptions& options) {
   // is always written.
   const double every = run.scene.output.snapshot_every;
   auto snapshot_step = [&](long k) {
-    return every > 0 ? std::min(total_steps, static_cast<long>(std::ceil(k * every / run.timestep - 1e-9)))
+    return every > 0 ? std::min(total_steps,
+                                static_cast<long>(std::ceil(k * every / run.timestep - 1e-9)))
                      : total_steps;
   };
   long next_snapshot_index = 1;
@@ -94,7 +94,8 @@ int run_particles(const PreparedRun& run, const RunOptions& options) {
           1L, static_cast<long>(chunk * std::min(10.0, options.progress_interval / dt_wall)));
     if (sim.step_count() == next_snapshot) {
       writer.write(sim.snapshot());
-      while (snapshot_step(next_snapshot_index) <= sim.step_count() && sim.step_count() < total_steps)
+      while (snapshot_step(next_snapshot_index) <= sim.step_count() &&
+             sim.step_count() < total_steps)
         ++next_snapshot_index;
     }
     const auto now = Clock::now();
@@ -115,8 +116,8 @@ int run_particles(const PreparedRun& run, const RunOptions& options) {
         std::fprintf(stderr, "%s\n", p.dump().c_str());
       } else {
         std::fprintf(stderr, "  t = %.4g s of %.4g (%5.1f %%)  %.3g particle-steps/s  ETA %s\n",
-                     sim.time(), total_steps * run.timestep,
-                     100.0 * sim.step_count() / total_steps, rate, format_duration(eta).c_str());
+                     sim.time(), total_steps * run.timestep, 100.0 * sim.step_count() / total_steps,
+                     rate, format_duration(eta).c_str());
       }
     }
   }

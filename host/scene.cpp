@@ -25,10 +25,14 @@ std::string join(const std::vector<std::string>& v) {
 
 std::string describe(const toml::node& n) {
   std::ostringstream o;
-  if (n.is_string()) o << '"' << *n.value<std::string>() << '"';
-  else if (n.is_table()) o << "a table";
-  else if (n.is_array()) o << "an array";
-  else n.visit([&](auto&& v) { o << v; });
+  if (n.is_string())
+    o << '"' << *n.value<std::string>() << '"';
+  else if (n.is_table())
+    o << "a table";
+  else if (n.is_array())
+    o << "an array";
+  else
+    n.visit([&](auto&& v) { o << v; });
   return o.str();
 }
 
@@ -42,8 +46,8 @@ class Section {
       bool ok = false;
       for (const auto& a : allowed) ok = ok || a == key;
       if (!ok)
-        throw SceneError(fmt::format("unknown key '{}' in [{}]; allowed keys: {}", name(key),
-                                     path_, join(allowed)));
+        throw SceneError(fmt::format("unknown key '{}' in [{}]; allowed keys: {}", name(key), path_,
+                                     join(allowed)));
     }
   }
 
@@ -87,32 +91,40 @@ class Section {
     const std::string v = string(key, fallback);
     for (const auto& a : allowed)
       if (a == v) return v;
-    throw SceneError(fmt::format("{} = \"{}\": allowed values are {}", name(key), v, join(allowed)));
+    throw SceneError(
+        fmt::format("{} = \"{}\": allowed values are {}", name(key), v, join(allowed)));
   }
   Vec3d vec3(const std::string& key) const {
     const toml::node* n = t_.get(key);
     if (!n) throw SceneError(fmt::format("missing key '{}' (an array of 3 numbers)", name(key)));
     const toml::array* a = n->as_array();
     if (!a || a->size() != 3)
-      throw SceneError(fmt::format("{} = {}: must be an array of 3 numbers", name(key), describe(*n)));
+      throw SceneError(
+          fmt::format("{} = {}: must be an array of 3 numbers", name(key), describe(*n)));
     Vec3d out{};
     for (size_t i = 0; i < 3; ++i) {
       const toml::node& e = *a->get(i);
-      if (auto f = e.as_floating_point()) out[i] = f->get();
-      else if (auto in = e.as_integer()) out[i] = static_cast<double>(in->get());
-      else throw SceneError(fmt::format("{}[{}] = {}: must be a number", name(key), i, describe(e)));
+      if (auto f = e.as_floating_point())
+        out[i] = f->get();
+      else if (auto in = e.as_integer())
+        out[i] = static_cast<double>(in->get());
+      else
+        throw SceneError(fmt::format("{}[{}] = {}: must be a number", name(key), i, describe(e)));
       if (!std::isfinite(out[i]))
         throw SceneError(fmt::format("{}[{}] = {}: must be finite", name(key), i, out[i]));
     }
     return out;
   }
-  Vec3d vec3(const std::string& key, Vec3d fallback) const { return has(key) ? vec3(key) : fallback; }
+  Vec3d vec3(const std::string& key, Vec3d fallback) const {
+    return has(key) ? vec3(key) : fallback;
+  }
   std::array<bool, 3> bool3(const std::string& key, std::array<bool, 3> fallback) const {
     const toml::node* n = t_.get(key);
     if (!n) return fallback;
     const toml::array* a = n->as_array();
     if (!a || a->size() != 3)
-      throw SceneError(fmt::format("{} = {}: must be an array of 3 booleans", name(key), describe(*n)));
+      throw SceneError(
+          fmt::format("{} = {}: must be an array of 3 booleans", name(key), describe(*n)));
     std::array<bool, 3> out{};
     for (size_t i = 0; i < 3; ++i) {
       auto b = a->get(i)->as_boolean();
@@ -137,7 +149,8 @@ void require(bool ok, const std::string& key, double value, const std::string& a
   if (!ok) throw SceneError(fmt::format("{} = {}: {}", key, value, allowed));
 }
 
-double positive(const Section& s, const std::string& key, double fallback, const std::string& unit) {
+double positive(const Section& s, const std::string& key, double fallback,
+                const std::string& unit) {
   const double v = s.number(key, fallback);
   require(v > 0 && std::isfinite(v), s.name(key), v, "must be > 0 (" + unit + ")");
   return v;
@@ -145,7 +158,8 @@ double positive(const Section& s, const std::string& key, double fallback, const
 
 Material parse_material(const toml::table* t, const std::string& path, Material m) {
   if (!t) return m;
-  const Section s(*t, path, {"density", "youngs_modulus", "poisson_ratio", "restitution", "friction"});
+  const Section s(*t, path,
+                  {"density", "youngs_modulus", "poisson_ratio", "restitution", "friction"});
   m.density = positive(s, "density", m.density, "kg/m^3");
   m.youngs_modulus = positive(s, "youngs_modulus", m.youngs_modulus, "Pa");
   m.poisson_ratio = s.number("poisson_ratio", m.poisson_ratio);
@@ -163,8 +177,8 @@ Material parse_material(const toml::table* t, const std::string& path, Material 
 double unit_check(const Section& s, const std::string& key, const Vec3d& v) {
   const double n = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
   if (!(n > 0))
-    throw SceneError(fmt::format("{} = [{}, {}, {}]: must be a non-zero vector", s.name(key), v[0],
-                                 v[1], v[2]));
+    throw SceneError(
+        fmt::format("{} = [{}, {}, {}]: must be a non-zero vector", s.name(key), v[0], v[1], v[2]));
   return n;
 }
 
@@ -173,9 +187,10 @@ WallSpec parse_wall(const toml::table& t, const std::string& path) {
   w.name = path;
   const toml::node* type = t.get("type");
   if (!type || !type->is_string())
-    throw SceneError(fmt::format("{}.type: missing or not a string; allowed values are plane, "
-                                 "rectangle, cylinder, floor_with_hole",
-                                 path));
+    throw SceneError(
+        fmt::format("{}.type: missing or not a string; allowed values are plane, "
+                    "rectangle, cylinder, floor_with_hole",
+                    path));
   const std::string kind = *type->value<std::string>();
   if (kind == "plane") {
     const Section s(t, path, {"type", "point", "normal"});
@@ -193,8 +208,9 @@ WallSpec parse_wall(const toml::table& t, const std::string& path) {
     unit_check(s, "axis_u", w.axis_u);
     const toml::array* hs = s.node("half_size") ? s.node("half_size")->as_array() : nullptr;
     if (!hs || hs->size() != 2)
-      throw SceneError(path + ".half_size: must be an array of 2 positive numbers [along axis_u, "
-                              "along normal x axis_u] (m)");
+      throw SceneError(path +
+                       ".half_size: must be an array of 2 positive numbers [along axis_u, "
+                       "along normal x axis_u] (m)");
     for (size_t i = 0; i < 2; ++i) {
       auto f = hs->get(i)->value<double>();
       if (!f || !(*f > 0))
@@ -213,27 +229,31 @@ WallSpec parse_wall(const toml::table& t, const std::string& path) {
     unit_check(s, "axis", w.axis);
     w.radius = positive(s, "radius", 0.0, "m");
   } else if (kind == "floor_with_hole") {
-    const Section s(t, path, {"type", "point", "normal", "hole", "hole_diameter", "slot_axis", "open"});
+    const Section s(t, path,
+                    {"type", "point", "normal", "hole", "hole_diameter", "slot_axis", "open"});
     w.type = WallType::floor_with_hole;
     w.point = s.vec3("point");
     w.normal = s.vec3("normal", {0, 0, 1});
     unit_check(s, "normal", w.normal);
     w.hole = s.choice("hole", {"circle", "slot"}, "circle") == "circle" ? HoleShape::circle
-                                                                         : HoleShape::slot;
+                                                                        : HoleShape::slot;
     w.hole_diameter = positive(s, "hole_diameter", 0.0, "m; circle diameter or slot width");
     w.axis_u = s.vec3("slot_axis", {0, 1, 0});
     if (w.hole == HoleShape::slot) {
       const double c = std::fabs(w.normal[0] * w.axis_u[0] + w.normal[1] * w.axis_u[1] +
                                  w.normal[2] * w.axis_u[2]) /
                        (unit_check(s, "normal", w.normal) * unit_check(s, "slot_axis", w.axis_u));
-      if (c > 1e-9) throw SceneError(path + ".slot_axis: must lie in the floor plane (normal to "
-                                            "'normal')");
+      if (c > 1e-9)
+        throw SceneError(path +
+                         ".slot_axis: must lie in the floor plane (normal to "
+                         "'normal')");
     }
     w.open = s.boolean("open", true);
   } else {
-    throw SceneError(fmt::format("{}.type = \"{}\": allowed values are plane, rectangle, cylinder, "
-                                 "floor_with_hole",
-                                 path, kind));
+    throw SceneError(
+        fmt::format("{}.type = \"{}\": allowed values are plane, rectangle, cylinder, "
+                    "floor_with_hole",
+                    path, kind));
   }
   return w;
 }
@@ -254,7 +274,8 @@ GrainSpec parse_grain(const toml::table& t, const std::string& path) {
 void apply_override(toml::table& root, const std::string& assignment) {
   const auto eq = assignment.find('=');
   if (eq == std::string::npos || eq == 0)
-    throw SceneError(fmt::format("--set {}: expected key=value, e.g. run.duration=0.5", assignment));
+    throw SceneError(
+        fmt::format("--set {}: expected key=value, e.g. run.duration=0.5", assignment));
   const std::string key = assignment.substr(0, eq);
   const std::string text = assignment.substr(eq + 1);
   toml::table parsed;
@@ -266,7 +287,8 @@ void apply_override(toml::table& root, const std::string& assignment) {
   std::vector<std::string> parts;
   std::stringstream ss(key);
   for (std::string p; std::getline(ss, p, '.');) {
-    if (p.empty()) throw SceneError(fmt::format("--set {}: empty component in key '{}'", assignment, key));
+    if (p.empty())
+      throw SceneError(fmt::format("--set {}: empty component in key '{}'", assignment, key));
     parts.push_back(p);
   }
   toml::table* t = &root;
@@ -277,9 +299,10 @@ void apply_override(toml::table& root, const std::string& assignment) {
       n = t->get(parts[i]);
     }
     if (!n->is_table())
-      throw SceneError(fmt::format("--set {}: '{}' is not a table (arrays such as [[grains]] "
-                                   "cannot be set from the command line)",
-                                   assignment, parts[i]));
+      throw SceneError(
+          fmt::format("--set {}: '{}' is not a table (arrays such as [[grains]] "
+                      "cannot be set from the command line)",
+                      assignment, parts[i]));
     t = n->as_table();
   }
   t->insert_or_assign(parts.back(), *parsed.get("v"));
@@ -291,10 +314,12 @@ double parse_timestep(const Section& s) {
   if (n->is_string()) {
     const std::string v = *n->value<std::string>();
     if (v == "auto") return 0;
-    throw SceneError(fmt::format("{} = \"{}\": must be a number > 0 (s) or \"auto\"", s.name("timestep"), v));
+    throw SceneError(
+        fmt::format("{} = \"{}\": must be a number > 0 (s) or \"auto\"", s.name("timestep"), v));
   }
   const double dt = s.number("timestep");
-  require(dt > 0 && std::isfinite(dt), s.name("timestep"), dt, "must be a number > 0 (s) or \"auto\"");
+  require(dt > 0 && std::isfinite(dt), s.name("timestep"), dt,
+          "must be a number > 0 (s) or \"auto\"");
   return dt;
 }
 
@@ -311,9 +336,10 @@ void validate_grains(const Scene& sc, const std::string& where) {
       const char ax = "xyz"[a];
       const double x = g[i].position[a];
       if (!(x >= d.min[a] && x <= d.max[a]))
-        throw SceneError(fmt::format("{}: grain {} has {} = {} m, outside the domain [{}, {}] "
-                                     "(scene.domain.min/max)",
-                                     where, g[i].id, ax, x, d.min[a], d.max[a]));
+        throw SceneError(
+            fmt::format("{}: grain {} has {} = {} m, outside the domain [{}, {}] "
+                        "(scene.domain.min/max)",
+                        where, g[i].id, ax, x, d.min[a], d.max[a]));
     }
   }
 }
@@ -322,14 +348,16 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
                             const std::string& base_dir) {
   Scene sc;
   sc.source = source;
-  const Section top(root, "", {"scene", "grain_material", "wall_material", "grains", "walls", "run", "output"});
+  const Section top(
+      root, "", {"scene", "grain_material", "wall_material", "grains", "walls", "run", "output"});
   const toml::table* scene_t = top.table("scene");
   if (!scene_t) throw SceneError("missing table [scene]");
   const Section scene(*scene_t, "scene", {"kind", "gravity", "domain", "grains_file"});
   sc.kind = scene.choice("kind", {"particles"}, "particles");
   sc.system.gravity = scene.vec3("gravity", {0, 0, -9.81});
   const toml::table* dom_t = scene.table("domain");
-  if (!dom_t) throw SceneError("missing key scene.domain = {min = [...], max = [...], periodic = [...]}");
+  if (!dom_t)
+    throw SceneError("missing key scene.domain = {min = [...], max = [...], periodic = [...]}");
   const Section dom(*dom_t, "scene.domain", {"min", "max", "periodic"});
   sc.system.domain.min = dom.vec3("min");
   sc.system.domain.max = dom.vec3("max");
@@ -339,7 +367,8 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
       throw SceneError(fmt::format("scene.domain: max[{0}] = {1} must exceed min[{0}] = {2}", a,
                                    sc.system.domain.max[a], sc.system.domain.min[a]));
 
-  sc.system.grain_material = parse_material(top.table("grain_material"), "grain_material", Material{});
+  sc.system.grain_material =
+      parse_material(top.table("grain_material"), "grain_material", Material{});
   sc.system.wall_material = parse_material(top.table("wall_material"), "wall_material",
                                            Material{1500.0, 1e8, 0.3, 0.9, 0.5});
 
@@ -372,14 +401,17 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
   }
 
   if (const toml::table* run_t = top.table("run")) {
-    const Section run(*run_t, "run", {"duration", "timestep", "force_timestep", "skin", "initial_overlap_tolerance"});
+    const Section run(
+        *run_t, "run",
+        {"duration", "timestep", "force_timestep", "skin", "initial_overlap_tolerance"});
     sc.run.duration = positive(run, "duration", 0.0, "simulated seconds");
     sc.run.timestep = parse_timestep(run);
     sc.run.force_timestep = run.boolean("force_timestep", false);
     sc.run.skin = run.number("skin", sc.run.skin);
     require(sc.run.skin >= 0 && sc.run.skin <= 10, "run.skin", sc.run.skin,
             "must lie in [0, 10] grain diameters");
-    sc.run.initial_overlap_tolerance = run.number("initial_overlap_tolerance", sc.run.initial_overlap_tolerance);
+    sc.run.initial_overlap_tolerance =
+        run.number("initial_overlap_tolerance", sc.run.initial_overlap_tolerance);
     require(sc.run.initial_overlap_tolerance >= 0 && sc.run.initial_overlap_tolerance < 0.5,
             "run.initial_overlap_tolerance", sc.run.initial_overlap_tolerance,
             "must lie in [0, 0.5) (fraction of the smaller diameter)");
@@ -390,33 +422,38 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
     const Section out(*out_t, "output", {"snapshot_every"});
     sc.output.snapshot_every = out.number("snapshot_every", 0.0);
     require(sc.output.snapshot_every >= 0 && std::isfinite(sc.output.snapshot_every),
-            "output.snapshot_every", sc.output.snapshot_every, "must be >= 0 (simulated seconds; 0 = first and last only)");
+            "output.snapshot_every", sc.output.snapshot_every,
+            "must be >= 0 (simulated seconds; 0 = first and last only)");
   }
   validate_grains(sc, where);
   // Point-contact rim model: a grain wider than a circular hole would touch the whole rim.
   double d_max = 0;
   for (const GrainSpec& g : sc.system.grains) d_max = std::max(d_max, g.diameter);
   for (const WallSpec& w : sc.system.walls)
-    if (w.type == WallType::floor_with_hole && w.hole == HoleShape::circle && w.hole_diameter <= d_max)
-      throw SceneError(fmt::format("{}.hole_diameter = {}: a circular orifice must be wider than the "
-                                   "largest grain ({} m); the rim is a point contact",
-                                   w.name, w.hole_diameter, d_max));
+    if (w.type == WallType::floor_with_hole && w.hole == HoleShape::circle &&
+        w.hole_diameter <= d_max)
+      throw SceneError(
+          fmt::format("{}.hole_diameter = {}: a circular orifice must be wider than the "
+                      "largest grain ({} m); the rim is a point contact",
+                      w.name, w.hole_diameter, d_max));
   sc.system.overlap_tolerance = sc.run.initial_overlap_tolerance;
   return sc;
 }
 
-Scene build_silo_scene(const toml::table& root, const std::string& source, const std::string& kind) {
+Scene build_silo_scene(const toml::table& root, const std::string& source,
+                       const std::string& kind) {
   Scene sc;
   sc.source = source;
   sc.kind = kind;
   sc.is_silo = true;
   const bool q2d = kind == "silo_quasi2d";
-  const Section top(root, "", {"scene", "grain_material", "wall_material", "protocol", "run", "output"});
+  const Section top(root, "",
+                    {"scene", "grain_material", "wall_material", "protocol", "run", "output"});
   const toml::table* scene_t = top.table("scene");
   if (!scene_t) throw SceneError("missing table [scene]");
-  std::vector<std::string> keys = {"kind", "grain_diameter", "orifice_diameter", "height",
-                                   "grain_count", "gravity", "outlet_depth", "detector_depth",
-                                   "fill_bottom"};
+  std::vector<std::string> keys = {"kind",         "grain_diameter", "orifice_diameter",
+                                   "height",       "grain_count",    "gravity",
+                                   "outlet_depth", "detector_depth", "fill_bottom"};
   if (q2d) {
     keys.push_back("width");
     keys.push_back("thickness");
@@ -440,23 +477,27 @@ Scene build_silo_scene(const toml::table& root, const std::string& source, const
   g.height = positive(scene, "height", (q2d ? 65.0 : 65.2) * d, "m");
   const double wide = q2d ? g.width : g.width;
   require(g.orifice_diameter < wide - d, "scene.orifice_diameter", g.orifice_diameter,
-          fmt::format("must be narrower than the silo {} ({} m) minus a grain", q2d ? "width" : "diameter", wide));
+          fmt::format("must be narrower than the silo {} ({} m) minus a grain",
+                      q2d ? "width" : "diameter", wide));
   if (!q2d)
     require(g.orifice_diameter > d, "scene.orifice_diameter", g.orifice_diameter,
             fmt::format("must exceed the grain diameter ({} m): the rim is a point contact", d));
-  require(g.width >= 3 * d, q2d ? "scene.width" : "scene.diameter", g.width, "must be at least 3 grain diameters");
+  require(g.width >= 3 * d, q2d ? "scene.width" : "scene.diameter", g.width,
+          "must be at least 3 grain diameters");
   const double grain_count = scene.number("grain_count", q2d ? 2500 : 16000);
-  require(grain_count >= 1 && grain_count == std::floor(grain_count), "scene.grain_count", grain_count,
-          "must be a whole number >= 1");
+  require(grain_count >= 1 && grain_count == std::floor(grain_count), "scene.grain_count",
+          grain_count, "must be a whole number >= 1");
   g.gravity = scene.number("gravity", 9.81);
   require(g.gravity > 0 && std::isfinite(g.gravity), "scene.gravity", g.gravity,
           "must be > 0 (m/s^2, along -z): without gravity the silo never discharges nor clogs");
   g.outlet_depth = positive(scene, "outlet_depth", 5 * d, "m below the floor");
   g.detector_depth = positive(scene, "detector_depth", d, "m below the floor");
   require(g.detector_depth < g.outlet_depth, "scene.detector_depth", g.detector_depth,
-          fmt::format("must be above the re-injection depth scene.outlet_depth = {} m", g.outlet_depth));
+          fmt::format("must be above the re-injection depth scene.outlet_depth = {} m",
+                      g.outlet_depth));
   g.fill_bottom = scene.number("fill_bottom", (q2d ? 30.0 : 42.0) * d);
-  require(g.fill_bottom >= 0 && g.fill_bottom < g.height - 2 * d, "scene.fill_bottom", g.fill_bottom,
+  require(g.fill_bottom >= 0 && g.fill_bottom < g.height - 2 * d, "scene.fill_bottom",
+          g.fill_bottom,
           fmt::format("must lie in [0, height - 2 d) = [0, {}) m", g.height - 2 * d));
   const long capacity = g.capacity();
   require(grain_count <= capacity, "scene.grain_count", grain_count,
@@ -466,8 +507,8 @@ Scene build_silo_scene(const toml::table& root, const std::string& source, const
 
   Material grain{q2d ? 1500.0 : 2500.0, 1e8, 0.3, 0.9, 0.5};
   sc.system.grain_material = parse_material(top.table("grain_material"), "grain_material", grain);
-  sc.system.wall_material =
-      parse_material(top.table("wall_material"), "wall_material", Material{grain.density, 1e8, 0.3, 0.9, 0.5});
+  sc.system.wall_material = parse_material(top.table("wall_material"), "wall_material",
+                                           Material{grain.density, 1e8, 0.3, 0.9, 0.5});
 
   ProtocolParams& pp = sc.silo.protocol;
   pp.grain_count = static_cast<long>(grain_count);
@@ -490,7 +531,8 @@ Scene build_silo_scene(const toml::table& root, const std::string& source, const
                       "perturb_height", "perturb_velocity", "check_interval"});
     if (pr.has("avalanches")) {
       const double a = pr.number("avalanches");
-      require(a >= 1 && a == std::floor(a), "protocol.avalanches", a, "must be a whole number >= 1");
+      require(a >= 1 && a == std::floor(a), "protocol.avalanches", a,
+              "must be a whole number >= 1");
       pp.avalanches = static_cast<long>(a);
     }
     pp.count_first = pr.boolean("count_first", false);
@@ -507,11 +549,13 @@ Scene build_silo_scene(const toml::table& root, const std::string& source, const
     pp.fill_interval = positive(pr, "fill_interval", pp.fill_interval, "s");
     if (pr.has("fill_batch")) {
       const double b = pr.number("fill_batch");
-      require(b >= 1 && b == std::floor(b), "protocol.fill_batch", b, "must be a whole number >= 1");
+      require(b >= 1 && b == std::floor(b), "protocol.fill_batch", b,
+              "must be a whole number >= 1");
       pp.fill_batch = static_cast<long>(b);
     }
     sc.silo.fill_velocity = pr.number("fill_velocity", sc.silo.fill_velocity);
-    require(sc.silo.fill_velocity >= 0, "protocol.fill_velocity", sc.silo.fill_velocity, "must be >= 0 (m/s, downwards)");
+    require(sc.silo.fill_velocity >= 0, "protocol.fill_velocity", sc.silo.fill_velocity,
+            "must be >= 0 (m/s, downwards)");
     pp.fill_max_time = positive(pr, "fill_max_time", pp.fill_max_time, "s");
     pp.max_avalanche_time = positive(pr, "max_avalanche_time", pp.max_avalanche_time, "s");
     sc.silo.perturb_width = positive(pr, "perturb_width", sc.silo.perturb_width, "m");
@@ -521,7 +565,8 @@ Scene build_silo_scene(const toml::table& root, const std::string& source, const
     pp.check_interval = positive(pr, "check_interval", pp.check_interval, "s");
   }
   if (sc.silo.perturb_velocity == 0) sc.silo.perturb_velocity = 6 * d / pp.t_pert;
-  require(sc.silo.perturb_width >= g.orifice_diameter, "protocol.perturb_width", sc.silo.perturb_width,
+  require(sc.silo.perturb_width >= g.orifice_diameter, "protocol.perturb_width",
+          sc.silo.perturb_width,
           fmt::format("the perturbation region must contain the orifice: at least "
                       "scene.orifice_diameter = {} m",
                       g.orifice_diameter));
@@ -529,11 +574,13 @@ Scene build_silo_scene(const toml::table& root, const std::string& source, const
           fmt::format("must be at least one grain diameter ({} m) to reach the arch", d));
 
   if (const toml::table* run_t = top.table("run")) {
-    const Section run(*run_t, "run", {"timestep", "force_timestep", "skin", "initial_overlap_tolerance"});
+    const Section run(*run_t, "run",
+                      {"timestep", "force_timestep", "skin", "initial_overlap_tolerance"});
     sc.run.timestep = parse_timestep(run);
     sc.run.force_timestep = run.boolean("force_timestep", false);
     sc.run.skin = run.number("skin", sc.run.skin);
-    require(sc.run.skin >= 0 && sc.run.skin <= 10, "run.skin", sc.run.skin, "must lie in [0, 10] grain diameters");
+    require(sc.run.skin >= 0 && sc.run.skin <= 10, "run.skin", sc.run.skin,
+            "must lie in [0, 10] grain diameters");
   }
   if (const toml::table* out_t = top.table("output")) {
     const Section out(*out_t, "output", {"snapshot_at_clog"});
@@ -573,7 +620,8 @@ std::vector<GrainSpec> read_grains_csv(const std::string& path) {
     std::stringstream ss(line);
     for (std::string c; std::getline(ss, c, ',');) cells.push_back(trim(c));
     if (cells.size() != 11)
-      throw SceneError(fmt::format("{}:{}: {} columns, expected 11 ({})", path, lineno, cells.size(), expected));
+      throw SceneError(
+          fmt::format("{}:{}: {} columns, expected 11 ({})", path, lineno, cells.size(), expected));
     double v[11];
     for (int k = 0; k < 11; ++k) {
       try {
@@ -592,7 +640,8 @@ std::vector<GrainSpec> read_grains_csv(const std::string& path) {
     GrainSpec g;
     g.id = static_cast<std::int64_t>(v[0]);
     if (static_cast<double>(g.id) != v[0] || g.id < 0)
-      throw SceneError(fmt::format("{}:{}: id = {} must be a non-negative integer", path, lineno, cells[0]));
+      throw SceneError(
+          fmt::format("{}:{}: id = {} must be a non-negative integer", path, lineno, cells[0]));
     g.diameter = v[1];
     if (!(g.diameter > 0))
       throw SceneError(fmt::format("{}:{}: diameter = {} must be > 0 (m)", path, lineno, cells[1]));
@@ -618,7 +667,9 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
   std::string kind = "particles";
   if (scene && scene->contains("kind")) {
     auto k = (*scene)["kind"].value<std::string>();
-    if (!k) throw SceneError("scene.kind: must be a string; allowed values are particles, silo_quasi2d, silo3d");
+    if (!k)
+      throw SceneError(
+          "scene.kind: must be a string; allowed values are particles, silo_quasi2d, silo3d");
     kind = *k;
   }
   Scene sc;

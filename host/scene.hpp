@@ -18,10 +18,10 @@ struct SceneError : std::invalid_argument {
 };
 
 struct RunSettings {
-  double duration = 0;         // simulated seconds
-  double timestep = 0;         // seconds; 0 means "auto"
+  double duration = 0;          // simulated seconds
+  double timestep = 0;          // seconds; 0 means "auto"
   bool force_timestep = false;  // accept a step above the stability limit
-  double skin = 0.1;           // neighbour skin in (largest) grain diameters
+  double skin = 0.1;            // neighbour skin in (largest) grain diameters
   double initial_overlap_tolerance = 0.05;
 };
 

@@ -28,7 +28,8 @@ class SiloDevice : public ProtocolDevice {
   void advance(long n) override {
     const auto t0 = std::chrono::steady_clock::now();
     sim_.advance(n);
-    compute_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    compute_seconds_ +=
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     particle_steps_ += static_cast<double>(n) * sim_.grain_count();
   }
   SiloCounters counters() const override { return sim_.silo_counters(); }
@@ -37,7 +38,8 @@ class SiloDevice : public ProtocolDevice {
 
   long insert(long count) override {
     const GrainSnapshot s = sim_.snapshot();
-    const std::vector<Vec3d> spots = insertion_spots(spec_.geometry, s.position, static_cast<int>(count), rng_);
+    const std::vector<Vec3d> spots =
+        insertion_spots(spec_.geometry, s.position, static_cast<int>(count), rng_);
     std::vector<GrainSpec> grains;
     for (const Vec3d& p : spots) {
       GrainSpec g;
@@ -112,8 +114,11 @@ class SiloDevice : public ProtocolDevice {
   nlohmann::json save() const {
     std::ostringstream r;
     r << rng_;
-    return {{"rng", r.str()}, {"next_id", next_id_}, {"reinjected", reinjected_},
-            {"compute_seconds", compute_seconds_}, {"particle_steps", particle_steps_}};
+    return {{"rng", r.str()},
+            {"next_id", next_id_},
+            {"reinjected", reinjected_},
+            {"compute_seconds", compute_seconds_},
+            {"particle_steps", particle_steps_}};
   }
   void restore(const nlohmann::json& j) {
     std::istringstream r(j.at("rng").get<std::string>());

@@ -29,7 +29,9 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 std::atomic<int> g_signal{0};
-extern "C" void on_signal(int s) { g_signal = s; }
+extern "C" void on_signal(int s) {
+  g_signal = s;
+}
 
 }  // namespace
 
@@ -55,15 +57,17 @@ namespace {
 std::string avalanches_csv(const std::vector<Avalanche>& all) {
   std::string s = "index,size,t_start,t_clog,duration,flow_rate,counted\n";
   for (const Avalanche& a : all)
-    s += fmt::format("{},{},{:.17g},{:.17g},{:.17g},{:.17g},{}\n", a.index, a.size, a.t_start, a.t_clog,
-                     a.duration, a.flow_rate, a.counted ? "true" : "false");
+    s += fmt::format("{},{},{:.17g},{:.17g},{:.17g},{:.17g},{}\n", a.index, a.size, a.t_start,
+                     a.t_clog, a.duration, a.flow_rate, a.counted ? "true" : "false");
   return s;
 }
 
 struct DriverClock {
   double wall_before = 0;  // wall seconds of earlier sessions of this run (resume)
   Clock::time_point start = Clock::now();
-  double wall() const { return wall_before + std::chrono::duration<double>(Clock::now() - start).count(); }
+  double wall() const {
+    return wall_before + std::chrono::duration<double>(Clock::now() - start).count();
+  }
 };
 
 void save_checkpoint(const std::string& dir, const Scene& scene, const Simulation& sim,
@@ -105,9 +109,10 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
     std::fprintf(stderr,
                  "silodem: %s, %ld grains, D/d = %.3g, Pi3 = %.3g, dt = %.4g s (%.3g Rayleigh "
                  "times), %ld avalanches, backend %s%s\n",
-                 scene.kind.c_str(), scene.silo.protocol.grain_count, pi2, pi3, prep.timestep.timestep,
-                 prep.timestep.timestep / prep.timestep.rayleigh_time, scene.silo.protocol.avalanches,
-                 Runtime::backend().c_str(), resumed ? " (resumed)" : "");
+                 scene.kind.c_str(), scene.silo.protocol.grain_count, pi2, pi3,
+                 prep.timestep.timestep, prep.timestep.timestep / prep.timestep.rayleigh_time,
+                 scene.silo.protocol.avalanches, Runtime::backend().c_str(),
+                 resumed ? " (resumed)" : "");
 
   auto last_report = Clock::now() - std::chrono::hours(1);
   auto last_checkpoint = Clock::now();
@@ -128,7 +133,9 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
       writer.write(sim.snapshot());  // the settled pile, orifice just opened
     last_state = proto.state();
     const auto now = Clock::now();
-    if (!quiet && (std::chrono::duration<double>(now - last_report).count() >= options.base.progress_interval || !more)) {
+    if (!quiet && (std::chrono::duration<double>(now - last_report).count() >=
+                       options.base.progress_interval ||
+                   !more)) {
       last_report = now;
       const AvalancheStatistics st = statistics(proto.avalanches());
       const double rate = dev.particle_steps() / std::max(dev.compute_seconds(), 1e-12);
@@ -146,23 +153,28 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
                          {"eta_seconds", std::isfinite(eta) ? eta : -1.0}};
         std::fprintf(stderr, "%s\n", p.dump().c_str());
       } else {
-        const bool before = proto.state() == ProtocolState::fill || proto.state() == ProtocolState::settle;
+        const bool before =
+            proto.state() == ProtocolState::fill || proto.state() == ProtocolState::settle;
         const std::string what =
-            before ? fmt::format("grains {}/{}  kinetic energy {:.3g} J (settled below {:.3g})", sim.grain_count(),
-                                 scene.silo.protocol.grain_count, sim.kinetic_energy(),
-                                 scene.silo.protocol.settle_kinetic_energy)
-                   : fmt::format("avalanches {}/{}  <s> = {}", proto.counted(), scene.silo.protocol.avalanches,
-                                 st.n > 0 ? fmt::format("{:.4g} +- {:.2g}", st.mean, st.stderr_) : std::string("-"));
-        std::fprintf(stderr, "  %-7s %s  t = %.4g s  %.3g particle-steps/s  ETA %s\n", state_name(proto.state()),
-                     what.c_str(), sim.time(), rate, format_eta(eta).c_str());
+            before ? fmt::format("grains {}/{}  kinetic energy {:.3g} J (settled below {:.3g})",
+                                 sim.grain_count(), scene.silo.protocol.grain_count,
+                                 sim.kinetic_energy(), scene.silo.protocol.settle_kinetic_energy)
+                   : fmt::format("avalanches {}/{}  <s> = {}", proto.counted(),
+                                 scene.silo.protocol.avalanches,
+                                 st.n > 0 ? fmt::format("{:.4g} +- {:.2g}", st.mean, st.stderr_)
+                                          : std::string("-"));
+        std::fprintf(stderr, "  %-7s %s  t = %.4g s  %.3g particle-steps/s  ETA %s\n",
+                     state_name(proto.state()), what.c_str(), sim.time(), rate,
+                     format_eta(eta).c_str());
       }
     }
     if (!more) break;
     if (g_signal != 0) {
       save_checkpoint(dir, scene, sim, dev, proto, clock);
       const int sig = g_signal;
-      std::fprintf(stderr, "silodem: interrupted (signal %d) at t = %.6g s; checkpoint written to %s; "
-                           "continue with: silodem resume %s\n",
+      std::fprintf(stderr,
+                   "silodem: interrupted (signal %d) at t = %.6g s; checkpoint written to %s; "
+                   "continue with: silodem resume %s\n",
                    sig, sim.time(), (fs::path(dir) / "checkpoint.h5").c_str(), dir.c_str());
       return 128 + sig;
     }
@@ -174,7 +186,8 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
     if (options.stop_after_steps > 0 && sim.step_count() >= options.stop_after_steps) {
       save_checkpoint(dir, scene, sim, dev, proto, clock);
       if (!quiet)
-        std::fprintf(stderr, "silodem: stopped after step %ld as asked; continue with: silodem resume %s\n",
+        std::fprintf(stderr,
+                     "silodem: stopped after step %ld as asked; continue with: silodem resume %s\n",
                      sim.step_count(), dir.c_str());
       return 0;
     }
@@ -183,7 +196,8 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
   if (!error.empty()) exit_code = 3;
 
   writer.write(sim.snapshot());
-  write_text_atomically((fs::path(dir) / "avalanches.csv").string(), avalanches_csv(proto.avalanches()));
+  write_text_atomically((fs::path(dir) / "avalanches.csv").string(),
+                        avalanches_csv(proto.avalanches()));
   const AvalancheStatistics st = statistics(proto.avalanches());
   const auto times = proto.state_time();
   nlohmann::json state_time;
@@ -232,14 +246,18 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
   j["t_relax"] = scene.silo.protocol.t_relax;
   j["reinjected"] = dev.reinjected();
   j["seed"] = scene.silo.seed;
-  j["outputs"] = {{"avalanches", "avalanches.csv"}, {"particles", "particles.h5"}, {"xdmf", "particles.xdmf"}};
+  j["outputs"] = {
+      {"avalanches", "avalanches.csv"}, {"particles", "particles.h5"}, {"xdmf", "particles.xdmf"}};
   write_json_atomically(summary_path.string(), j);
   if (!quiet) {
-    std::fprintf(stderr, "silodem: %ld avalanches (first %s): <s> = %.4g +- %.2g (std %.3g), flow rate %.4g grains/s\n",
-                 st.n, scene.silo.protocol.count_first ? "counted" : "not counted", st.mean, st.stderr_, st.std,
-                 st.mean_flow_rate);
-    std::fprintf(stderr, "silodem: %.4g s simulated in %.4g s wall (%.3g particle-steps/s); outputs in %s\n",
-                 sim.time(), wall, j["particle_steps_per_second"].get<double>(), dir.c_str());
+    std::fprintf(stderr,
+                 "silodem: %ld avalanches (first %s): <s> = %.4g +- %.2g (std %.3g), flow rate "
+                 "%.4g grains/s\n",
+                 st.n, scene.silo.protocol.count_first ? "counted" : "not counted", st.mean,
+                 st.stderr_, st.std, st.mean_flow_rate);
+    std::fprintf(
+        stderr, "silodem: %.4g s simulated in %.4g s wall (%.3g particle-steps/s); outputs in %s\n",
+        sim.time(), wall, j["particle_steps_per_second"].get<double>(), dir.c_str());
     if (!error.empty()) std::fprintf(stderr, "silodem: stopped early: %s\n", error.c_str());
   }
   return exit_code;

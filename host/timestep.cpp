@@ -11,7 +11,9 @@ namespace silodem {
 
 namespace {
 constexpr double kPi = 3.14159265358979323846;
-double hertz_integral() { return std::sqrt(kPi) * std::tgamma(1.4) / std::tgamma(0.9); }
+double hertz_integral() {
+  return std::sqrt(kPi) * std::tgamma(1.4) / std::tgamma(0.9);
+}
 double estar(const Material& a, const Material& b) {
   return 1.0 / ((1 - a.poisson_ratio * a.poisson_ratio) / a.youngs_modulus +
                 (1 - b.poisson_ratio * b.poisson_ratio) / b.youngs_modulus);
@@ -59,10 +61,9 @@ TimestepReport resolve_timestep(const SystemSpec& s, double requested, bool forc
   r.rayleigh_time = rayleigh_time(r_min, gm);
   r.impact_speed = expected_impact_speed(s);
   const double tc_gg = hertz_contact_time(0.5 * m, 0.5 * r_min, estar(gm, gm), r.impact_speed);
-  const double tc_gw = s.walls.empty()
-                           ? tc_gg
-                           : hertz_contact_time(m, r_min, estar(gm, s.wall_material),
-                                                r.impact_speed);
+  const double tc_gw =
+      s.walls.empty() ? tc_gg
+                      : hertz_contact_time(m, r_min, estar(gm, s.wall_material), r.impact_speed);
   r.hertz_time = std::min(tc_gg, tc_gw);
   r.limit = std::min(policy.max_fraction_rayleigh * r.rayleigh_time,
                      r.hertz_time / policy.min_steps_per_contact);

@@ -41,8 +41,8 @@ struct HertzMindlin {
   // velocity of i's contact point relative to the partner's. The tangential spring is
   // advanced by dt (dt = 0 evaluates forces without advancing time).
   KOKKOS_FORCEINLINE_FUNCTION ContactForce operator()(real overlap, Vec3 n, Vec3 v_rel, real r_eff,
-                                                 real m_eff, Vec3& tangential_spring,
-                                                 real dt) const {
+                                                      real m_eff, Vec3& tangential_spring,
+                                                      real dt) const {
     const real sqrt_rd = Kokkos::sqrt(r_eff * overlap);
     const real damping_root = Kokkos::sqrt(m_eff * sqrt_rd);
     const real kn = (4.0 / 3.0) * e_star * sqrt_rd;

@@ -14,19 +14,26 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-Vec3 to_vec(const Vec3d& a) { return {a[0], a[1], a[2]}; }
-Vec3d to_array(Vec3 a) { return {a.x, a.y, a.z}; }
+Vec3 to_vec(const Vec3d& a) {
+  return {a[0], a[1], a[2]};
+}
+Vec3d to_array(Vec3 a) {
+  return {a.x, a.y, a.z};
+}
 Vec3 unit(const Vec3d& a, const std::string& what) {
   const Vec3 v = to_vec(a);
   const double n = norm(v);
-  if (!(n > 0) || !std::isfinite(n)) throw std::invalid_argument(what + " must be a non-zero vector");
+  if (!(n > 0) || !std::isfinite(n))
+    throw std::invalid_argument(what + " must be a non-zero vector");
   return (1.0 / n) * v;
 }
 double beta_of(double e) {
   const double l = std::log(e);
   return l / std::sqrt(l * l + kPi * kPi);
 }
-const char* axis_name(int a) { return a == 0 ? "x" : (a == 1 ? "y" : "z"); }
+const char* axis_name(int a) {
+  return a == 0 ? "x" : (a == 1 ? "y" : "z");
+}
 
 // Device loops used by the Engine's private members live here as free functions: CUDA
 // forbids extended lambdas inside private member functions and constructors.
@@ -48,7 +55,8 @@ void reset_new_grains(const ExecSpace& exec, const Particles& p, int begin, int 
 void copy_grains(const ExecSpace& exec, const Particles& src, const Particles& dst, int n) {
   const int nf = static_cast<int>(src.wall_spring.extent(1));
   Kokkos::parallel_for(
-      "silodem::copy_grains", Kokkos::RangePolicy<ExecSpace>(exec, 0, n), KOKKOS_LAMBDA(const int i) {
+      "silodem::copy_grains", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
+      KOKKOS_LAMBDA(const int i) {
         for (int a = 0; a < 3; ++a) {
           dst.position(i, a) = src.position(i, a);
           dst.velocity(i, a) = src.velocity(i, a);
@@ -167,7 +175,8 @@ EngineState Engine::save_state() const {
   for (int i = 0; i < n; ++i)
     for (int a = 0; a < 3; ++a) {
       st.position_at_build[i][a] = hb(i, a);
-      for (int f = 0; f < nf; ++f) st.wall_spring[(static_cast<size_t>(i) * nf + f) * 3 + a] = hs(i, f, a);
+      for (int f = 0; f < nf; ++f)
+        st.wall_spring[(static_cast<size_t>(i) * nf + f) * 3 + a] = hs(i, f, a);
     }
   const int pairs = list_.pairs;
   if (pairs > 0) {
@@ -189,7 +198,8 @@ EngineState Engine::save_state() const {
     for (long long k = 0; k < st.counters.reinjected; ++k) st.reinject_ids.push_back(hid(k));
   }
   st.perturbation = perturbation_;
-  for (const FloorWithHoleWall& f : floors_host_) st.floor_open.push_back(static_cast<char>(f.open));
+  for (const FloorWithHoleWall& f : floors_host_)
+    st.floor_open.push_back(static_cast<char>(f.open));
   return st;
 }
 
@@ -197,7 +207,8 @@ void Engine::restore(const EngineState& st) {
   const int n = static_cast<int>(st.id.size());
   if (st.wall_features != std::max(walls_.feature_count(), 1))
     throw std::invalid_argument("checkpoint has " + std::to_string(st.wall_features) +
-                                " wall features, the scene " + std::to_string(walls_.feature_count()));
+                                " wall features, the scene " +
+                                std::to_string(walls_.feature_count()));
   allocate(n);
   std::vector<GrainSpec> grains(n);
   for (int i = 0; i < n; ++i) {
@@ -219,8 +230,9 @@ void Engine::restore(const EngineState& st) {
     auto perm = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), bins_.perm);
     for (int i = 0; i < n; ++i)
       if (perm(i) != i)
-        throw std::invalid_argument("checkpoint grains are not in the order of their last list "
-                                    "build; the checkpoint is inconsistent");
+        throw std::invalid_argument(
+            "checkpoint grains are not in the order of their last list "
+            "build; the checkpoint is inconsistent");
   }
   list_.build(exec_, grid_, box_, p_, bins_.cell_start, skin_);
   pair_buffers_.reserve(list_.capacity(), pair_friction_);
@@ -255,7 +267,8 @@ void Engine::restore(const EngineState& st) {
       hx(i, a) = st.position[i][a];
       hf(i, a) = st.force[i][a];
       ht(i, a) = st.torque[i][a];
-      for (int f = 0; f < nf; ++f) hs(i, f, a) = st.wall_spring[(static_cast<size_t>(i) * nf + f) * 3 + a];
+      for (int f = 0; f < nf; ++f)
+        hs(i, f, a) = st.wall_spring[(static_cast<size_t>(i) * nf + f) * 3 + a];
     }
   Kokkos::deep_copy(exec_, p_.position, hx);
   Kokkos::deep_copy(exec_, p_.force, hf);
@@ -322,10 +335,9 @@ void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset) {
   for (int i = 0; i < n; ++i) {
     const GrainSpec& g = grains[i];
     if (g.diameter > max_d * (1 + 1e-12))
-      throw std::invalid_argument("grain " + std::to_string(g.id) + " of diameter " +
-                                  std::to_string(g.diameter) +
-                                  " m is larger than the cell grid was made for (" +
-                                  std::to_string(max_d) + " m)");
+      throw std::invalid_argument(
+          "grain " + std::to_string(g.id) + " of diameter " + std::to_string(g.diameter) +
+          " m is larger than the cell grid was made for (" + std::to_string(max_d) + " m)");
     const double r = 0.5 * g.diameter;
     const double m = rho * 4.0 / 3.0 * kPi * r * r * r;
     for (int a = 0; a < 3; ++a) {
@@ -430,9 +442,8 @@ void Engine::setup_grid(const SystemSpec& spec) {
     grid_.periodic[a] = spec.domain.periodic[a];
     if (grid_.periodic[a] && dims[a] < 3) {
       std::ostringstream m;
-      m << "a periodic domain needs a length of at least 3 neighbour cutoffs along "
-        << axis_name(a) << ": " << len[a] << " m < 3 x (largest diameter + skin) = " << 3 * cutoff
-        << " m";
+      m << "a periodic domain needs a length of at least 3 neighbour cutoffs along " << axis_name(a)
+        << ": " << len[a] << " m < 3 x (largest diameter + skin) = " << 3 * cutoff << " m";
       throw std::invalid_argument(m.str());
     }
   }
@@ -454,8 +465,9 @@ void Engine::setup_grid(const SystemSpec& spec) {
   for (int a = 0; a < 3; ++a) {
     const double l = grid_.periodic[a] ? len[a] : 0.0;
     (a == 0 ? box_.length.x : a == 1 ? box_.length.y : box_.length.z) = l;
-    (a == 0 ? box_.half_length.x : a == 1 ? box_.half_length.y : box_.half_length.z) =
-        l > 0 ? 0.5 * l : Kokkos::Experimental::infinity_v<real>;
+    (a == 0   ? box_.half_length.x
+     : a == 1 ? box_.half_length.y
+              : box_.half_length.z) = l > 0 ? 0.5 * l : Kokkos::Experimental::infinity_v<real>;
     periodic_ = periodic_ || grid_.periodic[a];
   }
 }
@@ -541,36 +553,45 @@ void Engine::shift_cell_grid(const Vec3d& offset) {
 template <bool F, bool P>
 void Engine::launch_pairs(real spring_dt) {
   PairForces<F, P> k{p_, list_, pair_buffers_, HertzMindlin<F>(pair_constants_), box_, spring_dt};
-  Kokkos::parallel_for("silodem::pair_forces", Kokkos::RangePolicy<ExecSpace>(exec_, 0, list_.pairs),
-                       k);
+  Kokkos::parallel_for("silodem::pair_forces",
+                       Kokkos::RangePolicy<ExecSpace>(exec_, 0, list_.pairs), k);
 }
 
 template <bool PF, bool WF>
 void Engine::launch_gather(real spring_dt, real half_dt) {
-  GatherAndKick<PF, WF> k{p_,
-                          list_,
-                          pair_buffers_,
-                          WallContacts<WF>{p_, walls_, HertzMindlin<WF>(wall_constants_), spring_dt},
-                          gravity_,
-                          half_dt};
+  GatherAndKick<PF, WF> k{
+      p_,
+      list_,
+      pair_buffers_,
+      WallContacts<WF>{p_, walls_, HertzMindlin<WF>(wall_constants_), spring_dt},
+      gravity_,
+      half_dt};
   Kokkos::parallel_for("silodem::gather_walls_kick",
                        Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count), k);
 }
 
 void Engine::compute_forces(real spring_dt, real half_dt) {
   if (pair_friction_) {
-    if (periodic_) launch_pairs<true, true>(spring_dt);
-    else launch_pairs<true, false>(spring_dt);
+    if (periodic_)
+      launch_pairs<true, true>(spring_dt);
+    else
+      launch_pairs<true, false>(spring_dt);
   } else {
-    if (periodic_) launch_pairs<false, true>(spring_dt);
-    else launch_pairs<false, false>(spring_dt);
+    if (periodic_)
+      launch_pairs<false, true>(spring_dt);
+    else
+      launch_pairs<false, false>(spring_dt);
   }
   if (pair_friction_) {
-    if (wall_friction_) launch_gather<true, true>(spring_dt, half_dt);
-    else launch_gather<true, false>(spring_dt, half_dt);
+    if (wall_friction_)
+      launch_gather<true, true>(spring_dt, half_dt);
+    else
+      launch_gather<true, false>(spring_dt, half_dt);
   } else {
-    if (wall_friction_) launch_gather<false, true>(spring_dt, half_dt);
-    else launch_gather<false, false>(spring_dt, half_dt);
+    if (wall_friction_)
+      launch_gather<false, true>(spring_dt, half_dt);
+    else
+      launch_gather<false, false>(spring_dt, half_dt);
   }
 }
 
@@ -581,7 +602,8 @@ void Engine::advance(long steps) {
     const auto policy = Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count);
     if (silo_) {
       hooks_.step = steps_ + 1;
-      hooks_.perturb.key = mix64(perturbation_.seed ^ mix64(static_cast<std::uint64_t>(steps_ + 1)));
+      hooks_.perturb.key =
+          mix64(perturbation_.seed ^ mix64(static_cast<std::uint64_t>(steps_ + 1)));
       Kokkos::parallel_reduce("silodem::kick_drift", policy, KickDrift<true>{p_, dt_, hooks_},
                               Kokkos::Max<real>(max_d2));
     } else {
@@ -632,7 +654,8 @@ std::vector<ParticleId> Engine::take_reinjected() {
     throw SimulationError("more grains reached the re-injection plane (" + std::to_string(n) +
                           ") than there are grains: counter corrupted");
   auto ids = Kokkos::create_mirror_view_and_copy(
-      Kokkos::HostSpace(), Kokkos::subview(hooks_.reinject_ids, Kokkos::make_pair(0, static_cast<int>(n))));
+      Kokkos::HostSpace(),
+      Kokkos::subview(hooks_.reinject_ids, Kokkos::make_pair(0, static_cast<int>(n))));
   out.assign(ids.data(), ids.data() + n);
   // Atomics filled the list in no set order: sort, so that what follows is deterministic.
   std::sort(out.begin(), out.end());
@@ -701,7 +724,8 @@ void Engine::relocate(const std::vector<GrainMove>& moves) {
   Kokkos::deep_copy(exec_, v, hv);
   const Particles p = p_;
   Kokkos::parallel_for(
-      "silodem::relocate", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p.count), KOKKOS_LAMBDA(const int i) {
+      "silodem::relocate", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p.count),
+      KOKKOS_LAMBDA(const int i) {
         for (int q = 0; q < k; ++q) {
           if (p.id(i) != ids(q)) continue;
           for (int a = 0; a < 3; ++a) {
@@ -769,7 +793,8 @@ std::vector<ContactRecord> Engine::contacts() const {
   const GrainSnapshot s = snapshot();
   auto off = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.offsets);
   auto part = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.partners);
-  decltype(Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.tangential_spring)) spring;
+  decltype(Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(),
+                                               list_.tangential_spring)) spring;
   if (pair_friction_ && list_.tangential_spring.extent(0) > 0)
     spring = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.tangential_spring);
   auto wspring = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.wall_spring);
@@ -842,8 +867,10 @@ std::vector<ContactRecord> Engine::contacts() const {
     for (int k = 0; k < walls_.n_floors; ++k, ++wall) {
       const int nf = floors(k).feature_count();
       for (int q = 0; q < 2; ++q) {
-        if (q < nf) one(floors(k).proximity(x, q));
-        else ++feature;
+        if (q < nf)
+          one(floors(k).proximity(x, q));
+        else
+          ++feature;
       }
     }
   }

@@ -8,12 +8,12 @@
 
 #include "cell_grid.hpp"
 #include "contact_law.hpp"
+#include "integrator.hpp"
 #include "neighbor_list.hpp"
 #include "pair_forces.hpp"
 #include "particles.hpp"
 #include "silo_hooks.hpp"
 #include "system.hpp"
-#include "integrator.hpp"
 #include "wall_forces.hpp"
 
 namespace silodem {

@@ -10,7 +10,6 @@
 #include <cstdio>
 #include <map>
 #include <string>
-#include <cstdio>
 #include <vector>
 
 namespace silodem::perf {
@@ -32,7 +31,8 @@ class KernelTimer {
     char line[256];
     double sum = 0;
     for (const auto& r : totals()) sum += r.second.first;
-    std::vector<std::pair<std::string, std::pair<double, long>>> rows(totals().begin(), totals().end());
+    std::vector<std::pair<std::string, std::pair<double, long>>> rows(totals().begin(),
+                                                                      totals().end());
     std::sort(rows.begin(), rows.end(),
               [](const auto& a, const auto& b) { return a.second.first > b.second.first; });
     for (const auto& r : rows) {
@@ -44,7 +44,8 @@ class KernelTimer {
     return s;
   }
   static void report(FILE* out, double per = 1.0, const char* unit = "s") {
-    std::vector<std::pair<std::string, std::pair<double, long>>> rows(totals().begin(), totals().end());
+    std::vector<std::pair<std::string, std::pair<double, long>>> rows(totals().begin(),
+                                                                      totals().end());
     std::sort(rows.begin(), rows.end(),
               [](const auto& a, const auto& b) { return a.second.first > b.second.first; });
     double sum = 0;

@@ -195,8 +195,7 @@ struct NeighborList {
     auto rslot = reverse_slots;
     Kokkos::deep_copy(exec, roff, 0);
     Kokkos::parallel_for(
-        "silodem::nl_fill", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
-        KOKKOS_LAMBDA(const int i) {
+        "silodem::nl_fill", Kokkos::RangePolicy<ExecSpace>(exec, 0, n), KOKKOS_LAMBDA(const int i) {
           int s = off(i);
           visit(i, [&](int j) {
             own(s) = i;

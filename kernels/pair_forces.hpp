@@ -25,7 +25,8 @@ struct PairForceBuffers {
       owner_torque = VectorView(
           Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::pair_owner_torque"), capacity);
       partner_torque = VectorView(
-          Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::pair_partner_torque"), capacity);
+          Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::pair_partner_torque"),
+          capacity);
     }
   }
 };

@@ -35,13 +35,13 @@ using CounterView = Kokkos::View<long long*, MemSpace>;
 
 struct PerturbationRegion {
   int active = 0;
-  int cylindrical = 0;       // 0: box |x - cx| <= half_width; 1: radius <= half_width
-  Vec3 center{0, 0, 0};      // horizontal centre; z ignored
+  int cylindrical = 0;   // 0: box |x - cx| <= half_width; 1: radius <= half_width
+  Vec3 center{0, 0, 0};  // horizontal centre; z ignored
   real half_width = 0;
   real z_low = 0, z_high = 0;
-  real vz = 0;               // imposed vertical velocity (up)
-  real horizontal = 0;       // horizontal velocities uniform in [-horizontal, horizontal]
-  std::uint64_t key = 0;     // changes every step
+  real vz = 0;            // imposed vertical velocity (up)
+  real horizontal = 0;    // horizontal velocities uniform in [-horizontal, horizontal]
+  std::uint64_t key = 0;  // changes every step
 };
 
 struct SiloHooks {
@@ -52,7 +52,7 @@ struct SiloHooks {
   IdView reinject_ids;  // ids of grains that reached the re-injection plane, reinject_count of them
   long long step = 0;   // the step being computed
 
-  // Old and new position of a grain in one drift; returns the velocity to use.
+  // A grain moved from height z_old to z_new in one drift: count what it crossed.
   KOKKOS_INLINE_FUNCTION void crossings(ParticleId id, real z_old, real z_new) const {
     if (z_old > detector_z && z_new <= detector_z) {
       Kokkos::atomic_inc(&counters(crossings_down));
@@ -67,11 +67,13 @@ struct SiloHooks {
     }
   }
 
+  // Inside the perturbation region, the grain takes the imposed velocity.
   KOKKOS_INLINE_FUNCTION bool perturbed(Vec3 x, ParticleId id, Vec3& v) const {
     if (!perturb.active || x.z < perturb.z_low || x.z > perturb.z_high) return false;
     const real dx = x.x - perturb.center.x, dy = x.y - perturb.center.y;
-    const bool inside = perturb.cylindrical ? dx * dx + dy * dy <= perturb.half_width * perturb.half_width
-                                            : Kokkos::fabs(dx) <= perturb.half_width;
+    const bool inside = perturb.cylindrical
+                            ? dx * dx + dy * dy <= perturb.half_width * perturb.half_width
+                            : Kokkos::fabs(dx) <= perturb.half_width;
     if (!inside) return false;
     v = {perturb.horizontal * uniform_pm1(perturb.key, id, 0),
          perturb.horizontal * uniform_pm1(perturb.key, id, 1), perturb.vz};

@@ -7,11 +7,19 @@
 
 namespace silodem {
 
-Runtime::Runtime(int& argc, char** argv) { Kokkos::initialize(argc, argv); }
-Runtime::~Runtime() { Kokkos::finalize(); }
+Runtime::Runtime(int& argc, char** argv) {
+  Kokkos::initialize(argc, argv);
+}
+Runtime::~Runtime() {
+  Kokkos::finalize();
+}
 
-std::string Runtime::backend() { return ExecSpace::name(); }
-int Runtime::concurrency() { return ExecSpace().concurrency(); }
+std::string Runtime::backend() {
+  return ExecSpace::name();
+}
+int Runtime::concurrency() {
+  return ExecSpace().concurrency();
+}
 
 std::string Runtime::describe() {
   std::ostringstream o;
@@ -36,32 +44,76 @@ std::string Runtime::describe() {
   return o.str();
 }
 
-void Runtime::enable_kernel_timer() { perf::KernelTimer::enable(); }
-std::string Runtime::kernel_timer_report() { return perf::KernelTimer::report_string(); }
+void Runtime::enable_kernel_timer() {
+  perf::KernelTimer::enable();
+}
+std::string Runtime::kernel_timer_report() {
+  return perf::KernelTimer::report_string();
+}
 
 Simulation::Simulation(const SystemSpec& spec) : engine_(std::make_unique<Engine>(spec)) {}
 Simulation::Simulation(const SystemSpec& spec, const EngineState& state)
     : engine_(std::make_unique<Engine>(spec, state)) {}
 Simulation::~Simulation() = default;
-void Simulation::advance(long steps) { engine_->advance(steps); }
-void Simulation::rebuild() { engine_->rebuild(); }
-double Simulation::time() const { return engine_->time(); }
-long Simulation::step_count() const { return engine_->step_count(); }
-long Simulation::rebuild_count() const { return engine_->rebuild_count(); }
-int Simulation::grain_count() const { return engine_->grain_count(); }
-double Simulation::timestep() const { return engine_->timestep(); }
-GrainSnapshot Simulation::snapshot() const { return engine_->snapshot(); }
-std::vector<ContactRecord> Simulation::contacts() const { return engine_->contacts(); }
-EnergyReport Simulation::energy() const { return engine_->energy(); }
-Vec3d Simulation::momentum() const { return engine_->momentum(); }
-double Simulation::kinetic_energy() const { return engine_->kinetic_energy(); }
-EngineState Simulation::save_state() const { return engine_->save_state(); }
-void Simulation::enable_silo(const SiloPlanes& planes) { engine_->enable_silo(planes); }
-SiloCounters Simulation::silo_counters() const { return engine_->silo_counters(); }
-std::vector<std::int64_t> Simulation::take_reinjected() { return engine_->take_reinjected(); }
-void Simulation::set_perturbation(const PerturbationSpec& p) { engine_->set_perturbation(p); }
-void Simulation::set_orifice_open(bool open) { engine_->set_orifice_open(open); }
-void Simulation::add_grains(const std::vector<GrainSpec>& g) { engine_->add_grains(g); }
-void Simulation::relocate(const std::vector<GrainMove>& m) { engine_->relocate(m); }
+void Simulation::advance(long steps) {
+  engine_->advance(steps);
+}
+void Simulation::rebuild() {
+  engine_->rebuild();
+}
+double Simulation::time() const {
+  return engine_->time();
+}
+long Simulation::step_count() const {
+  return engine_->step_count();
+}
+long Simulation::rebuild_count() const {
+  return engine_->rebuild_count();
+}
+int Simulation::grain_count() const {
+  return engine_->grain_count();
+}
+double Simulation::timestep() const {
+  return engine_->timestep();
+}
+GrainSnapshot Simulation::snapshot() const {
+  return engine_->snapshot();
+}
+std::vector<ContactRecord> Simulation::contacts() const {
+  return engine_->contacts();
+}
+EnergyReport Simulation::energy() const {
+  return engine_->energy();
+}
+Vec3d Simulation::momentum() const {
+  return engine_->momentum();
+}
+double Simulation::kinetic_energy() const {
+  return engine_->kinetic_energy();
+}
+EngineState Simulation::save_state() const {
+  return engine_->save_state();
+}
+void Simulation::enable_silo(const SiloPlanes& planes) {
+  engine_->enable_silo(planes);
+}
+SiloCounters Simulation::silo_counters() const {
+  return engine_->silo_counters();
+}
+std::vector<std::int64_t> Simulation::take_reinjected() {
+  return engine_->take_reinjected();
+}
+void Simulation::set_perturbation(const PerturbationSpec& p) {
+  engine_->set_perturbation(p);
+}
+void Simulation::set_orifice_open(bool open) {
+  engine_->set_orifice_open(open);
+}
+void Simulation::add_grains(const std::vector<GrainSpec>& g) {
+  engine_->add_grains(g);
+}
+void Simulation::relocate(const std::vector<GrainMove>& m) {
+  engine_->relocate(m);
+}
 
 }  // namespace silodem

@@ -135,8 +135,8 @@ struct EngineState {
   std::vector<double> radius;
   std::vector<Vec3d> position, velocity, angular_velocity, force, torque, position_at_build;
   int wall_features = 0;
-  std::vector<double> wall_spring;  // grain-major: (grain, feature, component)
-  std::vector<int> list_partners;   // the list at the last build, to check the rebuilt one
+  std::vector<double> wall_spring;   // grain-major: (grain, feature, component)
+  std::vector<int> list_partners;    // the list at the last build, to check the rebuilt one
   std::vector<double> list_springs;  // slot-major: (slot, component)
   SiloCounters counters;
   std::vector<std::int64_t> reinject_ids;
@@ -149,7 +149,7 @@ struct EngineState {
 struct EnergyReport {
   double translational = 0;
   double rotational = 0;
-  double elastic = 0;       // normal Hertz springs, grain-grain and grain-wall
+  double elastic = 0;        // normal Hertz springs, grain-grain and grain-wall
   double gravitational = 0;  // -m g.x summed
   double total() const { return translational + rotational + elastic + gravitational; }
 };

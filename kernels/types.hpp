@@ -20,11 +20,21 @@ struct Vec3 {
   real x, y, z;
 };
 
-KOKKOS_FORCEINLINE_FUNCTION Vec3 operator+(Vec3 a, Vec3 b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
-KOKKOS_FORCEINLINE_FUNCTION Vec3 operator-(Vec3 a, Vec3 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
-KOKKOS_FORCEINLINE_FUNCTION Vec3 operator-(Vec3 a) { return {-a.x, -a.y, -a.z}; }
-KOKKOS_FORCEINLINE_FUNCTION Vec3 operator*(real s, Vec3 a) { return {s * a.x, s * a.y, s * a.z}; }
-KOKKOS_FORCEINLINE_FUNCTION Vec3 operator*(Vec3 a, real s) { return {s * a.x, s * a.y, s * a.z}; }
+KOKKOS_FORCEINLINE_FUNCTION Vec3 operator+(Vec3 a, Vec3 b) {
+  return {a.x + b.x, a.y + b.y, a.z + b.z};
+}
+KOKKOS_FORCEINLINE_FUNCTION Vec3 operator-(Vec3 a, Vec3 b) {
+  return {a.x - b.x, a.y - b.y, a.z - b.z};
+}
+KOKKOS_FORCEINLINE_FUNCTION Vec3 operator-(Vec3 a) {
+  return {-a.x, -a.y, -a.z};
+}
+KOKKOS_FORCEINLINE_FUNCTION Vec3 operator*(real s, Vec3 a) {
+  return {s * a.x, s * a.y, s * a.z};
+}
+KOKKOS_FORCEINLINE_FUNCTION Vec3 operator*(Vec3 a, real s) {
+  return {s * a.x, s * a.y, s * a.z};
+}
 KOKKOS_FORCEINLINE_FUNCTION Vec3& operator+=(Vec3& a, Vec3 b) {
   a.x += b.x;
   a.y += b.y;
@@ -37,12 +47,18 @@ KOKKOS_FORCEINLINE_FUNCTION Vec3& operator-=(Vec3& a, Vec3 b) {
   a.z -= b.z;
   return a;
 }
-KOKKOS_FORCEINLINE_FUNCTION real dot(Vec3 a, Vec3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+KOKKOS_FORCEINLINE_FUNCTION real dot(Vec3 a, Vec3 b) {
+  return a.x * b.x + a.y * b.y + a.z * b.z;
+}
 KOKKOS_FORCEINLINE_FUNCTION Vec3 cross(Vec3 a, Vec3 b) {
   return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
 }
-KOKKOS_FORCEINLINE_FUNCTION real norm2(Vec3 a) { return dot(a, a); }
-KOKKOS_FORCEINLINE_FUNCTION real norm(Vec3 a) { return Kokkos::sqrt(dot(a, a)); }
+KOKKOS_FORCEINLINE_FUNCTION real norm2(Vec3 a) {
+  return dot(a, a);
+}
+KOKKOS_FORCEINLINE_FUNCTION real norm(Vec3 a) {
+  return Kokkos::sqrt(dot(a, a));
+}
 
 // Views of per-grain vectors are stored as (n, 3) so that both backends get a plain layout
 // the kernels can index without knowing it.

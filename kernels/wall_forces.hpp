@@ -33,7 +33,7 @@ struct WallContact {
 };
 
 KOKKOS_FORCEINLINE_FUNCTION bool wall_contact(const WallProximity& w, real r, Vec3 v, Vec3 omega,
-                                         WallContact& c) {
+                                              WallContact& c) {
   if (w.distance >= r) return false;
   c.overlap = r - w.distance;
   c.n = w.normal;

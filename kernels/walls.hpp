@@ -65,9 +65,9 @@ struct CylinderWall {
 struct FloorWithHoleWall {
   enum Kind : int { circle = 0, slot = 1 };
   Vec3 point;
-  Vec3 normal;     // unit, up
-  Vec3 slot_axis;  // unit, in-plane, along the slot (slot only)
-  Vec3 across;     // unit, in-plane, normal x slot_axis (slot only)
+  Vec3 normal;      // unit, up
+  Vec3 slot_axis;   // unit, in-plane, along the slot (slot only)
+  Vec3 across;      // unit, in-plane, normal x slot_axis (slot only)
   real half_width;  // hole radius, or half the slot width
   int kind;
   int open;

@@ -18,8 +18,8 @@
 #include <string>
 #include <vector>
 
-#include "kernels/kernel_timer.hpp"
 #include "kernels/engine.hpp"
+#include "kernels/kernel_timer.hpp"
 
 namespace {
 
@@ -43,12 +43,18 @@ Options parse(int argc, char** argv) {
       }
       return argv[++i];
     };
-    if (a == "--grains") o.grains = std::atol(next());
-    else if (a == "--settle-steps") o.settle_steps = std::atol(next());
-    else if (a == "--steps") o.steps = std::atol(next());
-    else if (a == "--skin") o.skin = std::atof(next());
-    else if (a == "--repeat") o.repeat = std::atoi(next());
-    else if (a == "--profile") o.profile = true;
+    if (a == "--grains")
+      o.grains = std::atol(next());
+    else if (a == "--settle-steps")
+      o.settle_steps = std::atol(next());
+    else if (a == "--steps")
+      o.steps = std::atol(next());
+    else if (a == "--skin")
+      o.skin = std::atof(next());
+    else if (a == "--repeat")
+      o.repeat = std::atoi(next());
+    else if (a == "--profile")
+      o.profile = true;
     else {
       std::fprintf(stderr, "unknown option %s\n", a.c_str());
       std::exit(2);
@@ -112,9 +118,10 @@ int main(int argc, char** argv) {
     const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const double rate = static_cast<double>(o.grains) * o.steps / sec;
     rates.push_back(rate);
-    std::printf("repeat %d: %ld grains x %ld steps in %.3f s = %.4g particle-steps/s (%.4g ms/step, "
-                "%ld rebuilds)\n",
-                r, o.grains, o.steps, sec, rate, 1e3 * sec / o.steps, eng.rebuild_count() - rebuilds0);
+    std::printf(
+        "repeat %d: %ld grains x %ld steps in %.3f s = %.4g particle-steps/s (%.4g ms/step, "
+        "%ld rebuilds)\n",
+        r, o.grains, o.steps, sec, rate, 1e3 * sec / o.steps, eng.rebuild_count() - rebuilds0);
   }
   if (o.profile) {
     silodem::perf::KernelTimer::enable();
@@ -127,7 +134,8 @@ int main(int argc, char** argv) {
   std::printf(
       "{\"benchmark\": \"packing\", \"backend\": \"%s\", \"concurrency\": %d, \"grains\": %ld, "
       "\"steps\": %ld, \"skin_d\": %.3g, \"contacts_per_grain\": %.3f, \"list_pairs_per_grain\": "
-      "%.3f, \"median_particle_steps_per_second\": %.5g, \"max_particle_steps_per_second\": %.5g}\n",
+      "%.3f, \"median_particle_steps_per_second\": %.5g, \"max_particle_steps_per_second\": "
+      "%.5g}\n",
       silodem::ExecSpace::name(), silodem::ExecSpace().concurrency(), o.grains, o.steps, o.skin,
       2.0 * pair_contacts / o.grains, static_cast<double>(eng.neighbor_list().pairs) / o.grains,
       median, rates.back());

@@ -39,7 +39,8 @@ class Neighbourhood {
   long cell(double x) const { return static_cast<long>(std::floor(x * inv_)); }
   static std::int64_t pack(long a, long b, long c) {
     return ((static_cast<std::int64_t>(a) & 0x1FFFFF) << 42) |
-           ((static_cast<std::int64_t>(b) & 0x1FFFFF) << 21) | (static_cast<std::int64_t>(c) & 0x1FFFFF);
+           ((static_cast<std::int64_t>(b) & 0x1FFFFF) << 21) |
+           (static_cast<std::int64_t>(c) & 0x1FFFFF);
   }
   std::int64_t key(const Vec3d& p) const { return pack(cell(p[0]), cell(p[1]), cell(p[2])); }
   std::vector<Vec3d> pts_;
@@ -95,8 +96,9 @@ SystemSpec silo_system(const SiloGeometry& g, const Material& grain, const Mater
     s.domain.min = {-hw - d, -ht - d, z_min};
     s.domain.max = {hw + d, ht + d, g.height + d};
     // Side walls are infinite planes: they also guide the jet below the floor.
-    s.walls = {plane("wall_x_low", {-hw, 0, 0}, {1, 0, 0}), plane("wall_x_high", {hw, 0, 0}, {-1, 0, 0}),
-               plane("wall_y_low", {0, -ht, 0}, {0, 1, 0}), plane("wall_y_high", {0, ht, 0}, {0, -1, 0})};
+    s.walls = {
+        plane("wall_x_low", {-hw, 0, 0}, {1, 0, 0}), plane("wall_x_high", {hw, 0, 0}, {-1, 0, 0}),
+        plane("wall_y_low", {0, -ht, 0}, {0, 1, 0}), plane("wall_y_high", {0, ht, 0}, {0, -1, 0})};
     floor.hole = HoleShape::slot;
     floor.axis_u = {0, 1, 0};
   } else {
@@ -117,9 +119,13 @@ SystemSpec silo_system(const SiloGeometry& g, const Material& grain, const Mater
   return s;
 }
 
-SiloPlanes silo_planes(const SiloGeometry& g) { return {-g.detector_depth, -g.outlet_depth}; }
+SiloPlanes silo_planes(const SiloGeometry& g) {
+  return {-g.detector_depth, -g.outlet_depth};
+}
 
-double reinjection_height(const SiloGeometry& g) { return g.height - 1.01 * g.radius(); }
+double reinjection_height(const SiloGeometry& g) {
+  return g.height - 1.01 * g.radius();
+}
 
 std::vector<Vec3d> insertion_spots(const SiloGeometry& g, const std::vector<Vec3d>& existing,
                                    int count, std::mt19937_64& rng) {
@@ -133,7 +139,8 @@ std::vector<Vec3d> insertion_spots(const SiloGeometry& g, const std::vector<Vec3
   const double half_y = g.kind == SiloKind::cylindrical ? 0.5 * g.width : 0.5 * g.thickness;
   const int tries = 50 * count + 1000;
   for (int t = 0; t < tries && static_cast<int>(out.size()) < count; ++t) {
-    const Vec3d p{-half + 2 * half * u(rng), -half_y + 2 * half_y * u(rng), z_lo + (z_hi - z_lo) * u(rng)};
+    const Vec3d p{-half + 2 * half * u(rng), -half_y + 2 * half_y * u(rng),
+                  z_lo + (z_hi - z_lo) * u(rng)};
     if (!g.inside(p[0], p[1]) || hood.near(p, clear)) continue;
     hood.add(p);
     out.push_back(p);
@@ -172,7 +179,8 @@ bool reinjection_spot(const SiloGeometry& g, double x, double y, const std::vect
     const int n = g.kind == SiloKind::quasi2d ? 2 : 6 * ring;
     for (int q = 0; q < n; ++q) {
       const double th = 2 * kPi * q / n;
-      const double px = cx + rho * std::cos(th), py = g.kind == SiloKind::quasi2d ? cy : cy + rho * std::sin(th);
+      const double px = cx + rho * std::cos(th),
+                   py = g.kind == SiloKind::quasi2d ? cy : cy + rho * std::sin(th);
       for (int k = 0; k <= 12; ++k)
         if (try_at(px, py, z0 - 0.25 * d * k)) return true;
     }

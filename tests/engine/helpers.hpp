@@ -13,7 +13,9 @@ namespace silodem::testing {
 
 constexpr double kPi = 3.14159265358979323846;
 
-inline double mass_of(double d, const Material& m) { return m.density * kPi * d * d * d / 6.0; }
+inline double mass_of(double d, const Material& m) {
+  return m.density * kPi * d * d * d / 6.0;
+}
 
 // A scene with no grains, no walls, no gravity, a 1 m box and one material for everything.
 inline SystemSpec empty_system(double restitution = 0.9, double friction = 0.5) {
@@ -96,6 +98,5 @@ inline std::map<std::pair<std::int64_t, std::int64_t>, Vec3d> pair_springs(const
     if (c.id_b >= 0) m[{std::min(c.id_a, c.id_b), std::max(c.id_a, c.id_b)}] = c.tangential_spring;
   return m;
 }
-
 
 }  // namespace silodem::testing

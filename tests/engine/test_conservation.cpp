@@ -17,17 +17,19 @@ TEST(Conservation, ElasticFrictionlessGasKeepsItsEnergy) {
   s.domain.min = {0, 0, 0};
   s.domain.max = {0.06, 0.06, 0.06};
   s.grains = testing::random_gas(80, 0.008, 0.012, {0, 0, 0}, {0.06, 0.06, 0.06}, 0.5, 11);
-  s.walls = {testing::plane({0, 0, 0}, {0, 0, 1}),    testing::plane({0, 0, 0.06}, {0, 0, -1}),
-             testing::plane({0, 0, 0}, {1, 0, 0}),    testing::plane({0.06, 0, 0}, {-1, 0, 0}),
-             testing::plane({0, 0, 0}, {0, 1, 0}),    testing::plane({0, 0.06, 0}, {0, -1, 0})};
+  s.walls = {testing::plane({0, 0, 0}, {0, 0, 1}), testing::plane({0, 0, 0.06}, {0, 0, -1}),
+             testing::plane({0, 0, 0}, {1, 0, 0}), testing::plane({0.06, 0, 0}, {-1, 0, 0}),
+             testing::plane({0, 0, 0}, {0, 1, 0}), testing::plane({0, 0.06, 0}, {0, -1, 0})};
   // 1/50 of the shortest Hertz contact at twice the largest initial speed.
   double v_max = 0;
   for (const GrainSpec& g : s.grains)
-    v_max = std::max(v_max, std::sqrt(g.velocity[0] * g.velocity[0] + g.velocity[1] * g.velocity[1] +
-                                      g.velocity[2] * g.velocity[2]));
+    v_max =
+        std::max(v_max, std::sqrt(g.velocity[0] * g.velocity[0] + g.velocity[1] * g.velocity[1] +
+                                  g.velocity[2] * g.velocity[2]));
   const double m = testing::mass_of(0.008, s.grain_material);
   s.timestep = hertz_contact_time(0.5 * m, 0.002, grain_grain_constants(s.grain_material).e_star,
-                                  2 * v_max) / 50;
+                                  2 * v_max) /
+               50;
   Engine eng(s);
   const double e0 = eng.energy().total();
   const double ke0 = eng.energy().translational;
@@ -45,8 +47,8 @@ TEST(Conservation, IsolatedGasKeepsItsMomentum) {
   s.domain.min = {0, 0, 0};
   s.domain.max = {0.08, 0.08, 0.08};
   s.domain.periodic = {true, true, true};
-  s.grains = testing::random_gas(400, 0.008, 0.012, s.domain.min, s.domain.max, 1.0, 5,
-                                 s.domain.periodic);
+  s.grains =
+      testing::random_gas(400, 0.008, 0.012, s.domain.min, s.domain.max, 1.0, 5, s.domain.periodic);
   s.timestep = 2e-6;
   Engine eng(s);
   const Vec3d p0 = eng.momentum();

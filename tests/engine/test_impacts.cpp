@@ -95,7 +95,8 @@ TEST_P(Restitution, GrainWallHeadOn) {
 
 INSTANTIATE_TEST_SUITE_P(SetValues, Restitution, ::testing::Values(0.3, 0.6, 0.9),
                          [](const auto& info) {
-                           return "e" + std::to_string(static_cast<int>(std::lround(info.param * 10)));
+                           return "e" +
+                                  std::to_string(static_cast<int>(std::lround(info.param * 10)));
                          });
 
 TEST(ContactDuration, GrainGrainElasticMatchesHertz) {

@@ -52,7 +52,9 @@ struct Case {
   const char* name;
 };
 
-void PrintTo(const Case& c, std::ostream* os) { *os << c.name; }
+void PrintTo(const Case& c, std::ostream* os) {
+  *os << c.name;
+}
 
 class NeighborListVsBruteForce : public ::testing::TestWithParam<Case> {};
 
@@ -88,7 +90,8 @@ TEST(NeighborList, NoContactIsEverMissedBetweenRebuilds) {
   s.domain.min = {0, 0, 0};
   s.domain.max = {0.1, 0.1, 0.1};
   s.domain.periodic = {true, true, true};
-  s.grains = testing::random_gas(600, 0.008, 0.012, s.domain.min, s.domain.max, 1.0, 7, s.domain.periodic);
+  s.grains =
+      testing::random_gas(600, 0.008, 0.012, s.domain.min, s.domain.max, 1.0, 7, s.domain.periodic);
   s.skin = 0.001;
   s.timestep = 2e-6;
   Engine eng(s);

@@ -18,9 +18,9 @@ TEST(WallGeometry, NearestPoints) {
   EXPECT_DOUBLE_EQ(plane.proximity({3, 4, 0.5}).distance, -0.5);  // behind: still pushed out
 
   const RectangleWall rect{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, 1.0, 2.0};
-  EXPECT_DOUBLE_EQ(rect.proximity({0.5, 0.5, 0.3}).distance, 0.3);           // face
-  EXPECT_DOUBLE_EQ(rect.proximity({0.5, 0.5, -0.3}).distance, 0.3);          // other face
-  EXPECT_DOUBLE_EQ(rect.proximity({1.3, 0.0, 0.4}).distance, 0.5);           // edge
+  EXPECT_DOUBLE_EQ(rect.proximity({0.5, 0.5, 0.3}).distance, 0.3);              // face
+  EXPECT_DOUBLE_EQ(rect.proximity({0.5, 0.5, -0.3}).distance, 0.3);             // other face
+  EXPECT_DOUBLE_EQ(rect.proximity({1.3, 0.0, 0.4}).distance, 0.5);              // edge
   EXPECT_DOUBLE_EQ(rect.proximity({1.0 + 0.2, 2.0 + 0.2, 0.1}).distance, 0.3);  // corner
 
   const CylinderWall cyl{{0, 0, 0}, {0, 0, 1}, 2.0};
@@ -35,8 +35,8 @@ TEST(WallGeometry, NearestPoints) {
   circle.kind = FloorWithHoleWall::circle;
   circle.open = 1;
   EXPECT_DOUBLE_EQ(circle.proximity({2, 0, 0.3}, 0).distance, 0.3);  // flat part
-  const WallProximity rim = circle.proximity({0.6, 0.0, 0.3}, 0);      // over the hole
-  EXPECT_NEAR(rim.distance, 0.5, 1e-15);                               // to (1, 0, 0)
+  const WallProximity rim = circle.proximity({0.6, 0.0, 0.3}, 0);    // over the hole
+  EXPECT_NEAR(rim.distance, 0.5, 1e-15);                             // to (1, 0, 0)
   EXPECT_NEAR(rim.normal.x, -0.8, 1e-15);
   EXPECT_NEAR(rim.normal.z, 0.6, 1e-15);
   circle.open = 0;
@@ -56,8 +56,9 @@ TEST(WallGeometry, NearestPoints) {
   const WallProximity e1 = slot.proximity({0.6, 5, 0.3}, 1);
   EXPECT_NEAR(std::min(e0.distance, e1.distance), 0.5, 1e-15);
   EXPECT_NEAR(std::max(e0.distance, e1.distance), std::hypot(1.6, 0.3), 1e-15);
-  EXPECT_DOUBLE_EQ(slot.proximity({3, 5, 0.3}, 0).distance + slot.proximity({3, 5, 0.3}, 1).distance,
-                   0.3 + std::hypot(4.0, 0.3));
+  EXPECT_DOUBLE_EQ(
+      slot.proximity({3, 5, 0.3}, 0).distance + slot.proximity({3, 5, 0.3}, 1).distance,
+      0.3 + std::hypot(4.0, 0.3));
 }
 
 TEST(WallContact, SlidingSphereRollsAtFiveSevenths) {
@@ -210,7 +211,8 @@ TEST_P(FallThrough, GrainOverTheHoleCentreFallsFreely) {
   EXPECT_LT(sn.position[0][2], -2 * d);
 }
 
-INSTANTIATE_TEST_SUITE_P(Orifices, FallThrough, ::testing::Values(HoleShape::circle, HoleShape::slot),
+INSTANTIATE_TEST_SUITE_P(Orifices, FallThrough,
+                         ::testing::Values(HoleShape::circle, HoleShape::slot),
                          [](const auto& info) {
                            return std::string(info.param == HoleShape::circle ? "circle" : "slot");
                          });

@@ -71,8 +71,8 @@ class FakeDevice : public ProtocolDevice {
 ProtocolParams params() {
   ProtocolParams p;
   p.avalanches = 3;
-  p.t_wait = 0.1;   // 100 steps
-  p.t_pert = 0.05;  // 50 steps
+  p.t_wait = 0.1;    // 100 steps
+  p.t_pert = 0.05;   // 50 steps
   p.t_relax = 0.02;  // 20 steps
   p.grain_count = 100;
   p.fill_batch = 30;
@@ -192,7 +192,8 @@ TEST(Protocol, FlowThatNeverClogsStopsAtTheCap) {
   EXPECT_EQ(proto.state(), ProtocolState::done);
   EXPECT_TRUE(proto.avalanches().empty());
   EXPECT_EQ(dev.now, f0 + 2000);
-  EXPECT_NE(proto.stop_reason().find("max_avalanche_time"), std::string::npos) << proto.stop_reason();
+  EXPECT_NE(proto.stop_reason().find("max_avalanche_time"), std::string::npos)
+      << proto.stop_reason();
 }
 
 TEST(Protocol, SettleThatNeverEndsIsAnError) {

@@ -111,8 +111,8 @@ TEST(Scene, GoodSceneParses) {
 }
 
 TEST(Scene, OverridesFromTheCommandLine) {
-  const Scene sc = parse(kGood, {"run.duration=0.5", "grain_material.friction=0", "run.timestep=auto",
-                                 "scene.gravity=[0, 0, -1.3]"});
+  const Scene sc = parse(kGood, {"run.duration=0.5", "grain_material.friction=0",
+                                 "run.timestep=auto", "scene.gravity=[0, 0, -1.3]"});
   EXPECT_DOUBLE_EQ(sc.run.duration, 0.5);
   EXPECT_DOUBLE_EQ(sc.system.grain_material.friction, 0.0);
   EXPECT_DOUBLE_EQ(sc.run.timestep, 0.0);  // auto
@@ -126,7 +126,9 @@ struct BadCase {
   std::string from, to, must_mention;
 };
 
-void PrintTo(const BadCase& c, std::ostream* os) { *os << c.must_mention; }
+void PrintTo(const BadCase& c, std::ostream* os) {
+  *os << c.must_mention;
+}
 
 class BadScene : public ::testing::TestWithParam<BadCase> {};
 
@@ -157,7 +159,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"radius = 0.09", "radius = 0", "walls[2].radius"},
         BadCase{"hole = \"slot\"", "hole = \"square\"", "walls[3].hole"},
         BadCase{"slot_axis = [0, 1, 0]", "slot_axis = [0, 0, 1]", "walls[3].slot_axis"},
-        BadCase{"normal = [0, 0, 1]\n\n[[walls]]\ntype = \"rectangle\"", "normal = [0, 0, 0]\n\n[[walls]]\ntype = \"rectangle\"", "walls[0].normal"},
+        BadCase{"normal = [0, 0, 1]\n\n[[walls]]\ntype = \"rectangle\"",
+                "normal = [0, 0, 0]\n\n[[walls]]\ntype = \"rectangle\"", "walls[0].normal"},
         BadCase{"snapshot_every = 0.01", "snapshot_every = -2", "output.snapshot_every"},
         BadCase{"kind = \"particles\"", "kind = \"sandpile\"", "scene.kind"},
         BadCase{"max = [0.1, 0.1, 0.3]", "max = [0.1, -0.2, 0.3]", "scene.domain"},

@@ -23,8 +23,7 @@ TEST(Timescales, HertzTimeOfReferenceScenes) {
   EXPECT_NEAR(hertz_contact_time(0.5 * m2, 0.0025, y, 3.571), 2.565e-4, 0.002 * 2.565e-4);
   EXPECT_NEAR(hertz_contact_time(0.5 * m3, 0.023, y, 10.85), 2.318e-3, 0.002 * 2.318e-3);
   // Grain-wall (walls of the same E): R* = R, m* = m.
-  EXPECT_NEAR(hertz_contact_time(m2, 0.005, y, 3.571), 2.946e-4,
-              0.002 * 2.946e-4);
+  EXPECT_NEAR(hertz_contact_time(m2, 0.005, y, 3.571), 2.946e-4, 0.002 * 2.946e-4);
 }
 
 SystemSpec quasi2d_like() {

@@ -66,13 +66,20 @@ TEST(SiloScene, BadInputIsRefusedBeforeAnythingRuns) {
     t.replace(t.find(from), from.size(), to);
     return error_of(t);
   };
-  EXPECT_NE(with("orifice_diameter = 0.05", "orifice_diameter = 0.2").find("scene.orifice_diameter"), std::string::npos);
-  EXPECT_NE(with("grain_count = 200", "grain_count = 5000").find("random close packing"), std::string::npos);
+  EXPECT_NE(
+      with("orifice_diameter = 0.05", "orifice_diameter = 0.2").find("scene.orifice_diameter"),
+      std::string::npos);
+  EXPECT_NE(with("grain_count = 200", "grain_count = 5000").find("random close packing"),
+            std::string::npos);
   EXPECT_NE(with("gravity = 98.1", "gravity = 0").find("scene.gravity"), std::string::npos);
-  EXPECT_NE(with("avalanches = 3", "avalanches = 0").find("protocol.avalanches"), std::string::npos);
-  EXPECT_NE(with("t_pert = 0.1", "t_pert = 0.1\nperturb_width = 0.03").find("contain the orifice"), std::string::npos);
-  EXPECT_NE(with("t_pert = 0.1", "t_pert = 0.1\nt_wiat = 1").find("unknown key 'protocol.t_wiat'"), std::string::npos);
-  EXPECT_NE(with("height = 0.3", "height = 0.3\nduration = 1").find("unknown key 'scene.duration'"), std::string::npos);
+  EXPECT_NE(with("avalanches = 3", "avalanches = 0").find("protocol.avalanches"),
+            std::string::npos);
+  EXPECT_NE(with("t_pert = 0.1", "t_pert = 0.1\nperturb_width = 0.03").find("contain the orifice"),
+            std::string::npos);
+  EXPECT_NE(with("t_pert = 0.1", "t_pert = 0.1\nt_wiat = 1").find("unknown key 'protocol.t_wiat'"),
+            std::string::npos);
+  EXPECT_NE(with("height = 0.3", "height = 0.3\nduration = 1").find("unknown key 'scene.duration'"),
+            std::string::npos);
 }
 
 TEST(SiloGeometry, InsertionSpotsDoNotOverlap) {
@@ -84,7 +91,8 @@ TEST(SiloGeometry, InsertionSpotsDoNotOverlap) {
     EXPECT_TRUE(sc.silo.geometry.inside(spots[a][0], spots[a][1]));
     EXPECT_GE(spots[a][2], sc.silo.geometry.fill_bottom);
     for (size_t b = a + 1; b < spots.size(); ++b) {
-      const double dx = spots[a][0] - spots[b][0], dy = spots[a][1] - spots[b][1], dz = spots[a][2] - spots[b][2];
+      const double dx = spots[a][0] - spots[b][0], dy = spots[a][1] - spots[b][1],
+                   dz = spots[a][2] - spots[b][2];
       EXPECT_GE(std::sqrt(dx * dx + dy * dy + dz * dz), 0.01);
     }
   }
