@@ -38,12 +38,21 @@ const char* axis_name(int a) {
 // Device loops used by the Engine's private members live here as free functions: CUDA
 // forbids extended lambdas inside private member functions and constructors.
 
-// Force and torque of new grains: gravity and nothing else until the next evaluation; no
-// wall history.
-void reset_new_grains(const ExecSpace& exec, const Particles& p, int begin, int end, Vec3 g) {
+// Writes the staged grains into p from slot `offset` on. Their force and torque: gravity and
+// nothing else until the next evaluation; no wall history.
+void place_new_grains(const ExecSpace& exec, const Particles& staged, const Particles& p,
+                      int offset, Vec3 g) {
   Kokkos::parallel_for(
-      "silodem::new_grain_forces", Kokkos::RangePolicy<ExecSpace>(exec, begin, end),
-      KOKKOS_LAMBDA(const int i) {
+      "silodem::place_new_grains", Kokkos::RangePolicy<ExecSpace>(exec, 0, staged.count),
+      KOKKOS_LAMBDA(const int k) {
+        const int i = offset + k;
+        store(p.position, i, load(staged.position, k));
+        store(p.velocity, i, load(staged.velocity, k));
+        store(p.angular_velocity, i, load(staged.angular_velocity, k));
+        p.radius(i) = staged.radius(k);
+        p.inv_mass(i) = staged.inv_mass(k);
+        p.inv_inertia(i) = staged.inv_inertia(k);
+        p.id(i) = staged.id(k);
         store(p.force, i, (1.0 / p.inv_mass(i)) * g);
         store(p.torque, i, Vec3{0, 0, 0});
         for (int f = 0; f < static_cast<int>(p.wall_spring.extent(1)); ++f)
@@ -320,16 +329,16 @@ void Engine::allocate(int n) {
 void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset) {
   const int n = static_cast<int>(grains.size());
   if (n == 0) return;
-  const auto range = Kokkos::make_pair(offset, offset + n);
-  auto sub3 = [&](const VectorView& v) { return Kokkos::subview(v, range, Kokkos::ALL); };
-  auto sub1 = [&](const auto& v) { return Kokkos::subview(v, range); };
-  auto hx = Kokkos::create_mirror_view(sub3(p_.position));
-  auto hv = Kokkos::create_mirror_view(sub3(p_.velocity));
-  auto hw = Kokkos::create_mirror_view(sub3(p_.angular_velocity));
-  auto hr = Kokkos::create_mirror_view(sub1(p_.radius));
-  auto him = Kokkos::create_mirror_view(sub1(p_.inv_mass));
-  auto hii = Kokkos::create_mirror_view(sub1(p_.inv_inertia));
-  auto hid = Kokkos::create_mirror_view(sub1(p_.id));
+  // Staged through contiguous views of their own: a strided subview of a device array cannot
+  // be the target of a host copy.
+  Particles staged("silodem::grains_upload::", n, 1);
+  auto hx = Kokkos::create_mirror_view(staged.position);
+  auto hv = Kokkos::create_mirror_view(staged.velocity);
+  auto hw = Kokkos::create_mirror_view(staged.angular_velocity);
+  auto hr = Kokkos::create_mirror_view(staged.radius);
+  auto him = Kokkos::create_mirror_view(staged.inv_mass);
+  auto hii = Kokkos::create_mirror_view(staged.inv_inertia);
+  auto hid = Kokkos::create_mirror_view(staged.id);
   const double rho = grain_material_.density;
   const double max_d = 2.0 * max_radius_;
   for (int i = 0; i < n; ++i) {
@@ -350,14 +359,14 @@ void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset) {
     hii(i) = 1.0 / (0.4 * m * r * r);
     hid(i) = g.id;
   }
-  Kokkos::deep_copy(exec_, sub3(p_.position), hx);
-  Kokkos::deep_copy(exec_, sub3(p_.velocity), hv);
-  Kokkos::deep_copy(exec_, sub3(p_.angular_velocity), hw);
-  Kokkos::deep_copy(exec_, sub1(p_.radius), hr);
-  Kokkos::deep_copy(exec_, sub1(p_.inv_mass), him);
-  Kokkos::deep_copy(exec_, sub1(p_.inv_inertia), hii);
-  Kokkos::deep_copy(exec_, sub1(p_.id), hid);
-  reset_new_grains(exec_, p_, offset, offset + n, gravity_);
+  Kokkos::deep_copy(exec_, staged.position, hx);
+  Kokkos::deep_copy(exec_, staged.velocity, hv);
+  Kokkos::deep_copy(exec_, staged.angular_velocity, hw);
+  Kokkos::deep_copy(exec_, staged.radius, hr);
+  Kokkos::deep_copy(exec_, staged.inv_mass, him);
+  Kokkos::deep_copy(exec_, staged.inv_inertia, hii);
+  Kokkos::deep_copy(exec_, staged.id, hid);
+  place_new_grains(exec_, staged, p_, offset, gravity_);
 }
 
 void Engine::build_walls(const SystemSpec& spec) {
