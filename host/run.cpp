@@ -22,19 +22,36 @@ PreparedRun prepare_run(const Scene& scene) {
   PreparedRun r;
   r.scene = scene;
   SystemSpec& sys = r.scene.system;
-  const TimestepReport ts = resolve_timestep(sys, scene.run.timestep, scene.run.force_timestep);
-  sys.timestep = ts.timestep;
+  r.timestep = resolve_timestep(sys, scene.run.timestep, scene.run.force_timestep);
+  sys.timestep = r.timestep.timestep;
   double d_max = 0;
   for (const GrainSpec& g : sys.grains) d_max = std::max(d_max, g.diameter);
   sys.skin = scene.run.skin * d_max;
-  r.timestep = ts.timestep;
-  r.rayleigh_time = ts.rayleigh_time;
-  r.hertz_time = ts.hertz_time;
-  r.impact_speed = ts.impact_speed;
-  r.limit = ts.limit;
-  r.automatic_timestep = ts.automatic;
-  r.forced_timestep = ts.forced;
   return r;
+}
+
+nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const TimestepReport& ts,
+                              double wall_seconds, double compute_seconds, double particle_steps) {
+  nlohmann::json j;
+  j["silodem_version"] = SILODEM_VERSION;
+  j["scene"] = scene.source;
+  j["kind"] = scene.kind;
+  j["backend"] = Runtime::backend();
+  j["concurrency"] = Runtime::concurrency();
+  j["grains"] = sim.grain_count();
+  j["steps"] = sim.step_count();
+  j["simulated_time"] = sim.time();
+  j["wall_seconds"] = wall_seconds;
+  j["compute_seconds"] = compute_seconds;
+  j["particle_steps_per_second"] = particle_steps / std::max(compute_seconds, 1e-12);
+  j["timestep"] = ts.timestep;
+  j["timestep_auto"] = ts.automatic;
+  j["timestep_forced"] = ts.forced;
+  j["rayleigh_time"] = ts.rayleigh_time;
+  j["timestep_over_rayleigh"] = ts.timestep / ts.rayleigh_time;
+  j["hertz_time"] = ts.hertz_time;
+  j["neighbour_rebuilds"] = sim.rebuild_count();
+  return j;
 }
 
 namespace {
@@ -54,13 +71,13 @@ int run_particles(const PreparedRun& run, const RunOptions& options) {
   // Build the engine first: overlaps and geometry errors surface before any file exists.
   Simulation sim(sys);
   const long total_steps =
-      std::max(1L, static_cast<long>(std::ceil(run.scene.run.duration / run.timestep - 1e-9)));
+      std::max(1L, static_cast<long>(std::ceil(run.scene.run.duration / run.timestep.timestep - 1e-9)));
   // Snapshot k is taken at the first step at or after k * snapshot_every; the last state
   // is always written.
   const double every = run.scene.output.snapshot_every;
   auto snapshot_step = [&](long k) {
     return every > 0 ? std::min(total_steps,
-                                static_cast<long>(std::ceil(k * every / run.timestep - 1e-9)))
+                                static_cast<long>(std::ceil(k * every / run.timestep.timestep - 1e-9)))
                      : total_steps;
   };
   long next_snapshot_index = 1;
@@ -74,8 +91,8 @@ int run_particles(const PreparedRun& run, const RunOptions& options) {
   if (!options.quiet && options.progress == ProgressFormat::text)
     std::fprintf(stderr,
                  "silodem: %d grains, %ld steps of %.4g s (%.3g x Rayleigh time%s), backend %s\n",
-                 sim.grain_count(), total_steps, run.timestep, run.timestep / run.rayleigh_time,
-                 run.automatic_timestep ? ", auto" : "", Runtime::backend().c_str());
+                 sim.grain_count(), total_steps, run.timestep.timestep, run.timestep.timestep / run.timestep.rayleigh_time,
+                 run.timestep.automatic ? ", auto" : "", Runtime::backend().c_str());
 
   double compute_seconds = 0;
   long steps_per_chunk = 100;
@@ -116,7 +133,7 @@ int run_particles(const PreparedRun& run, const RunOptions& options) {
         std::fprintf(stderr, "%s\n", p.dump().c_str());
       } else {
         std::fprintf(stderr, "  t = %.4g s of %.4g (%5.1f %%)  %.3g particle-steps/s  ETA %s\n",
-                     sim.time(), total_steps * run.timestep, 100.0 * sim.step_count() / total_steps,
+                     sim.time(), total_steps * run.timestep.timestep, 100.0 * sim.step_count() / total_steps,
                      rate, format_duration(eta).c_str());
       }
     }
@@ -124,30 +141,12 @@ int run_particles(const PreparedRun& run, const RunOptions& options) {
   const double wall = std::chrono::duration<double>(Clock::now() - t_start).count();
   const EnergyReport e = sim.energy();
   const Vec3d p = sim.momentum();
-  nlohmann::json j;
+  nlohmann::json j = engine_summary(run.scene, sim, run.timestep, wall, compute_seconds,
+                                    sim.grain_count() * static_cast<double>(sim.step_count()));
   j["complete"] = true;
-  j["silodem_version"] = SILODEM_VERSION;
-  j["scene"] = run.scene.source;
-  j["kind"] = run.scene.kind;
-  j["backend"] = Runtime::backend();
-  j["concurrency"] = Runtime::concurrency();
-  j["grains"] = sim.grain_count();
-  j["steps"] = sim.step_count();
-  j["simulated_time"] = sim.time();
-  j["wall_seconds"] = wall;
-  j["compute_seconds"] = compute_seconds;
-  j["particle_steps_per_second"] =
-      sim.grain_count() * static_cast<double>(sim.step_count()) / std::max(compute_seconds, 1e-12);
-  j["timestep"] = run.timestep;
-  j["timestep_auto"] = run.automatic_timestep;
-  j["timestep_forced"] = run.forced_timestep;
-  j["timestep_limit"] = run.limit;
-  j["rayleigh_time"] = run.rayleigh_time;
-  j["timestep_over_rayleigh"] = run.timestep / run.rayleigh_time;
-  j["hertz_time"] = run.hertz_time;
-  j["impact_speed"] = run.impact_speed;
+  j["timestep_limit"] = run.timestep.limit;
+  j["impact_speed"] = run.timestep.impact_speed;
   j["skin"] = sys.skin;
-  j["neighbour_rebuilds"] = sim.rebuild_count();
   j["snapshots"] = writer.count();
   j["energy"] = {{"translational", e.translational},
                  {"rotational", e.rotational},

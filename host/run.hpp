@@ -3,7 +3,10 @@
 
 #include <string>
 
+#include <nlohmann/json.hpp>
+
 #include "host/scene.hpp"
+#include "host/timestep.hpp"
 
 namespace silodem {
 
@@ -21,10 +24,15 @@ struct RunOptions {
 // std::invalid_argument) on bad input, touches no file.
 struct PreparedRun {
   Scene scene;
-  double timestep = 0, rayleigh_time = 0, hertz_time = 0, impact_speed = 0, limit = 0;
-  bool automatic_timestep = false, forced_timestep = false;
+  TimestepReport timestep;
 };
 PreparedRun prepare_run(const Scene& scene);
+
+class Simulation;
+// The summary.json keys every run has: what ran, where, how long, at what rate and step.
+// particle_steps: sum over advance calls of grains x steps.
+nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const TimestepReport& ts,
+                              double wall_seconds, double compute_seconds, double particle_steps);
 
 // Runs it and writes DIR/summary.json (last), DIR/particles.h5 and DIR/particles.xdmf.
 // Returns the process exit code.

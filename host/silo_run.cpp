@@ -205,29 +205,12 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
     if (static_cast<ProtocolState>(k) != ProtocolState::done)
       state_time[state_name(static_cast<ProtocolState>(k))] = times[k];
   const double wall = clock.wall();
-  nlohmann::json j;
+  nlohmann::json j = engine_summary(scene, sim, prep.timestep, wall, dev.compute_seconds(),
+                                    dev.particle_steps());
   j["complete"] = error.empty();
   if (!error.empty()) j["stop_reason"] = error;
-  j["silodem_version"] = SILODEM_VERSION;
-  j["scene"] = scene.source;
-  j["kind"] = scene.kind;
-  j["backend"] = Runtime::backend();
-  j["concurrency"] = Runtime::concurrency();
-  j["grains"] = sim.grain_count();
-  j["steps"] = sim.step_count();
-  j["simulated_time"] = sim.time();
-  j["wall_seconds"] = wall;
-  j["compute_seconds"] = dev.compute_seconds();
   j["host_fraction"] = wall > 0 ? std::max(0.0, 1.0 - dev.compute_seconds() / wall) : 0.0;
-  j["particle_steps_per_second"] = dev.particle_steps() / std::max(dev.compute_seconds(), 1e-12);
   j["simulated_seconds_per_wall_second"] = sim.time() / std::max(wall, 1e-12);
-  j["timestep"] = prep.timestep.timestep;
-  j["timestep_auto"] = prep.timestep.automatic;
-  j["timestep_forced"] = prep.timestep.forced;
-  j["rayleigh_time"] = prep.timestep.rayleigh_time;
-  j["timestep_over_rayleigh"] = prep.timestep.timestep / prep.timestep.rayleigh_time;
-  j["hertz_time"] = prep.timestep.hertz_time;
-  j["neighbour_rebuilds"] = sim.rebuild_count();
   j["pi2"] = pi2;
   j["pi3"] = pi3;
   j["orifice_diameter"] = g.orifice_diameter;

@@ -62,24 +62,9 @@ void place_new_grains(const ExecSpace& exec, const Particles& staged, const Part
 
 // Copies the first `n` grains of src into dst (same arrays, maybe larger).
 void copy_grains(const ExecSpace& exec, const Particles& src, const Particles& dst, int n) {
-  const int nf = static_cast<int>(src.wall_spring.extent(1));
   Kokkos::parallel_for(
       "silodem::copy_grains", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
-      KOKKOS_LAMBDA(const int i) {
-        for (int a = 0; a < 3; ++a) {
-          dst.position(i, a) = src.position(i, a);
-          dst.velocity(i, a) = src.velocity(i, a);
-          dst.angular_velocity(i, a) = src.angular_velocity(i, a);
-          dst.force(i, a) = src.force(i, a);
-          dst.torque(i, a) = src.torque(i, a);
-          dst.position_at_build(i, a) = src.position_at_build(i, a);
-          for (int f = 0; f < nf; ++f) dst.wall_spring(i, f, a) = src.wall_spring(i, f, a);
-        }
-        dst.radius(i) = src.radius(i);
-        dst.inv_mass(i) = src.inv_mass(i);
-        dst.inv_inertia(i) = src.inv_inertia(i);
-        dst.id(i) = src.id(i);
-      });
+      KOKKOS_LAMBDA(const int i) { copy_grain(src, i, dst, i); });
 }
 
 // Grains outside the non-periodic bounds, or with a NaN coordinate.

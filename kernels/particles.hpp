@@ -40,28 +40,30 @@ struct Particles {
         wall_spring(prefix + "wall_spring", n, wall_features > 0 ? wall_features : 1) {}
 };
 
+// dst's grain i becomes a copy of src's grain o, every per-grain array.
+KOKKOS_INLINE_FUNCTION void copy_grain(const Particles& src, int o, const Particles& dst, int i) {
+  const int nf = static_cast<int>(src.wall_spring.extent(1));
+  for (int a = 0; a < 3; ++a) {
+    dst.position(i, a) = src.position(o, a);
+    dst.velocity(i, a) = src.velocity(o, a);
+    dst.angular_velocity(i, a) = src.angular_velocity(o, a);
+    dst.force(i, a) = src.force(o, a);
+    dst.torque(i, a) = src.torque(o, a);
+    dst.position_at_build(i, a) = src.position_at_build(o, a);
+    for (int f = 0; f < nf; ++f) dst.wall_spring(i, f, a) = src.wall_spring(o, f, a);
+  }
+  dst.radius(i) = src.radius(o);
+  dst.inv_mass(i) = src.inv_mass(o);
+  dst.inv_inertia(i) = src.inv_inertia(o);
+  dst.id(i) = src.id(o);
+}
+
 // dst(i) = src(perm(i)) for every per-grain array.
 inline void permute_into(const ExecSpace& exec, const Particles& src, const Particles& dst,
                          const IndexView& perm) {
-  const int nf = static_cast<int>(src.wall_spring.extent(1));
   Kokkos::parallel_for(
       "silodem::permute_particles", Kokkos::RangePolicy<ExecSpace>(exec, 0, src.count),
-      KOKKOS_LAMBDA(const int i) {
-        const int o = perm(i);
-        for (int a = 0; a < 3; ++a) {
-          dst.position(i, a) = src.position(o, a);
-          dst.velocity(i, a) = src.velocity(o, a);
-          dst.angular_velocity(i, a) = src.angular_velocity(o, a);
-          dst.force(i, a) = src.force(o, a);
-          dst.torque(i, a) = src.torque(o, a);
-          dst.position_at_build(i, a) = src.position_at_build(o, a);
-          for (int f = 0; f < nf; ++f) dst.wall_spring(i, f, a) = src.wall_spring(o, f, a);
-        }
-        dst.radius(i) = src.radius(o);
-        dst.inv_mass(i) = src.inv_mass(o);
-        dst.inv_inertia(i) = src.inv_inertia(o);
-        dst.id(i) = src.id(o);
-      });
+      KOKKOS_LAMBDA(const int i) { copy_grain(src, perm(i), dst, i); });
 }
 
 }  // namespace silodem
