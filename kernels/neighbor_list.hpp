@@ -131,6 +131,8 @@ struct NeighborList {
   IndexView reverse_offsets;     // n + 1
   IndexView reverse_slots;       // capacity: slots whose partner is j, ascending
   IndexView reverse_cursor;      // n, workspace of the build
+  static constexpr int kStaged = 16;
+  Kokkos::View<int* [kStaged], MemSpace> staged;  // n, workspace of the build
   VectorView tangential_spring;  // capacity, or empty without friction
   int pairs = 0;
   int grains = 0;  // grains it was built for
@@ -168,11 +170,20 @@ struct NeighborList {
     auto rad = p.radius;
     auto ids = p.id;
     const CellStencil visit{grid, box, x, rad, ids, cell_start, skin};
+    // One stencil pass counts and keeps the first kStaged partners of each grain; the fill
+    // then copies them, and walks the stencil again only for grains that had more.
+    if (static_cast<int>(staged.extent(0)) < n)
+      staged = Kokkos::View<int* [kStaged], MemSpace>(
+          Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::nl_staged_partners"), n);
+    auto stage = staged;
     Kokkos::parallel_for(
         "silodem::nl_count", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
         KOKKOS_LAMBDA(const int i) {
           int c = 0;
-          visit(i, [&](int) { ++c; });
+          visit(i, [&](int j) {
+            if (c < kStaged) stage(i, c) = j;
+            ++c;
+          });
           off(i) = c;
         });
     int total = 0;
@@ -196,12 +207,18 @@ struct NeighborList {
     Kokkos::deep_copy(exec, roff, 0);
     Kokkos::parallel_for(
         "silodem::nl_fill", Kokkos::RangePolicy<ExecSpace>(exec, 0, n), KOKKOS_LAMBDA(const int i) {
-          int s = off(i);
-          visit(i, [&](int j) {
-            own(s) = i;
-            part(s++) = j;
+          const int begin = off(i), count = off(i + 1) - begin;
+          auto put = [&](int k, int j) {
+            own(begin + k) = i;
+            part(begin + k) = j;
             Kokkos::atomic_inc(&roff(j));
-          });
+          };
+          if (count <= kStaged) {
+            for (int k = 0; k < count; ++k) put(k, stage(i, k));
+          } else {
+            int k = 0;
+            visit(i, [&](int j) { put(k++, j); });
+          }
         });
     // Reverse list: count (above) -> scan -> fill -> order each grain's slots.
     Kokkos::parallel_scan(

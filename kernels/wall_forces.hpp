@@ -79,18 +79,26 @@ struct WallContacts {
     }
   }
 
+  // A wall out of reach (its cheap bound says so) costs no proximity query.
+  template <class Wall>
+  KOKKOS_FORCEINLINE_FUNCTION void one(const int i, int feature, const Wall& w, Vec3 x, Vec3 v,
+                                       Vec3 omega, real r, real m, Vec3& f, Vec3& t) const {
+    if (w.may_touch(x, r)) apply(i, feature, w.proximity(x), v, omega, r, m, f, t);
+    else if constexpr (Friction) clear_spring(i, feature);
+  }
+
   KOKKOS_INLINE_FUNCTION void operator()(const int i, Vec3 x, Vec3 v, Vec3 omega, real r, real m,
                                          Vec3& f, Vec3& t) const {
     int feature = 0;
     for (int k = 0; k < walls.n_planes; ++k, ++feature)
-      apply(i, feature, walls.planes(k).proximity(x), v, omega, r, m, f, t);
+      one(i, feature, walls.planes(k), x, v, omega, r, m, f, t);
     for (int k = 0; k < walls.n_rectangles; ++k, ++feature)
-      apply(i, feature, walls.rectangles(k).proximity(x), v, omega, r, m, f, t);
+      one(i, feature, walls.rectangles(k), x, v, omega, r, m, f, t);
     for (int k = 0; k < walls.n_cylinders; ++k, ++feature)
-      apply(i, feature, walls.cylinders(k).proximity(x), v, omega, r, m, f, t);
+      one(i, feature, walls.cylinders(k), x, v, omega, r, m, f, t);
     for (int k = 0; k < walls.n_floors; ++k) {
       const FloorWithHoleWall fl = walls.floors(k);
-      const int nf = fl.feature_count();
+      const int nf = fl.may_touch(x, r) ? fl.feature_count() : 0;
       for (int q = 0; q < 2; ++q, ++feature) {
         if (q < nf) {
           apply(i, feature, fl.proximity(x, q), v, omega, r, m, f, t);

@@ -21,6 +21,9 @@ struct PlaneWall {
   KOKKOS_FORCEINLINE_FUNCTION WallProximity proximity(Vec3 x) const {
     return {normal, dot(x - point, normal)};
   }
+  KOKKOS_FORCEINLINE_FUNCTION bool may_touch(Vec3 x, real r) const {
+    return dot(x - point, normal) < r;
+  }
 };
 
 // Finite flat rectangle (thin plate, two-sided): centre, unit in-plane axes u and v with
@@ -38,6 +41,10 @@ struct RectangleWall {
     const Vec3 n = dist > 0 ? (1.0 / dist) * gap : Vec3{0, 0, 0};
     return {n, dist};
   }
+  // The distance to the plate's plane bounds the distance to the plate from below.
+  KOKKOS_FORCEINLINE_FUNCTION bool may_touch(Vec3 x, real r) const {
+    return Kokkos::fabs(dot(x - center, cross(u, v))) < r;
+  }
 };
 
 // Inner surface of an infinite circular cylinder; grains live inside.
@@ -52,6 +59,12 @@ struct CylinderWall {
     // On the axis every direction is as far from the wall; any unit normal works.
     const Vec3 n = r > 0 ? (-1.0 / r) * rho : Vec3{0, 0, 0};
     return {n, radius - r};
+  }
+  // Touching means rho > radius - r; squared, so that grains inside cost no square root.
+  KOKKOS_FORCEINLINE_FUNCTION bool may_touch(Vec3 x, real r) const {
+    const Vec3 d = x - point;
+    const real free = radius - r;
+    return free <= 0 || norm2(d - dot(d, axis) * axis) > free * free;
   }
 };
 
@@ -98,6 +111,11 @@ struct FloorWithHoleWall {
     const real dist = norm(gap);
     const Vec3 n = dist > 0 ? (1.0 / dist) * gap : normal;
     return {n, dist};
+  }
+
+  // The distance to the floor's plane bounds the distance to any of its features from below.
+  KOKKOS_FORCEINLINE_FUNCTION bool may_touch(Vec3 x, real r) const {
+    return Kokkos::fabs(dot(x - point, normal)) < r;
   }
 
   KOKKOS_FORCEINLINE_FUNCTION Vec3 any_perpendicular() const {
