@@ -92,6 +92,20 @@ void Protocol::record(long size, long start_step, long clog_step, long detected_
   dev_.set_perturbation(true);
 }
 
+long Protocol::clog_deadline() const {
+  return std::max(window_start_, last_activity_) + wait_steps_;
+}
+
+SiloCounters Protocol::watch(long limit) {
+  const long now = dev_.step();
+  dev_.advance(std::max(1L, std::min({check_steps_, clog_deadline() - now, limit - now})));
+  dev_.reinject();
+  const SiloCounters c = dev_.counters();
+  if (c.last_crossing_step > std::max(window_start_, last_activity_))
+    last_activity_ = c.last_crossing_step;
+  return c;
+}
+
 bool Protocol::advance() {
   const double dt = dev_.timestep();
   long now = dev_.step();
@@ -142,15 +156,9 @@ bool Protocol::advance() {
     }
     case ProtocolState::flow: {
       const long cap = window_start_ + steps_of(p_.max_avalanche_time);
-      long deadline = std::max(window_start_, last_activity_) + wait_steps_;
-      dev_.advance(std::max(1L, std::min({check_steps_, deadline - now, cap - now})));
-      dev_.reinject();
+      const SiloCounters c = watch(cap);
       now = dev_.step();
-      const SiloCounters c = dev_.counters();
-      if (c.last_crossing_step > std::max(window_start_, last_activity_))
-        last_activity_ = c.last_crossing_step;
-      deadline = std::max(window_start_, last_activity_) + wait_steps_;
-      if (now >= deadline) {
+      if (now >= clog_deadline()) {
         record(static_cast<long>(net(c) - net_base_), window_start_,
                std::max(window_start_, last_activity_), now);
       } else if (now >= cap) {
@@ -176,15 +184,9 @@ bool Protocol::advance() {
     }
     case ProtocolState::relax: {
       const long end = state_start_ + relax_steps_;
-      long deadline = std::max(window_start_, last_activity_) + wait_steps_;
-      dev_.advance(std::max(1L, std::min({check_steps_, end - now, deadline - now})));
-      dev_.reinject();
+      const SiloCounters c = watch(end);
       now = dev_.step();
-      const SiloCounters c = dev_.counters();
-      if (c.last_crossing_step > std::max(window_start_, last_activity_))
-        last_activity_ = c.last_crossing_step;
-      deadline = std::max(window_start_, last_activity_) + wait_steps_;
-      if (now >= deadline) {
+      if (now >= clog_deadline()) {
         // Clogged again before counting resumed: the perturbation freed nothing that lasted.
         record(0, window_start_, std::max(window_start_, last_activity_), now);
       } else if (now >= end) {

@@ -93,7 +93,11 @@ class Protocol {
   void enter(ProtocolState s);
   void record(long size, long start_step, long clog_step, long detected_step);
   long steps_of(double seconds) const;
-  long chunk_in_flow() const;
+  // No crossing since this step means a clog (FLOW and RELAX watch for it).
+  long clog_deadline() const;
+  // One chunk of watching the detection plane, up to `limit` and never past the clog
+  // deadline; returns the counters after it.
+  SiloCounters watch(long limit);
 
   ProtocolParams p_;
   ProtocolDevice& dev_;

@@ -70,15 +70,16 @@ int run_particles(const PreparedRun& run, const RunOptions& options) {
   const auto t_start = Clock::now();
   // Build the engine first: overlaps and geometry errors surface before any file exists.
   Simulation sim(sys);
-  const long total_steps =
-      std::max(1L, static_cast<long>(std::ceil(run.scene.run.duration / run.timestep.timestep - 1e-9)));
+  const long total_steps = std::max(
+      1L, static_cast<long>(std::ceil(run.scene.run.duration / run.timestep.timestep - 1e-9)));
   // Snapshot k is taken at the first step at or after k * snapshot_every; the last state
   // is always written.
   const double every = run.scene.output.snapshot_every;
   auto snapshot_step = [&](long k) {
-    return every > 0 ? std::min(total_steps,
-                                static_cast<long>(std::ceil(k * every / run.timestep.timestep - 1e-9)))
-                     : total_steps;
+    return every > 0
+               ? std::min(total_steps,
+                          static_cast<long>(std::ceil(k * every / run.timestep.timestep - 1e-9)))
+               : total_steps;
   };
   long next_snapshot_index = 1;
 
@@ -91,7 +92,8 @@ int run_particles(const PreparedRun& run, const RunOptions& options) {
   if (!options.quiet && options.progress == ProgressFormat::text)
     std::fprintf(stderr,
                  "silodem: %d grains, %ld steps of %.4g s (%.3g x Rayleigh time%s), backend %s\n",
-                 sim.grain_count(), total_steps, run.timestep.timestep, run.timestep.timestep / run.timestep.rayleigh_time,
+                 sim.grain_count(), total_steps, run.timestep.timestep,
+                 run.timestep.timestep / run.timestep.rayleigh_time,
                  run.timestep.automatic ? ", auto" : "", Runtime::backend().c_str());
 
   double compute_seconds = 0;
@@ -133,8 +135,8 @@ int run_particles(const PreparedRun& run, const RunOptions& options) {
         std::fprintf(stderr, "%s\n", p.dump().c_str());
       } else {
         std::fprintf(stderr, "  t = %.4g s of %.4g (%5.1f %%)  %.3g particle-steps/s  ETA %s\n",
-                     sim.time(), total_steps * run.timestep.timestep, 100.0 * sim.step_count() / total_steps,
-                     rate, format_duration(eta).c_str());
+                     sim.time(), total_steps * run.timestep.timestep,
+                     100.0 * sim.step_count() / total_steps, rate, format_duration(eta).c_str());
       }
     }
   }

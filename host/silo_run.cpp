@@ -205,8 +205,8 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
     if (static_cast<ProtocolState>(k) != ProtocolState::done)
       state_time[state_name(static_cast<ProtocolState>(k))] = times[k];
   const double wall = clock.wall();
-  nlohmann::json j = engine_summary(scene, sim, prep.timestep, wall, dev.compute_seconds(),
-                                    dev.particle_steps());
+  nlohmann::json j =
+      engine_summary(scene, sim, prep.timestep, wall, dev.compute_seconds(), dev.particle_steps());
   j["complete"] = error.empty();
   if (!error.empty()) j["stop_reason"] = error;
   j["host_fraction"] = wall > 0 ? std::max(0.0, 1.0 - dev.compute_seconds() / wall) : 0.0;

@@ -10,6 +10,22 @@
 
 namespace silodem {
 
+// Sorts v(begin) .. v(end - 1) by key(value), ascending; for the short runs of a cell or of
+// one grain's reverse slots.
+template <class V, class Key>
+KOKKOS_INLINE_FUNCTION void insertion_sort(const V& v, int begin, int end, Key&& key) {
+  for (int a = begin + 1; a < end; ++a) {
+    const int x = v(a);
+    const auto k = key(x);
+    int b = a - 1;
+    while (b >= begin && key(v(b)) > k) {
+      v(b + 1) = v(b);
+      --b;
+    }
+    v(b + 1) = x;
+  }
+}
+
 // Sort grains by cell. perm(new) = old; cell_start(c) .. cell_start(c+1) are the grains of
 // cell c in the new order. Inside a cell, grains are ordered by id, so the order (and every
 // sum that follows it) does not depend on thread scheduling.
@@ -64,17 +80,8 @@ struct CellBins {
     Kokkos::parallel_for(
         "silodem::bin_order_by_id", Kokkos::RangePolicy<ExecSpace>(exec, 0, nc),
         KOKKOS_LAMBDA(const int c) {
-          // Cells hold a handful of grains: insertion sort.
-          for (int a = start(c) + 1; a < start(c + 1); ++a) {
-            const int v = pm(a);
-            const ParticleId key = ids(v);
-            int b = a - 1;
-            while (b >= start(c) && ids(pm(b)) > key) {
-              pm(b + 1) = pm(b);
-              --b;
-            }
-            pm(b + 1) = v;
-          }
+          // Cells hold a handful of grains.
+          insertion_sort(pm, start(c), start(c + 1), [&](int v) { return ids(v); });
         });
   }
 };
@@ -125,15 +132,15 @@ struct CellStencil {
 // (the reverse list), so that forces are summed per grain in a fixed order: no atomics, and
 // the same sums whatever the number of threads.
 struct NeighborList {
-  IndexView offsets;             // n + 1: slots of owner i are offsets(i) .. offsets(i+1)
-  IndexView owners;              // capacity
-  IndexView partners;            // capacity
-  IndexView reverse_offsets;     // n + 1
-  IndexView reverse_slots;       // capacity: slots whose partner is j, ascending
-  IndexView reverse_cursor;      // n, workspace of the build
+  IndexView offsets;          // n + 1: slots of owner i are offsets(i) .. offsets(i+1)
+  IndexView owners;           // capacity
+  IndexView partners;         // capacity
+  IndexView reverse_offsets;  // n + 1
+  IndexView reverse_slots;    // capacity: slots whose partner is j, ascending
+  IndexView reverse_cursor;   // n, workspace of the build
   static constexpr int kStaged = 16;
   Kokkos::View<int* [kStaged], MemSpace> staged;  // n, workspace of the build
-  VectorView tangential_spring;  // capacity, or empty without friction
+  VectorView tangential_spring;                   // capacity, or empty without friction
   int pairs = 0;
   int grains = 0;  // grains it was built for
   bool with_springs = true;
@@ -239,15 +246,7 @@ struct NeighborList {
     Kokkos::parallel_for(
         "silodem::nl_reverse_order", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
         KOKKOS_LAMBDA(const int j) {
-          for (int a = roff(j) + 1; a < roff(j + 1); ++a) {
-            const int v = rslot(a);
-            int b = a - 1;
-            while (b >= roff(j) && rslot(b) > v) {
-              rslot(b + 1) = rslot(b);
-              --b;
-            }
-            rslot(b + 1) = v;
-          }
+          insertion_sort(rslot, roff(j), roff(j + 1), [](int v) { return v; });
         });
   }
 

@@ -83,8 +83,10 @@ struct WallContacts {
   template <class Wall>
   KOKKOS_FORCEINLINE_FUNCTION void one(const int i, int feature, const Wall& w, Vec3 x, Vec3 v,
                                        Vec3 omega, real r, real m, Vec3& f, Vec3& t) const {
-    if (w.may_touch(x, r)) apply(i, feature, w.proximity(x), v, omega, r, m, f, t);
-    else if constexpr (Friction) clear_spring(i, feature);
+    if (w.may_touch(x, r))
+      apply(i, feature, w.proximity(x), v, omega, r, m, f, t);
+    else if constexpr (Friction)
+      clear_spring(i, feature);
   }
 
   KOKKOS_INLINE_FUNCTION void operator()(const int i, Vec3 x, Vec3 v, Vec3 omega, real r, real m,
