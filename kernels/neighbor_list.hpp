@@ -10,6 +10,23 @@
 
 namespace silodem {
 
+// offsets(k) = counts(0) + ... + counts(k - 1) for k = 0 .. n (offsets has n + 1 entries;
+// counts may be offsets itself). With `total`, also returns the sum, which waits for the
+// device; without, the scan stays asynchronous.
+inline void exclusive_scan(const ExecSpace& exec, const char* label, const IndexView& counts,
+                           const IndexView& offsets, int n, int* total = nullptr) {
+  const auto body = KOKKOS_LAMBDA(const int k, int& acc, const bool final) {
+    const int c = k < n ? counts(k) : 0;
+    if (final) offsets(k) = acc;
+    acc += c;
+  };
+  const auto policy = Kokkos::RangePolicy<ExecSpace>(exec, 0, n + 1);
+  if (total)
+    Kokkos::parallel_scan(label, policy, body, *total);
+  else
+    Kokkos::parallel_scan(label, policy, body);
+}
+
 // Sorts v(begin) .. v(end - 1) by key(value), ascending; for the short runs of a cell or of
 // one grain's reverse slots.
 template <class V, class Key>
@@ -64,13 +81,7 @@ struct CellBins {
           cof(i) = c;
           Kokkos::atomic_inc(&count(c));
         });
-    Kokkos::parallel_scan(
-        "silodem::bin_scan", Kokkos::RangePolicy<ExecSpace>(exec, 0, nc),
-        KOKKOS_LAMBDA(const int c, int& acc, const bool final) {
-          if (final) start(c) = acc;
-          acc += count(c);
-          if (final && c == nc - 1) start(nc) = acc;
-        });
+    exclusive_scan(exec, "silodem::bin_scan", count, start, nc);
     Kokkos::parallel_for(
         "silodem::bin_fill", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
         KOKKOS_LAMBDA(const int i) {
@@ -194,16 +205,7 @@ struct NeighborList {
           off(i) = c;
         });
     int total = 0;
-    Kokkos::parallel_scan(
-        "silodem::nl_scan", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
-        KOKKOS_LAMBDA(const int i, int& acc, const bool final) {
-          const int c = off(i);
-          if (final) off(i) = acc;
-          acc += c;
-          if (final && i == n - 1) off(n) = acc;
-        },
-        total);
-    if (n == 0) Kokkos::deep_copy(exec, Kokkos::subview(off, 0), 0);
+    exclusive_scan(exec, "silodem::nl_scan", off, off, n, &total);
     reserve(n, total);
     pairs = total;
     grains = n;
@@ -228,13 +230,7 @@ struct NeighborList {
           }
         });
     // Reverse list: count (above) -> scan -> fill -> order each grain's slots.
-    Kokkos::parallel_scan(
-        "silodem::nl_reverse_scan", Kokkos::RangePolicy<ExecSpace>(exec, 0, n + 1),
-        KOKKOS_LAMBDA(const int j, int& acc, const bool final) {
-          const int c = j < n ? roff(j) : 0;
-          if (final) roff(j) = acc;
-          acc += c;
-        });
+    exclusive_scan(exec, "silodem::nl_reverse_scan", roff, roff, n);
     auto cursor = reverse_cursor;
     Kokkos::deep_copy(exec, cursor, 0);
     Kokkos::parallel_for(
