@@ -77,8 +77,11 @@ struct PairForces {
       if constexpr (Friction) {
         store(out.owner_torque, s, Vec3{0, 0, 0});
         store(out.partner_torque, s, Vec3{0, 0, 0});
-        // The contact has opened (or never closed): its history is gone.
-        store(list.tangential_spring, s, Vec3{0, 0, 0});
+        // The contact has opened (or never closed): its history is gone. Written only when
+        // there is something to erase: most listed pairs that do not touch never did.
+        if (list.tangential_spring(s, 0) != 0 || list.tangential_spring(s, 1) != 0 ||
+            list.tangential_spring(s, 2) != 0)
+          store(list.tangential_spring, s, Vec3{0, 0, 0});
       }
       return;
     }
