@@ -100,4 +100,85 @@ struct PairForces {
   }
 };
 
+// The same pass for CPUs, W slots at a time: the inputs of W pairs are gathered into small
+// arrays, then the geometry and the contact law run over the W lanes without branches (a pair
+// that does not touch has zero overlap and is masked at the end), so the compiler can put the
+// lanes on SIMD registers. One slot at a time, the chain of square roots and divisions of a
+// touching pair leaves the core waiting; here W chains run side by side. Results equal those of
+// PairForces up to the fused multiply-adds the compiler may form differently (tested).
+template <bool Friction, bool Periodic, int W>
+struct PairForceLanes {
+  PairForces<Friction, Periodic> one;  // for the ragged end of the list
+  int pairs;
+
+  KOKKOS_INLINE_FUNCTION void operator()(const int chunk) const {
+    const int s0 = chunk * W;
+    if (s0 + W > pairs) {
+      for (int s = s0; s < pairs; ++s) one(s);
+      return;
+    }
+    const Particles& p = one.p;
+    const NeighborList& list = one.list;
+    real dx[W], dy[W], dz[W], ri[W], rj[W], im[W];
+    real vx[W], vy[W], vz[W], wix[W], wiy[W], wiz[W], wjx[W], wjy[W], wjz[W];
+    real sx[W], sy[W], sz[W];
+    for (int l = 0; l < W; ++l) {
+      const int i = list.owners(s0 + l), j = list.partners(s0 + l);
+      Vec3 d = load(p.position, i) - load(p.position, j);
+      if constexpr (Periodic) d = one.box.minimum_image(d);
+      dx[l] = d.x, dy[l] = d.y, dz[l] = d.z;
+      ri[l] = p.radius(i), rj[l] = p.radius(j);
+      im[l] = p.inv_mass(i) + p.inv_mass(j);
+      const Vec3 v = load(p.velocity, i) - load(p.velocity, j);
+      vx[l] = v.x, vy[l] = v.y, vz[l] = v.z;
+      wix[l] = p.angular_velocity(i, 0), wiy[l] = p.angular_velocity(i, 1);
+      wiz[l] = p.angular_velocity(i, 2);
+      wjx[l] = p.angular_velocity(j, 0), wjy[l] = p.angular_velocity(j, 1);
+      wjz[l] = p.angular_velocity(j, 2);
+      if constexpr (Friction) {
+        sx[l] = list.tangential_spring(s0 + l, 0), sy[l] = list.tangential_spring(s0 + l, 1);
+        sz[l] = list.tangential_spring(s0 + l, 2);
+      } else {
+        sx[l] = sy[l] = sz[l] = 0;
+      }
+    }
+    real fx[W], fy[W], fz[W], tix[W], tiy[W], tiz[W], tjx[W], tjy[W], tjz[W];
+    // (g++ 12 vectorises this loop as written; under `omp simd` it keeps the Vec3 temporaries
+    // in memory and gives up.)
+#pragma GCC ivdep
+    for (int l = 0; l < W; ++l) {
+      const Vec3 d{dx[l], dy[l], dz[l]};
+      const real r2 = norm2(d);
+      const real rs = ri[l] + rj[l];
+      const real touching = r2 < rs * rs ? 1.0 : 0.0;
+      const real dist = Kokkos::sqrt(r2);
+      const Vec3 n = (1.0 / dist) * d;
+      const real overlap = touching * (rs - dist);
+      const real arm_i = ri[l] - 0.5 * overlap, arm_j = rj[l] - 0.5 * overlap;
+      const Vec3 wi{wix[l], wiy[l], wiz[l]}, wj{wjx[l], wjy[l], wjz[l]};
+      const Vec3 v_rel = Vec3{vx[l], vy[l], vz[l]} - cross(arm_i * wi + arm_j * wj, n);
+      const real r_eff = ri[l] * rj[l] / rs;
+      const real m_eff = 1.0 / im[l];
+      Vec3 spring{sx[l], sy[l], sz[l]};
+      const ContactForce cf = one.law(overlap, n, v_rel, r_eff, m_eff, spring, one.dt);
+      const Vec3 f = touching * (cf.normal + cf.tangential);
+      fx[l] = f.x, fy[l] = f.y, fz[l] = f.z;
+      spring = touching * spring;
+      sx[l] = spring.x, sy[l] = spring.y, sz[l] = spring.z;
+      const Vec3 nxt = touching * cross(n, cf.tangential);
+      tix[l] = -arm_i * nxt.x, tiy[l] = -arm_i * nxt.y, tiz[l] = -arm_i * nxt.z;
+      tjx[l] = -arm_j * nxt.x, tjy[l] = -arm_j * nxt.y, tjz[l] = -arm_j * nxt.z;
+    }
+    for (int l = 0; l < W; ++l) {
+      const int s = s0 + l;
+      store(one.out.force, s, Vec3{fx[l], fy[l], fz[l]});
+      if constexpr (Friction) {
+        store(list.tangential_spring, s, Vec3{sx[l], sy[l], sz[l]});
+        store(one.out.owner_torque, s, Vec3{tix[l], tiy[l], tiz[l]});
+        store(one.out.partner_torque, s, Vec3{tjx[l], tjy[l], tjz[l]});
+      }
+    }
+  }
+};
+
 }  // namespace silodem
