@@ -9,8 +9,11 @@
 namespace silodem {
 namespace {
 
+using HostVectors =
+    decltype(Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), VectorView()));
+
 struct PassResult {
-  Kokkos::View<real* [3], Kokkos::HostSpace> force, owner_torque, partner_torque, spring;
+  HostVectors force, owner_torque, partner_torque, spring;
 };
 
 template <class Functor>
