@@ -65,6 +65,24 @@ std::string format_duration(double s) {
 
 }  // namespace
 
+int report_blow_up(const std::string& dir, const Simulation& sim, const BlowUpError& e) {
+  SnapshotWriter writer(dir, "blowup");
+  const std::vector<ContactRecord> contacts = sim.contacts();
+  writer.write(sim.snapshot(), &contacts);
+  write_json_atomically((fs::path(dir) / "blowup.json").string(),
+                        nlohmann::json{{"cause", to_string(e.cause)},
+                                       {"step", e.step},
+                                       {"time", e.time},
+                                       {"grain_ids", e.ids},
+                                       {"message", e.what()}});
+  std::fprintf(stderr,
+               "silodem: stopped: %s.\nThe state at step %ld is in %s (open %s in ParaView); "
+               "details in %s.\n",
+               e.what(), e.step, writer.h5_path().c_str(), writer.xdmf_path().c_str(),
+               (fs::path(dir) / "blowup.json").c_str());
+  return kExitBlowUp;
+}
+
 int run_particles(const PreparedRun& run, const RunOptions& options) {
   const SystemSpec& sys = run.scene.system;
   const auto t_start = Clock::now();
@@ -105,7 +123,12 @@ int run_particles(const PreparedRun& run, const RunOptions& options) {
     // Chunks of about a progress interval keep the terminal alive on long runs.
     const long chunk = std::min({next_snapshot - done, total_steps - done, steps_per_chunk});
     const auto c0 = Clock::now();
-    sim.advance(chunk);
+    try {
+      sim.advance(chunk);
+    } catch (const BlowUpError& e) {
+      writer.write(sim.snapshot());
+      return report_blow_up(options.out_dir, sim, e);
+    }
     const double dt_wall = std::chrono::duration<double>(Clock::now() - c0).count();
     compute_seconds += dt_wall;
     if (dt_wall > 0)

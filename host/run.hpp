@@ -34,6 +34,13 @@ class Simulation;
 nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const TimestepReport& ts,
                               double wall_seconds, double compute_seconds, double particle_steps);
 
+// Exit status of a run stopped by the blow-up watch.
+constexpr int kExitBlowUp = 4;
+// What a driver does when the engine reports a blow-up: the state of that step (grains and
+// contacts) to DIR/blowup.h5 + .xdmf, the cause to DIR/blowup.json, the message to stderr.
+// Returns kExitBlowUp.
+int report_blow_up(const std::string& dir, const Simulation& sim, const BlowUpError& e);
+
 // Runs it and writes DIR/summary.json (last), DIR/particles.h5 and DIR/particles.xdmf.
 // Returns the process exit code.
 int run_particles(const PreparedRun& run, const RunOptions& options);

@@ -149,6 +149,25 @@ void require(bool ok, const std::string& key, double value, const std::string& a
   if (!ok) throw SceneError(fmt::format("{} = {}: {}", key, value, allowed));
 }
 
+// [stability]: the blow-up watch (kernels/engine.cpp, Engine::check_health).
+void parse_stability(const Section& top, StabilitySpec& w) {
+  const toml::table* t = top.table("stability");
+  if (!t) return;
+  const Section st(*t, "stability", {"check_every", "max_overlap", "energy_jump"});
+  if (st.has("check_every")) {
+    const std::int64_t n = st.integer("check_every");
+    require(n >= 1 && n <= 1000000, "stability.check_every", static_cast<double>(n),
+            "must be an integer in [1, 1e6] (steps between checks)");
+    w.check_every = static_cast<long>(n);
+  }
+  w.max_overlap = st.number("max_overlap", w.max_overlap);
+  require(w.max_overlap > 0 && w.max_overlap <= 2, "stability.max_overlap", w.max_overlap,
+          "must lie in (0, 2] (fraction of the smaller radius)");
+  w.energy_jump = st.number("energy_jump", w.energy_jump);
+  require(w.energy_jump > 1 && std::isfinite(w.energy_jump), "stability.energy_jump",
+          w.energy_jump, "must be a finite number > 1 (growth factor between checks)");
+}
+
 double positive(const Section& s, const std::string& key, double fallback,
                 const std::string& unit) {
   const double v = s.number(key, fallback);
@@ -349,7 +368,8 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
   Scene sc;
   sc.source = source;
   const Section top(
-      root, "", {"scene", "grain_material", "wall_material", "grains", "walls", "run", "output"});
+      root, "",
+      {"scene", "grain_material", "wall_material", "grains", "walls", "run", "output", "stability"});
   const toml::table* scene_t = top.table("scene");
   if (!scene_t) throw SceneError("missing table [scene]");
   const Section scene(*scene_t, "scene", {"kind", "gravity", "domain", "grains_file"});
@@ -425,6 +445,7 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
             "output.snapshot_every", sc.output.snapshot_every,
             "must be >= 0 (simulated seconds; 0 = first and last only)");
   }
+  parse_stability(top, sc.system.stability);
   validate_grains(sc, where);
   // Point-contact rim model: a grain wider than a circular hole would touch the whole rim.
   double d_max = 0;
@@ -448,7 +469,8 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
   sc.is_silo = true;
   const bool q2d = kind == "silo_quasi2d";
   const Section top(root, "",
-                    {"scene", "grain_material", "wall_material", "protocol", "run", "output"});
+                    {"scene", "grain_material", "wall_material", "protocol", "run", "output",
+                     "stability"});
   const toml::table* scene_t = top.table("scene");
   if (!scene_t) throw SceneError("missing table [scene]");
   std::vector<std::string> keys = {"kind",         "grain_diameter", "orifice_diameter",
@@ -590,6 +612,7 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
     SystemSpec sys = silo_system(g, sc.system.grain_material, sc.system.wall_material);
     return sys;
   }();
+  parse_stability(top, sc.system.stability);
   return sc;
 }
 

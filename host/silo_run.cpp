@@ -128,6 +128,10 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
     } catch (const ProtocolError& e) {
       error = e.what();
       more = false;
+    } catch (const BlowUpError& e) {
+      write_text_atomically((fs::path(dir) / "avalanches.csv").string(),
+                            avalanches_csv(proto.avalanches()));
+      return report_blow_up(dir, sim, e);
     }
     if (last_state == ProtocolState::settle && proto.state() == ProtocolState::flow)
       writer.write(sim.snapshot());  // the settled pile, orifice just opened

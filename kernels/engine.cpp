@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iomanip>
+#include <limits>
 #include <sstream>
 #include <type_traits>
 #include <unordered_map>
@@ -106,6 +108,56 @@ real max_relative_overlap(const ExecSpace& exec, const Particles& p, const Neigh
   return worst;
 }
 
+// What the blow-up watch reads back from the device at each check.
+struct Health {
+  int first_non_finite = 0;  // a grain with a NaN or Inf in its state; INT_MAX if none
+  Kokkos::ValLocScalar<real, int> worst_overlap;  // over the smaller radius, at slot `loc`
+  Kokkos::ValLocScalar<real, int> worst_wall;     // over the radius, of grain `loc`
+  real kinetic = 0, elastic = 0, mass = 0;
+};
+
+Health measure_health(const ExecSpace& exec, const Particles& p, const NeighborList& l,
+                      const PeriodicBox& box, const WallSet& walls, const HertzMindlin<false>& pair,
+                      const HertzMindlin<false>& wall_law) {
+  Health h;
+  using Worst = Kokkos::MaxLoc<real, int>;
+  Kokkos::parallel_reduce(
+      "silodem::check_health", Kokkos::RangePolicy<ExecSpace>(exec, 0, p.count),
+      KOKKOS_LAMBDA(const int i, int& bad, typename Worst::value_type& worst,
+                    typename Worst::value_type& wall, real& ke, real& elastic, real& mass) {
+        const Vec3 x = load(p.position, i), v = load(p.velocity, i),
+                   w = load(p.angular_velocity, i);
+        const real all = x.x + x.y + x.z + v.x + v.y + v.z + w.x + w.y + w.z;
+        if (!Kokkos::isfinite(all) && i < bad) bad = i;
+        for (int s = l.offsets(i); s < l.offsets(i + 1); ++s) {
+          const int j = l.partners(s);
+          const Vec3 d = box.minimum_image(x - load(p.position, j));
+          const real ri = p.radius(i), rj = p.radius(j);
+          const real overlap = ri + rj - norm(d);
+          const real rel = overlap / (ri < rj ? ri : rj);
+          if (rel > worst.val) {
+            worst.val = rel;
+            worst.loc = s;
+          }
+          if (overlap > 0) elastic += pair.normal_energy(overlap, ri * rj / (ri + rj));
+        }
+        const real r = p.radius(i);
+        walls.for_each_distance(x, [&](real distance) {
+          const real overlap = r - distance;
+          if (overlap / r > wall.val) {
+            wall.val = overlap / r;
+            wall.loc = i;
+          }
+          if (overlap > 0) elastic += wall_law.normal_energy(overlap, r);
+        });
+        ke += 0.5 * norm2(v) / p.inv_mass(i) + 0.5 * norm2(w) / p.inv_inertia(i);
+        mass += 1.0 / p.inv_mass(i);
+      },
+      Kokkos::Min<int>(h.first_non_finite), Worst(h.worst_overlap), Worst(h.worst_wall),
+      Kokkos::Sum<real>(h.kinetic), Kokkos::Sum<real>(h.elastic), Kokkos::Sum<real>(h.mass));
+  return h;
+}
+
 }  // namespace
 
 ContactConstants grain_grain_constants(const Material& g) {
@@ -138,6 +190,7 @@ Engine::Engine(const SystemSpec& spec, const ExecSpace& exec) : exec_(exec) {
   check_initial_overlaps(spec.overlap_tolerance);
   // Forces at t = 0, without advancing the springs.
   compute_forces(0.0, 0.0);
+  reset_energy_reference();
   exec_.fence("silodem::Engine::Engine");
 }
 
@@ -145,6 +198,7 @@ Engine::Engine(const SystemSpec& spec, const EngineState& state, const ExecSpace
     : exec_(exec) {
   init_common(spec);
   restore(state);
+  reset_energy_reference();
   exec_.fence("silodem::Engine::Engine(state)");
 }
 
@@ -218,7 +272,7 @@ void Engine::restore(const EngineState& st) {
   upload_grains(grains, 0);
   for (size_t k = 0; k < floors_host_.size() && k < st.floor_open.size(); ++k)
     floors_host_[k].open = st.floor_open[k];
-  set_orifice_open(!floors_host_.empty() && floors_host_[0].open);
+  upload_floors();
   grid_.origin = to_vec(st.grid_origin);
   // Binning at the build positions must give back the saved order: the saved grains are
   // sorted by the cells of those positions, ties by id.
@@ -291,6 +345,9 @@ void Engine::restore(const EngineState& st) {
 
 void Engine::init_common(const SystemSpec& spec) {
   if (!(spec.timestep > 0)) throw std::invalid_argument("timestep must be > 0");
+  if (spec.stability.check_every < 1)
+    throw std::invalid_argument("stability.check_every must be >= 1");
+  stability_ = spec.stability;
   if (!(spec.skin >= 0)) throw std::invalid_argument("skin must be >= 0");
   dt_ = spec.timestep;
   skin_ = spec.skin;
@@ -469,11 +526,13 @@ void Engine::setup_grid(const SystemSpec& spec) {
   }
 }
 
-void Engine::check_domain() const {
+void Engine::check_domain() {
   const Vec3 lo = domain_min_, hi = domain_max_;
   const CellGrid g = grid_;
   const int outside = count_outside(exec_, p_, lo, hi, g);
   if (outside == 0) return;
+  // Grains thrown out of the box by an unstable step: report the blow-up, not the box.
+  check_health();
   const GrainSnapshot s = snapshot();
   for (size_t i = 0; i < s.id.size(); ++i) {
     for (int a = 0; a < 3; ++a) {
@@ -618,6 +677,7 @@ void Engine::advance(long steps) {
     compute_forces(dt_, 0.5 * dt_);
     ++steps_;
     time_ = steps_ * static_cast<double>(dt_);
+    if (steps_ % stability_.check_every == 0) check_health();
   }
   exec_.fence("silodem::Engine::advance");
 }
@@ -671,6 +731,7 @@ std::vector<ParticleId> Engine::take_reinjected() {
 
 void Engine::set_perturbation(const PerturbationSpec& q) {
   perturbation_ = q;
+  reset_energy_reference();
   PerturbationRegion& r = hooks_.perturb;
   r.active = q.active ? 1 : 0;
   r.cylindrical = q.cylindrical ? 1 : 0;
@@ -685,6 +746,11 @@ void Engine::set_perturbation(const PerturbationSpec& q) {
 void Engine::set_orifice_open(bool open) {
   if (floors_host_.empty()) return;
   for (FloorWithHoleWall& f : floors_host_) f.open = open ? 1 : 0;
+  upload_floors();
+  reset_energy_reference();
+}
+
+void Engine::upload_floors() {
   auto h = Kokkos::create_mirror_view(walls_.floors);
   for (size_t k = 0; k < floors_host_.size(); ++k) h(k) = floors_host_[k];
   Kokkos::deep_copy(exec_, walls_.floors, h);
@@ -706,6 +772,94 @@ void Engine::add_grains(const std::vector<GrainSpec>& grains) {
   if (silo_) enable_silo({hooks_.detector_z, hooks_.reinject_z});
   // Forces on the new grains from their contacts, without advancing any spring.
   compute_forces(0.0, 0.0);
+  reset_energy_reference();
+}
+
+void Engine::reset_energy_reference() {
+  const Health h = measure_health(exec_, p_, list_, box_, walls_,
+                                  HertzMindlin<false>(pair_constants_),
+                                  HertzMindlin<false>(wall_constants_));
+  energy_reference_ = h.kinetic + h.elastic;
+}
+
+void Engine::check_health() {
+  const Health h = measure_health(exec_, p_, list_, box_, walls_,
+                                  HertzMindlin<false>(pair_constants_),
+                                  HertzMindlin<false>(wall_constants_));
+  const double reference = energy_reference_;
+  // Kinetic plus elastic: an arch that gives way turns stored energy into motion honestly.
+  energy_reference_ = h.kinetic + h.elastic;
+  BlowUpCause cause;
+  std::ostringstream what;
+  std::vector<ParticleId> ids;
+  GrainSnapshot s;
+  if (h.first_non_finite < p_.count) {
+    cause = BlowUpCause::non_finite;
+    s = snapshot();
+    for (size_t i = 0; i < s.id.size() && ids.size() < 5; ++i) {
+      bool bad = false;
+      for (int a = 0; a < 3; ++a)
+        bad = bad || !std::isfinite(s.position[i][a]) || !std::isfinite(s.velocity[i][a]) ||
+              !std::isfinite(s.angular_velocity[i][a]);
+      if (bad) ids.push_back(s.id[i]);
+    }
+    what << "grain id " << ids.front() << " has a position, velocity or spin that is NaN or "
+         << "infinite";
+  } else if (h.worst_overlap.val > stability_.max_overlap) {
+    cause = BlowUpCause::overlap;
+    s = snapshot();
+    const int slot = h.worst_overlap.loc;
+    int owner = 0, partner = 0;
+    Kokkos::deep_copy(owner, Kokkos::subview(list_.owners, slot));
+    Kokkos::deep_copy(partner, Kokkos::subview(list_.partners, slot));
+    ids = {s.id[owner], s.id[partner]};
+    what << "grains " << ids[0] << " and " << ids[1] << " overlap by " << h.worst_overlap.val
+         << " of the smaller radius (stability.max_overlap = " << stability_.max_overlap << ")";
+  } else if (h.worst_wall.val > stability_.max_overlap) {
+    cause = BlowUpCause::overlap;
+    s = snapshot();
+    ids = {s.id[h.worst_wall.loc]};
+    what << "grain " << ids[0] << " is " << h.worst_wall.val
+         << " of its radius into a wall (stability.max_overlap = " << stability_.max_overlap
+         << ")";
+  } else {
+    // Energy the interval could have gained honestly besides the reference: gravity acting on
+    // grains at rest for the whole interval, and what the perturbation imparts.
+    const double g_dt = norm(gravity_) * dt_ * stability_.check_every;
+    double supply = 0.5 * h.mass * g_dt * g_dt;
+    if (perturbation_.active)
+      supply += 0.5 * h.mass *
+                (perturbation_.vz * perturbation_.vz +
+                 2.0 * perturbation_.horizontal * perturbation_.horizontal);
+    if (!(h.kinetic > stability_.energy_jump * (reference + supply)))
+      return;
+    cause = BlowUpCause::energy_jump;
+    s = snapshot();
+    std::vector<std::pair<double, ParticleId>> speed;
+    for (size_t i = 0; i < s.id.size(); ++i)
+      speed.push_back({-(s.velocity[i][0] * s.velocity[i][0] + s.velocity[i][1] * s.velocity[i][1] +
+                         s.velocity[i][2] * s.velocity[i][2]),
+                       s.id[i]});
+    std::partial_sort(speed.begin(), speed.begin() + std::min<size_t>(5, speed.size()),
+                      speed.end());
+    for (size_t k = 0; k < std::min<size_t>(5, speed.size()); ++k) ids.push_back(speed[k].second);
+    what << "the kinetic energy jumped to " << h.kinetic << " J from " << reference
+         << " J (kinetic + elastic) at the last check " << stability_.check_every
+         << " steps ago (stability.energy_jump = " << stability_.energy_jump
+         << "); fastest grain id " << ids.front();
+  }
+  double r_min = std::numeric_limits<double>::infinity();
+  for (double r : s.radius) r_min = std::min(r_min, r);
+  const Material& m = grain_material_;
+  const double shear = m.youngs_modulus / (2 * (1 + m.poisson_ratio));
+  const double rayleigh = kPi * r_min * std::sqrt(m.density / shear) /
+                          (0.1631 * m.poisson_ratio + 0.8766);
+  std::ostringstream msg;
+  msg << std::setprecision(3) << "numerical blow-up at step " << steps_ << " (t = " << time_ << " s): " << what.str()
+      << ". Likely cause: the time step " << dt_ << " s (" << dt_ / rayleigh
+      << " x the Rayleigh time) is too large for these grains and impacts. Fix: a smaller "
+         "[run] timestep (try half), or timestep = \"auto\"";
+  throw BlowUpError(msg.str(), cause, steps_, time_, ids);
 }
 
 void Engine::relocate(const std::vector<GrainMove>& moves) {
@@ -741,6 +895,7 @@ void Engine::relocate(const std::vector<GrainMove>& moves) {
         }
       });
   // The jump exceeds the skin: the next step rebuilds the list before any force is computed.
+  reset_energy_reference();
 }
 
 double Engine::kinetic_energy() const {

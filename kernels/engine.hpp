@@ -2,6 +2,7 @@
 // simulation.hpp, which needs no Kokkos.
 #pragma once
 
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -17,12 +18,6 @@
 #include "wall_forces.hpp"
 
 namespace silodem {
-
-// A run-time failure of the simulation itself (a grain left the domain, ...), as opposed to
-// bad input, which std::invalid_argument reports before anything runs.
-struct SimulationError : std::runtime_error {
-  using std::runtime_error::runtime_error;
-};
 
 ContactConstants grain_grain_constants(const Material& g);
 ContactConstants grain_wall_constants(const Material& g, const Material& w);
@@ -80,7 +75,13 @@ class Engine {
   void build_walls(const SystemSpec& spec);
   void setup_grid(const SystemSpec& spec);
   void compute_forces(real spring_dt, real half_dt);
-  void check_domain() const;
+  void check_domain();
+  // The blow-up watch: NaN or Inf anywhere, an overlap too deep, a jump of kinetic energy.
+  // Throws BlowUpError naming the step, the grains and the fix.
+  void check_health();
+  // The energy the next check compares with: now, after the host changed the state.
+  void reset_energy_reference();
+  void upload_floors();  // floors_host_ to the device
   void check_initial_overlaps(double tolerance) const;
   void init_common(const SystemSpec& spec);
   void restore(const EngineState& state);
@@ -112,6 +113,9 @@ class Engine {
   bool silo_ = false;
   SiloHooks hooks_;
   PerturbationSpec perturbation_;
+  StabilitySpec stability_;
+  // Kinetic + elastic energy at the last check (none yet while the engine is being built).
+  double energy_reference_ = std::numeric_limits<double>::infinity();
 };
 
 }  // namespace silodem

@@ -4,8 +4,10 @@
 
 #include <array>
 #include <cstdint>
+#include <stdexcept>
 #include <string>
 #include <vector>
+#include <utility>
 
 namespace silodem {
 
@@ -54,6 +56,15 @@ struct DomainSpec {
   std::array<bool, 3> periodic{false, false, false};
 };
 
+// How the engine watches for numerical blow-up (Engine::check_health).
+struct StabilitySpec {
+  long check_every = 100;    // steps between checks; each costs one small reduction
+  double max_overlap = 0.2;  // largest pair overlap, as a fraction of the smaller radius
+  // Largest growth of the kinetic energy from one check to the next, beyond the energy that
+  // gravity and the perturbation can supply in between (infinity: not watched).
+  double energy_jump = 10;
+};
+
 struct SystemSpec {
   DomainSpec domain;
   Vec3d gravity{0, 0, -9.81};
@@ -67,6 +78,30 @@ struct SystemSpec {
   double overlap_tolerance = 0.05;
   // Largest diameter the cell grid must serve, for grains added later (0: from `grains`).
   double max_grain_diameter = 0;
+  StabilitySpec stability;
+};
+
+// A run-time failure of the simulation itself (a grain left the domain, ...), as opposed to
+// bad input, which std::invalid_argument reports before anything runs.
+struct SimulationError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+enum class BlowUpCause { non_finite, overlap, energy_jump };
+inline const char* to_string(BlowUpCause c) {
+  return c == BlowUpCause::non_finite ? "non_finite"
+                                      : (c == BlowUpCause::overlap ? "overlap" : "energy_jump");
+}
+
+// The state has stopped making physical sense; the engine stops at the check that saw it.
+struct BlowUpError : SimulationError {
+  BlowUpError(const std::string& message, BlowUpCause cause, long step, double time,
+              std::vector<std::int64_t> ids)
+      : SimulationError(message), cause(cause), step(step), time(time), ids(std::move(ids)) {}
+  BlowUpCause cause;
+  long step;
+  double time;
+  std::vector<std::int64_t> ids;  // the grains that show it, worst first
 };
 
 // Host copy of the grain state, in the engine's current order.

@@ -23,6 +23,16 @@ struct WallSet {
   KOKKOS_INLINE_FUNCTION int floor_feature(int k, int feature) const {
     return n_planes + n_rectangles + n_cylinders + 2 * k + feature;
   }
+  // Calls f(centre-to-surface distance) for every wall feature: what the blow-up watch looks
+  // at, off the force path.
+  template <class F>
+  KOKKOS_INLINE_FUNCTION void for_each_distance(Vec3 x, F&& f) const {
+    for (int k = 0; k < n_planes; ++k) f(planes(k).proximity(x).distance);
+    for (int k = 0; k < n_rectangles; ++k) f(rectangles(k).proximity(x).distance);
+    for (int k = 0; k < n_cylinders; ++k) f(cylinders(k).proximity(x).distance);
+    for (int k = 0; k < n_floors; ++k)
+      for (int q = 0; q < floors(k).feature_count(); ++q) f(floors(k).proximity(x, q).distance);
+  }
 };
 
 struct WallContact {

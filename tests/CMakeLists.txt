@@ -37,8 +37,14 @@ find_program(SILODEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(NOT SILODEM_PYTHON)
   find_program(SILODEM_PYTHON NAMES python3 REQUIRED)
 endif()
-foreach(mode outputs bad_input info reproducible silo)
+foreach(mode outputs bad_input info reproducible silo blowup)
   add_test(NAME cli.${mode} COMMAND ${SILODEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli/check_cli.py
     $<TARGET_FILE:silodem> ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/cli_${mode} ${mode})
   set_tests_properties(cli.${mode} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
 endforeach()
+
+# Stability: the blow-up watch and stress cases (reduced forms; the full sweeps live in perf/).
+add_executable(silodem_stability_tests engine/main.cpp stability/test_blowup.cpp)
+target_link_libraries(silodem_stability_tests PRIVATE silodem_engine silodem_host GTest::gtest)
+gtest_discover_tests(silodem_stability_tests DISCOVERY_MODE PRE_TEST
+  PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")

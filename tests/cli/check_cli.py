@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """End-to-end checks of the silodem command line.
 
-usage: check_cli.py SILODEM SOURCE_DIR WORK_DIR {outputs|bad_input|info|reproducible|silo}
+usage: check_cli.py SILODEM SOURCE_DIR WORK_DIR {outputs|bad_input|info|reproducible|silo|blowup}
 
 outputs:   a short run of the example hopper; summary.json, particles.h5 (read with h5py)
            and particles.xdmf (every data path it names exists in the HDF5 file).
@@ -11,6 +11,8 @@ info:      `silodem info` names the Kokkos version and the default execution spa
 reproducible: 1 and 2 threads give bitwise identical grains.
 silo:      a tiny silo through the whole protocol; interrupted and resumed, it gives the same
            avalanche list; silo input errors.
+blowup:    a forced step far above the stability limit stops with status 4, a message that
+           names the step, the grains and the fix, and the state of that step in blowup.h5.
 """
 import json
 import os
@@ -82,6 +84,9 @@ BAD = [
     ("negative skin", ["--set", "run.skin=-1"], ["run.skin", "[0, 10]"]),
     ("timestep too large", ["--set", "run.timestep=1e-3"], ["run.timestep", "force_timestep"]),
     ("bad override", ["--set", "nonsense"], ["key=value"]),
+    ("check interval", ["--set", "stability.check_every=0"], ["stability.check_every", "[1, 1e6]"]),
+    ("overlap limit", ["--set", "stability.max_overlap=3"], ["stability.max_overlap", "(0, 2]"]),
+    ("energy jump", ["--set", "stability.energy_jump=0.5"], ["stability.energy_jump", "> 1"]),
 ]
 
 
@@ -235,6 +240,32 @@ def silo():
         check(not os.path.exists(out), f"{args}: created the output directory")
 
 
+def blowup():
+    import h5py
+
+    out = os.path.join(work, "blowup")
+    shutil.rmtree(out, ignore_errors=True)
+    # 1.9 Rayleigh times: the hopper's grains are driven into each other within 100 steps.
+    r = run(["run", example, "--set", "run.timestep=2e-4", "--set", "run.force_timestep=true",
+             "--set", "run.duration=0.5"], out)
+    check(r.returncode == 4, f"blow-up exited {r.returncode}, not 4: {r.stderr}")
+    for words in ["numerical blow-up at step", "smaller [run] timestep", "blowup.h5"]:
+        check(words in r.stderr, f"blow-up message lacks '{words}': {r.stderr}")
+    check(not os.path.exists(os.path.join(out, "summary.json")), "a blown-up run wrote summary.json")
+    info = json.load(open(os.path.join(out, "blowup.json")))
+    check(info["cause"] in ("non_finite", "overlap", "energy_jump"), f"cause {info['cause']}")
+    check(len(info["grain_ids"]) >= 1, "no grain ids in blowup.json")
+    check(f"step {info['step']}" in r.stderr, "blowup.json step differs from the message")
+    with h5py.File(os.path.join(out, "blowup.h5"), "r") as f:
+        g = f["snapshots/0"]
+        check(g["position"].shape == (300, 3), "blowup.h5 positions")
+        check(g.attrs["step"] == info["step"], "blowup.h5 is not the state of the blow-up step")
+        check("contacts" in g, "blowup.h5 has no contacts")
+        ids = set(g["id"][:].tolist())
+        check(all(i in ids for i in info["grain_ids"]), "named grains missing from blowup.h5")
+    check(os.path.exists(os.path.join(out, "blowup.xdmf")), "no blowup.xdmf")
+
+
 def info():
     r = run(["info"])
     check(r.returncode == 0, "info failed")
@@ -244,7 +275,7 @@ def info():
 
 os.makedirs(work, exist_ok=True)
 {"outputs": outputs, "bad_input": bad_input, "info": info, "reproducible": reproducible,
- "silo": silo}[mode]()
+ "silo": silo, "blowup": blowup}[mode]()
 if failures:
     sys.exit(f"{len(failures)} check(s) failed")
 print("ok")
