@@ -7,7 +7,7 @@ build=${1:-build/cuda}
 dest=.carry
 rm -rf "$dest" && mkdir -p "$dest/bin" "$dest/lib"
 progs=("$build/silodem" "$build/tests/silodem_engine_tests" "$build/tests/silodem_host_tests"
-       "$build/tests/silodem_silo_tests"
+       "$build/tests/silodem_silo_tests" "$build/tests/silodem_stability_tests"
        "$build/perf/silodem_bench_packing")
 cp "${progs[@]}" "$dest/bin/"
 skip='^(libc|libm|libdl|libpthread|librt|ld-linux|libgcc_s|libstdc\+\+|libcuda)\.'

@@ -10,11 +10,11 @@ export LD_LIBRARY_PATH=$PWD/.carry/lib:${LD_LIBRARY_PATH:-}
 B=.carry/bin
 lim=${SCENE_LIMIT_S:-150}
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
-for t in silodem_engine_tests silodem_host_tests silodem_silo_tests; do
+for t in silodem_engine_tests silodem_stability_tests silodem_host_tests silodem_silo_tests; do
   $B/$t --gtest_brief=1 > "$out/$t.txt" 2>&1
   echo "$t: exit $? $(grep -E 'PASSED|FAILED' "$out/$t.txt" | tr '\n' ' ')"
 done
-for m in silo reproducible outputs; do
+for m in silo reproducible outputs blowup; do
   timeout 120 python3 tests/cli/check_cli.py $B/silodem "$PWD" /tmp/cli_$m $m > "$out/cli_$m.txt" 2>&1
   echo "cli $m: exit $? $(tail -1 "$out/cli_$m.txt")"
 done
@@ -25,4 +25,9 @@ cp /tmp/q2d/summary.json "$out/quasi2d_summary.json"; cp /tmp/q2d/avalanches.csv
   --progress json ) > "$out/silo3d_run.txt" 2>&1
 echo "silo3d: exit $?"; tail -3 "$out/silo3d_run.txt"
 cp /tmp/s3d/summary.json "$out/silo3d_summary.json" 2>/dev/null
+for n in ${GRAINS:-1000000}; do
+  timeout 120 $B/silodem_bench_packing --grains "$n" --steps 2000 --settle-steps 15000 --repeat 3 \
+    --profile > "$out/bench_$n.txt" 2>&1
+  grep -E "^\{|pair_forces|gather_walls|kick_drift|check_health" "$out/bench_$n.txt"
+done
 tar -C "$out" -czf "$final/silo_device.tar.gz" .
