@@ -9,17 +9,21 @@ mkdir -p "$final"
 export LD_LIBRARY_PATH=$PWD/.carry/lib:${LD_LIBRARY_PATH:-}
 B=.carry/bin
 lim=${SCENE_LIMIT_S:-150}
+# Packed after every section, so a run cut short still brings back what it finished.
+pack() { tar -C "$out" -czf "$final/silo_device.tar.gz" .; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
 for t in silodem_engine_tests silodem_stability_tests silodem_host_tests silodem_silo_tests; do
   $B/$t --gtest_brief=1 > "$out/$t.txt" 2>&1
   echo "$t: exit $? $(grep -E 'PASSED|FAILED' "$out/$t.txt" | tr '\n' ' ')"
+  pack
 done
 for m in silo reproducible outputs blowup; do
   timeout 120 python3 tests/cli/check_cli.py $B/silodem "$PWD" /tmp/cli_$m $m > "$out/cli_$m.txt" 2>&1
   echo "cli $m: exit $? $(tail -1 "$out/cli_$m.txt")"
+  pack
 done
 ( time timeout $lim $B/silodem run --out /tmp/q2d --progress json ) > "$out/quasi2d_run.txt" 2>&1
-echo "quasi2d: exit $?"; tail -3 "$out/quasi2d_run.txt"
+echo "quasi2d: exit $?"; tail -3 "$out/quasi2d_run.txt"; pack
 cp /tmp/q2d/summary.json "$out/quasi2d_summary.json"; cp /tmp/q2d/avalanches.csv "$out/quasi2d_avalanches.csv"
 ( time timeout $lim $B/silodem run silo/scenes/silo3d.toml --set protocol.avalanches=3 --out /tmp/s3d \
   --progress json ) > "$out/silo3d_run.txt" 2>&1
@@ -30,4 +34,4 @@ for n in ${GRAINS:-1000000}; do
     --profile > "$out/bench_$n.txt" 2>&1
   grep -E "^\{|pair_forces|gather_walls|kick_drift|check_health" "$out/bench_$n.txt"
 done
-tar -C "$out" -czf "$final/silo_device.tar.gz" .
+pack
