@@ -66,6 +66,7 @@ add_library(silodem_host STATIC
   host/checkpoint.cpp
   host/silo_run.cpp
   silo/geometry.cpp
+  perf/accuracy/accuracy.cpp
   ${PROJECT_BINARY_DIR}/generated/default_scene.cpp)
 target_include_directories(silodem_host PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(silodem_host PUBLIC

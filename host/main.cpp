@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "host/run.hpp"
+#include "perf/accuracy/accuracy.hpp"
 #include "host/scene.hpp"
 #include "host/silo_run.hpp"
 #include "kernels/simulation.hpp"
@@ -52,6 +53,18 @@ int main(int argc, char** argv) {
   run->add_option("--set", overrides, "Override a scene key: table.key=value (repeatable)");
   common(run);
 
+  auto* accuracy = app.add_subcommand(
+      "accuracy",
+      "Run time against error over time steps and skins, for a scene's grains (default: the "
+      "quasi-2D reference silo); writes accuracy.csv, recommended.json and accuracy.png");
+  std::string accuracy_scene, accuracy_out = "silodem-accuracy";
+  bool accuracy_quick = false;
+  accuracy->add_option("scene", accuracy_scene, "Scene file (TOML) whose materials and gravity to use");
+  accuracy->add_option("--out", accuracy_out, "Output directory")->capture_default_str();
+  accuracy->add_flag("--quick", accuracy_quick, "Four steps and one skin (a few minutes on 2 cores)");
+  accuracy->add_option("--set", overrides, "Override a scene key: table.key=value (repeatable)");
+  accuracy->add_flag("--quiet,-q", options.base.quiet, "No progress output");
+
   auto* resume =
       app.add_subcommand("resume", "Continue an interrupted silo run from DIR/checkpoint.h5");
   std::string resume_dir;
@@ -72,8 +85,8 @@ int main(int argc, char** argv) {
   }
   options.base.progress =
       progress == "json" ? silodem::ProgressFormat::json : silodem::ProgressFormat::text;
-  const std::string where =
-      *resume ? resume_dir : (scene_path.empty() ? "the default scene" : scene_path);
+  const std::string given = *accuracy ? accuracy_scene : scene_path;
+  const std::string where = *resume ? resume_dir : (given.empty() ? "the default scene" : given);
   if (options.base.profile) silodem::Runtime::enable_kernel_timer();
   struct Report {
     bool on;
@@ -84,6 +97,9 @@ int main(int argc, char** argv) {
     }
   } report{options.base.profile};
   try {
+    if (*accuracy)
+      return silodem::run_accuracy_command(accuracy_scene, overrides, accuracy_out,
+                                           accuracy_quick, options.base.quiet);
     if (*resume) return silodem::resume_silo(resume_dir, options);
     if (options.base.out_dir.empty()) options.base.out_dir = "silodem-out";
     silodem::Scene scene;

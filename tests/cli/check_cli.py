@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """End-to-end checks of the silodem command line.
 
-usage: check_cli.py SILODEM SOURCE_DIR WORK_DIR {outputs|bad_input|info|reproducible|silo|blowup}
+usage: check_cli.py SILODEM SOURCE_DIR WORK_DIR {outputs|bad_input|info|reproducible|silo|blowup|accuracy}
 
 outputs:   a short run of the example hopper; summary.json, particles.h5 (read with h5py)
            and particles.xdmf (every data path it names exists in the HDF5 file).
@@ -11,6 +11,8 @@ info:      `silodem info` names the Kokkos version and the default execution spa
 reproducible: 1 and 2 threads give bitwise identical grains.
 silo:      a tiny silo through the whole protocol; interrupted and resumed, it gives the same
            avalanche list; silo input errors.
+accuracy:  `silodem accuracy --quick` writes accuracy.csv (every case at every setting),
+           recommended.json and accuracy.png; at the finest step the micro cases meet theory.
 blowup:    a forced step far above the stability limit stops with status 4, a message that
            names the step, the grains and the fix, and the state of that step in blowup.h5.
 """
@@ -266,6 +268,38 @@ def blowup():
     check(os.path.exists(os.path.join(out, "blowup.xdmf")), "no blowup.xdmf")
 
 
+def accuracy():
+    import csv
+
+    out = os.path.join(work, "accuracy")
+    shutil.rmtree(out, ignore_errors=True)
+    r = run(["accuracy", "--quick", "--quiet"], out)
+    check(r.returncode == 0, f"accuracy exited {r.returncode}: {r.stderr}")
+    rows = list(csv.DictReader(open(os.path.join(out, "accuracy.csv"))))
+    cases = {"restitution_grain_grain", "restitution_grain_wall", "contact_time_grain_grain",
+             "rolling_5_7", "rim_rest", "packing_fraction", "floor_load"}
+    steps = {0.05, 0.1, 0.2, 0.35}
+    got = {(x["case"], float(x["dt_over_rayleigh"])) for x in rows}
+    check(got == {(c, s) for c in cases for s in steps}, f"accuracy.csv rows: {sorted(got)}")
+    for x in rows:
+        check(x["precision"] == "double" and float(x["wall_seconds"]) > 0, f"row {x}")
+    fine = {x["case"]: x for x in rows if float(x["dt_over_rayleigh"]) == 0.05}
+    # Theory at the finest step: restitution and the 5/7 rolling speed within 1 %, the resting
+    # height on the slot rim within 5 % of the Hertz overlap.
+    for c in ("restitution_grain_grain", "restitution_grain_wall", "rolling_5_7"):
+        check(float(fine[c]["error"]) < 0.01, f"{c} error {fine[c]['error']}")
+    check(float(fine["rim_rest"]["error"]) < 0.05, f"rim_rest error {fine['rim_rest']['error']}")
+    check(abs(float(fine["rolling_5_7"]["value"]) - 5 / 7) < 0.01, "rolling speed")
+    phi = float(fine["packing_fraction"]["value"])
+    check(0.45 < phi < 0.66, f"packing fraction {phi} is not that of a random packing")
+    rec = json.load(open(os.path.join(out, "recommended.json")))
+    for k in ("dt_over_rayleigh", "precision", "skin", "dt_limit_over_rayleigh"):
+        check(k in rec, f"recommended.json lacks {k}")
+    check(rec["dt_over_rayleigh"] in steps, "recommended step is not on the grid")
+    check(rec["dt_limit_over_rayleigh"] >= rec["dt_over_rayleigh"], "recommended above the limit")
+    check(os.path.getsize(os.path.join(out, "accuracy.png")) > 10000, "no accuracy.png")
+
+
 def info():
     r = run(["info"])
     check(r.returncode == 0, "info failed")
@@ -275,7 +309,7 @@ def info():
 
 os.makedirs(work, exist_ok=True)
 {"outputs": outputs, "bad_input": bad_input, "info": info, "reproducible": reproducible,
- "silo": silo, "blowup": blowup}[mode]()
+ "silo": silo, "blowup": blowup, "accuracy": accuracy}[mode]()
 if failures:
     sys.exit(f"{len(failures)} check(s) failed")
 print("ok")

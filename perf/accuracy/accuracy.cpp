@@ -1,0 +1,491 @@
+#include "perf/accuracy/accuracy.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <functional>
+#include <limits>
+#include <map>
+#include <random>
+#include <stdexcept>
+
+#include <fmt/core.h>
+#include <nlohmann/json.hpp>
+
+#include "host/output.hpp"
+#include "host/scene.hpp"
+#include "host/timestep.hpp"
+#include "kernels/simulation.hpp"
+
+namespace silodem {
+
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+constexpr double kPi = 3.14159265358979323846;
+
+double mass(const AccuracyScene& sc) {
+  const double d = sc.grain_diameter;
+  return sc.grain.density * kPi * d * d * d / 6.0;
+}
+
+double e_star(const Material& a, const Material& b) {
+  return 1.0 / ((1 - a.poisson_ratio * a.poisson_ratio) / a.youngs_modulus +
+                (1 - b.poisson_ratio * b.poisson_ratio) / b.youngs_modulus);
+}
+
+SystemSpec base_system(const AccuracyScene& sc, const AccuracySetting& st, double tr) {
+  SystemSpec s;
+  const double d = sc.grain_diameter;
+  s.domain.min = {-20 * d, -20 * d, -20 * d};
+  s.domain.max = {20 * d, 20 * d, 20 * d};
+  s.gravity = {0, 0, -sc.gravity};
+  s.grain_material = sc.grain;
+  s.wall_material = sc.wall;
+  s.timestep = st.dt_over_rayleigh * tr;
+  s.skin = st.skin * d;
+  return s;
+}
+
+GrainSpec grain(std::int64_t id, double d, Vec3d x, Vec3d v = {0, 0, 0}) {
+  GrainSpec g;
+  g.id = id;
+  g.diameter = d;
+  g.position = x;
+  g.velocity = v;
+  return g;
+}
+
+WallSpec plane(Vec3d point, Vec3d normal) {
+  WallSpec w;
+  w.type = WallType::plane;
+  w.name = "plane";
+  w.point = point;
+  w.normal = normal;
+  return w;
+}
+
+// Speed of a grain falling the scene's height: the impacts the silo produces.
+double impact_speed(const AccuracyScene& sc) {
+  return std::sqrt(2 * sc.gravity * sc.height);
+}
+
+struct Impact {
+  double restitution, duration;
+};
+
+// Head on at relative speed v, grain-grain or grain-wall, no gravity.
+Impact head_on(const AccuracyScene& sc, const AccuracySetting& st, double tr, bool wall,
+               double v) {
+  SystemSpec s = base_system(sc, st, tr);
+  s.gravity = {0, 0, 0};
+  const double d = sc.grain_diameter, gap = 1e-3 * d;
+  if (wall) {
+    s.grains = {grain(1, d, {0, 0, 0.5 * d + gap}, {0, 0, -v})};
+    s.walls = {plane({0, 0, 0}, {0, 0, 1})};
+  } else {
+    s.grains = {grain(1, d, {0, 0, -0.5 * d - 0.5 * gap}, {0, 0, 0.5 * v}),
+                grain(2, d, {0, 0, 0.5 * d + 0.5 * gap}, {0, 0, -0.5 * v})};
+  }
+  Simulation sim(s);
+  // Contact starts and ends where the gap, linear between two steps, crosses zero: the
+  // duration is not quantised to the step.
+  double t_in = -1, last_sep = gap, last_t = 0;
+  const long cap = static_cast<long>(1e7);
+  for (long k = 0; k < cap; ++k) {
+    sim.advance(1);
+    const GrainSnapshot g = sim.snapshot();
+    const double sep = wall ? g.position[0][2] - 0.5 * d
+                            : std::fabs(g.position[1][2] - g.position[0][2]) - d;
+    const double t = sim.time();
+    const double crossing = last_t + (t - last_t) * last_sep / (last_sep - sep);
+    if (sep < 0 && t_in < 0) {
+      t_in = crossing;
+    } else if (sep >= 0 && t_in >= 0) {
+      const double out = wall ? g.velocity[0][2] : std::fabs(g.velocity[1][2] - g.velocity[0][2]);
+      return {out / v, crossing - t_in};
+    }
+    last_sep = sep;
+    last_t = t;
+  }
+  throw std::runtime_error("accuracy: the impact never ended");
+}
+
+// A sphere launched sliding without spin on a floor: it ends rolling at 5/7 of its speed.
+double rolling(const AccuracyScene& sc, const AccuracySetting& st, double tr) {
+  SystemSpec s = base_system(sc, st, tr);
+  const double d = sc.grain_diameter, v0 = 1.0;
+  s.domain.min = {-d, -d, -d};
+  s.domain.max = {200 * d, d, 2 * d};
+  const double mu = std::min(sc.grain.friction, sc.wall.friction);
+  const double t_roll = 2 * v0 / (7 * mu * sc.gravity);
+  s.domain.max[0] = std::max(s.domain.max[0], 2 * v0 * 3 * t_roll);
+  s.grains = {grain(1, d, {0, 0, 0.5 * d}, {v0, 0, 0})};
+  s.walls = {plane({0, 0, 0}, {0, 0, 1})};
+  Simulation sim(s);
+  sim.advance(static_cast<long>(std::ceil(3 * t_roll / s.timestep)));
+  return sim.snapshot().velocity[0][0] / v0;
+}
+
+// A grain resting across a slot narrower than itself: its height against the Hertz force
+// balance on the two rim edges, 2 F(delta) z / L = m g, L = sqrt((D/2)^2 + z^2), delta = r - L.
+struct RimRest {
+  double height, expected, overlap;
+};
+RimRest rim_rest(const AccuracyScene& sc, const AccuracySetting& st, double tr) {
+  const double d = sc.grain_diameter, r = 0.5 * d, D = 0.6 * d;
+  const double m = mass(sc), es = e_star(sc.grain, sc.wall);
+  auto excess = [&](double z) {
+    const double L = std::sqrt(0.25 * D * D + z * z), delta = r - L;
+    const double f = delta > 0 ? (4.0 / 3.0) * es * std::sqrt(r * delta) * delta : 0;
+    return 2 * f * z / L - m * sc.gravity;
+  };
+  double lo = 0.2 * r, hi = std::sqrt(r * r - 0.25 * D * D);  // excess > 0 at lo, < 0 at hi
+  for (int k = 0; k < 200; ++k) {
+    const double mid = 0.5 * (lo + hi);
+    (excess(mid) > 0 ? lo : hi) = mid;
+  }
+  const double z_star = 0.5 * (lo + hi);
+  const double delta_star = r - std::sqrt(0.25 * D * D + z_star * z_star);
+
+  SystemSpec s = base_system(sc, st, tr);
+  // Without friction the resting height is unique; with it, the springs hold the grain wherever
+  // it came to rest.
+  s.grain_material.friction = 0;
+  s.wall_material.friction = 0;
+  WallSpec f;
+  f.type = WallType::floor_with_hole;
+  f.name = "floor";
+  f.point = {0, 0, 0};
+  f.normal = {0, 0, 1};
+  f.hole = HoleShape::slot;
+  f.hole_diameter = D;
+  f.axis_u = {0, 1, 0};
+  s.walls = {f};
+  s.grains = {grain(1, d, {0, 0, z_star + 0.5 * delta_star})};
+  Simulation sim(s);
+  // About 500 contact periods: the bounce of the drop has died out by then.
+  const double period = 2 * kPi * std::sqrt(m / (2 * es * std::sqrt(r * delta_star)));
+  sim.advance(static_cast<long>(std::ceil(500 * period / s.timestep)));
+  return {sim.snapshot().position[0][2], z_star, delta_star};
+}
+
+// A column of grains rained into a closed box: the packing fraction of its middle and the share
+// of its weight that the floor carries (the rest hangs on the side walls, Janssen).
+struct Column {
+  double packing_fraction, floor_load;
+};
+Column column(const AccuracyScene& sc, const AccuracySetting& st, double tr, double settle_s,
+              unsigned seed = 12345) {
+  SystemSpec s = base_system(sc, st, tr);
+  const double d = sc.grain_diameter, side = 6 * d;
+  const int nx = 5, nz = 12;
+  const double pitch = side / nx;
+  s.domain.min = {-d, -d, -d};
+  s.domain.max = {side + d, side + d, (nz + 4) * pitch};
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> jitter(-0.04 * d, 0.04 * d);
+  std::int64_t id = 1;
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < nx; ++j)
+      for (int i = 0; i < nx; ++i)
+        s.grains.push_back(grain(id++, d,
+                                 {(i + 0.5) * pitch + jitter(rng), (j + 0.5) * pitch + jitter(rng),
+                                  (k + 0.5) * pitch + 0.5 * d + jitter(rng)}));
+  s.walls = {plane({0, 0, 0}, {0, 0, 1}), plane({0, 0, 0}, {1, 0, 0}),
+             plane({side, 0, 0}, {-1, 0, 0}), plane({0, 0, 0}, {0, 1, 0}),
+             plane({0, side, 0}, {0, -1, 0})};
+  Simulation sim(s);
+  sim.advance(static_cast<long>(std::ceil(settle_s / s.timestep)));
+  const GrainSnapshot g = sim.snapshot();
+  double top = 0;
+  for (const Vec3d& x : g.position) top = std::max(top, x[2]);
+  const double z0 = 2 * d, z1 = top - 2 * d;
+  int inside = 0;
+  for (const Vec3d& x : g.position) inside += (x[2] >= z0 && x[2] < z1) ? 1 : 0;
+  const double v = kPi * d * d * d / 6.0;
+  const double phi = inside * v / (side * side * (z1 - z0));
+  double floor_force = 0;
+  for (const ContactRecord& c : sim.contacts())
+    if (c.id_b < 0 && c.wall == 0) floor_force += c.normal_force[2];
+  const double weight = g.id.size() * mass(sc) * sc.gravity;
+  return {phi, floor_force / weight};
+}
+
+}  // namespace
+
+double accuracy_tolerance(const std::string& name) {
+  static const std::map<std::string, double> tol = {
+      {"restitution_grain_grain", 0.01}, {"restitution_grain_wall", 0.01},
+      {"contact_time_grain_grain", 0.02}, {"rolling_5_7", 0.01},
+      {"rim_rest", 0.05}};
+  const auto it = tol.find(name);
+  return it == tol.end() ? 0 : it->second;
+}
+
+AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
+  AccuracyReport rep;
+  rep.rayleigh_time = rayleigh_time(0.5 * sc.grain_diameter, sc.grain);
+  const double tr = rep.rayleigh_time;
+  const std::vector<double> dts =
+      o.quick ? std::vector<double>{0.05, 0.1, 0.2, 0.35}
+              : std::vector<double>{0.02, 0.05, 0.1, 0.2, 0.35, 0.5};
+  const std::vector<double> skins =
+      o.quick ? std::vector<double>{0.2} : std::vector<double>{0.1, 0.2, 0.4};
+  // Settling time of the column: its fall time, several times over.
+  const double settle_s = 4 * std::sqrt(26 * sc.grain_diameter / sc.gravity);
+  const double v = impact_speed(sc);
+
+  // Reference: the finest step with the middle skin.
+  std::map<std::string, double> ref;
+  auto timed = [&](const std::function<void()>& f) {
+    const auto t0 = Clock::now();
+    f();
+    return std::chrono::duration<double>(Clock::now() - t0).count();
+  };
+  struct Measured {
+    AccuracySetting st;
+    std::map<std::string, std::pair<double, double>> value_and_seconds;
+    std::map<std::string, bool> blew_up;
+  };
+  std::vector<Measured> all;
+  for (double dt : dts)
+    for (double skin : skins) {
+      Measured m;
+      m.st = {dt, "double", skin};
+      auto guarded = [&](const std::string& name, const std::function<double()>& f) {
+        double value = std::numeric_limits<double>::quiet_NaN();
+        bool blew = false;
+        const double secs = timed([&] {
+          try {
+            value = f();
+          } catch (const BlowUpError&) {
+            blew = true;
+          }
+        });
+        m.value_and_seconds[name] = {value, secs};
+        m.blew_up[name] = blew;
+      };
+      // Micro cases do not depend on the skin (one or two grains): run them once per step.
+      if (skin == skins[skins.size() / 2]) {
+        Impact gg{NAN, NAN};
+        guarded("restitution_grain_grain", [&] {
+          gg = head_on(sc, m.st, tr, false, v);
+          return gg.restitution;
+        });
+        m.value_and_seconds["contact_time_grain_grain"] = {
+            gg.duration, m.value_and_seconds["restitution_grain_grain"].second};
+        m.blew_up["contact_time_grain_grain"] = m.blew_up["restitution_grain_grain"];
+        guarded("restitution_grain_wall", [&] { return head_on(sc, m.st, tr, true, v).restitution; });
+        guarded("rolling_5_7", [&] { return rolling(sc, m.st, tr); });
+        RimRest rim{NAN, NAN, NAN};
+        guarded("rim_rest", [&] {
+          rim = rim_rest(sc, m.st, tr);
+          return (rim.height - rim.expected) / rim.overlap;
+        });
+      }
+      Column col{NAN, NAN};
+      guarded("packing_fraction", [&] {
+        col = column(sc, m.st, tr, settle_s);
+        return col.packing_fraction;
+      });
+      m.value_and_seconds["floor_load"] = {col.floor_load,
+                                           m.value_and_seconds["packing_fraction"].second};
+      m.blew_up["floor_load"] = m.blew_up["packing_fraction"];
+      if (o.verbose)
+        std::fprintf(stderr, "  dt = %.3g t_R, skin %.2g d: column %.1f s, phi %.4f, floor %.4f\n",
+                     dt, skin, m.value_and_seconds["packing_fraction"].second, col.packing_fraction,
+                     col.floor_load);
+      all.push_back(m);
+    }
+  for (const auto& [name, vs] : all.front().value_and_seconds) ref[name] = vs.first;
+  // The middle skin ran the micro cases at the finest step.
+  for (const Measured& m : all)
+    if (m.st.dt_over_rayleigh == dts.front())
+      for (const auto& [name, vs] : m.value_and_seconds)
+        if (!std::isnan(vs.first)) ref[name] = vs.first;
+
+  const double e_gg = sc.grain.restitution, e_gw = sc.wall.restitution;
+  for (const Measured& m : all)
+    for (const auto& [name, vs] : m.value_and_seconds) {
+      AccuracyRow r;
+      r.name = name;
+      r.setting = m.st;
+      r.value = vs.first;
+      r.wall_seconds = vs.second;
+      r.blew_up = m.blew_up.at(name);
+      r.macro = name == "packing_fraction" || name == "floor_load";
+      if (name == "restitution_grain_grain") {
+        r.error = std::fabs(vs.first - e_gg) / e_gg;
+        r.error_kind = "relative_to_analytic";
+      } else if (name == "restitution_grain_wall") {
+        // Grain-wall damping takes the wall's restitution in this engine (SPEC: all e alike).
+        r.error = std::fabs(vs.first - e_gw) / e_gw;
+        r.error_kind = "relative_to_analytic";
+      } else if (name == "rolling_5_7") {
+        r.error = std::fabs(vs.first - 5.0 / 7.0) / (5.0 / 7.0);
+        r.error_kind = "relative_to_analytic";
+      } else if (name == "rim_rest") {
+        r.error = std::fabs(vs.first);  // height error over the analytic overlap
+        r.error_kind = "relative_to_analytic_overlap";
+      } else if (name == "packing_fraction") {
+        r.error = std::fabs(vs.first - ref[name]);
+        r.error_kind = "absolute_to_finest";
+      } else {
+        r.error = std::fabs(vs.first - ref[name]) / std::fabs(ref[name]);
+        r.error_kind = "relative_to_finest";
+      }
+      if (r.blew_up) r.error = std::numeric_limits<double>::infinity();
+      rep.rows.push_back(r);
+    }
+
+  // Stability scan: the column and a head-on impact at ten times the fall speed, at steps
+  // up to three Rayleigh times; the limit is the largest step before the first blow-up.
+  rep.dt_limit_over_rayleigh = 0;
+  for (double dt : {0.5, 0.75, 1.0, 1.5, 2.0, 3.0}) {
+    const AccuracySetting st{dt, "double", 0.2};
+    bool ok = true;
+    try {
+      column(sc, st, tr, 0.25 * settle_s);
+      const Impact fast = head_on(sc, st, tr, false, 10 * v);
+      ok = std::isfinite(fast.restitution) && fast.restitution < 1.5;
+    } catch (const BlowUpError&) {
+      ok = false;
+    }
+    if (o.verbose)
+      std::fprintf(stderr, "  stability: dt = %.3g t_R %s\n", dt, ok ? "ran clean" : "blew up");
+    if (!ok) break;
+    rep.dt_limit_over_rayleigh = dt;
+  }
+
+  // The macro cases' statistical error: the column at the reference setting, other seeds.
+  {
+    const AccuracySetting st{dts.front(), "double", skins[skins.size() / 2]};
+    std::vector<double> phi{ref["packing_fraction"]}, load{ref["floor_load"]};
+    for (unsigned seed : {7u, 8u, 9u}) {
+      const Column c = column(sc, st, tr, settle_s, seed);
+      phi.push_back(c.packing_fraction);
+      load.push_back(c.floor_load / ref["floor_load"]);  // relative, as its error is
+    }
+    load[0] = 1.0;
+    auto spread = [](const std::vector<double>& x) {
+      double m = 0, v = 0;
+      for (double a : x) m += a / x.size();
+      for (double a : x) v += (a - m) * (a - m) / (x.size() - 1);
+      return std::sqrt(v);
+    };
+    rep.seed_spread["packing_fraction"] = spread(phi);
+    rep.seed_spread["floor_load"] = spread(load);
+    if (o.verbose)
+      std::fprintf(stderr, "  seed-to-seed spread at the reference: phi %.4f, floor load %.4f\n",
+                   rep.seed_spread["packing_fraction"], rep.seed_spread["floor_load"]);
+  }
+  for (const AccuracyRow& r : rep.rows)
+    rep.tolerance[r.name] =
+        r.macro ? 2 * rep.seed_spread[r.name] : accuracy_tolerance(r.name);
+
+  // Recommendation: the largest step (cost goes as 1/dt) at which every case is within its
+  // tolerance, then the skin with the cheapest column there.
+  std::map<double, bool> step_ok;
+  for (const AccuracyRow& r : rep.rows) {
+    auto [it, fresh] = step_ok.insert({r.setting.dt_over_rayleigh, true});
+    it->second = it->second && r.error <= rep.tolerance[r.name];
+  }
+  double best_dt = dts.front();
+  for (const auto& [dt, ok] : step_ok)
+    if (ok) best_dt = std::max(best_dt, dt);
+  double best_seconds = std::numeric_limits<double>::infinity();
+  rep.recommended = {best_dt, "double", skins[skins.size() / 2]};
+  for (const AccuracyRow& r : rep.rows)
+    if (r.name == "packing_fraction" && r.setting.dt_over_rayleigh == best_dt &&
+        r.wall_seconds < best_seconds) {
+      best_seconds = r.wall_seconds;
+      rep.recommended = r.setting;
+    }
+  rep.notes = {
+      "recommended: the largest dt/t_R of the grid at which every case is within its tolerance "
+      "(micro cases: fixed; macro cases: twice their seed-to-seed spread), then the skin with "
+      "the cheapest column at that step",
+      "only double precision exists so far; float storage is not implemented",
+      "not yet measured: discharge rate and <s> of the quasi-2D silo (issue 4 stays open)"};
+  return rep;
+}
+
+void write_accuracy(const std::string& dir, const AccuracyReport& rep) {
+  fs::create_directories(dir);
+  std::string csv =
+      "case,dt_over_rayleigh,precision,skin,wall_seconds,value,error,error_kind,tolerance,macro\n";
+  for (const AccuracyRow& r : rep.rows)
+    csv += fmt::format("{},{},{},{},{:.6g},{:.10g},{:.6g},{},{},{}\n", r.name,
+                       r.setting.dt_over_rayleigh, r.setting.precision, r.setting.skin,
+                       r.wall_seconds, r.value, r.error, r.error_kind, rep.tolerance.at(r.name),
+                       r.macro ? 1 : 0);
+  write_text_atomically((fs::path(dir) / "accuracy.csv").string(), csv);
+  nlohmann::json j{{"dt_over_rayleigh", rep.recommended.dt_over_rayleigh},
+                   {"precision", rep.recommended.precision},
+                   {"skin", rep.recommended.skin},
+                   {"dt_limit_over_rayleigh", rep.dt_limit_over_rayleigh},
+                   {"rayleigh_time", rep.rayleigh_time},
+                   {"tolerance", rep.tolerance},
+                   {"seed_spread", rep.seed_spread},
+                   {"notes", rep.notes}};
+  write_json_atomically((fs::path(dir) / "recommended.json").string(), j);
+}
+
+}  // namespace silodem
+
+namespace silodem {
+extern const char* const kDefaultSceneToml;
+
+int run_accuracy_command(const std::string& scene_path, const std::vector<std::string>& overrides,
+                         const std::string& out_dir, bool quick, bool quiet) {
+  const Scene scene = scene_path.empty()
+                          ? parse_scene(kDefaultSceneToml, "silo/scenes/quasi2d.toml (built in)",
+                                        ".", overrides)
+                          : load_scene(scene_path, overrides);
+  AccuracyScene a;
+  a.grain = scene.system.grain_material;
+  a.wall = scene.system.wall_material;
+  if (scene.is_silo) {
+    a.grain_diameter = scene.silo.geometry.grain_diameter;
+    a.gravity = scene.silo.geometry.gravity;
+    a.height = scene.silo.geometry.height;
+  } else {
+    a.grain_diameter = 0;
+    for (const GrainSpec& g : scene.system.grains) a.grain_diameter = std::max(a.grain_diameter, g.diameter);
+    const Vec3d& g = scene.system.gravity;
+    a.gravity = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    if (!(a.gravity > 0))
+      throw std::invalid_argument("scene.gravity: the accuracy cases need gravity (they rest "
+                                  "and roll under it); this scene has none");
+    a.height = scene.system.domain.max[2] - scene.system.domain.min[2];
+  }
+  if (!quiet)
+    std::fprintf(stderr,
+                 "silodem accuracy: d = %.4g m, E = %.3g Pa, rho = %.4g kg/m^3, g = %.4g m/s^2 "
+                 "(%s)%s\n",
+                 a.grain_diameter, a.grain.youngs_modulus, a.grain.density, a.gravity,
+                 scene.source.c_str(), quick ? ", quick" : "");
+  AccuracyOptions o;
+  o.quick = quick;
+  o.verbose = !quiet;
+  const AccuracyReport rep = run_accuracy(a, o);
+  write_accuracy(out_dir, rep);
+  const std::string script = std::string(SILODEM_SOURCE_DIR) + "/perf/accuracy/plot_accuracy.py";
+  const std::string cmd = "/usr/bin/python3 '" + script + "' '" + out_dir + "'";
+  const int plotted = std::system(cmd.c_str());
+  if (!quiet)
+    std::fprintf(stderr,
+                 "silodem accuracy: recommended dt = %.3g t_R (%.4g s), skin %.2g d; stable up to "
+                 "%.3g t_R; %s/accuracy.csv, recommended.json%s\n",
+                 rep.recommended.dt_over_rayleigh, rep.recommended.dt_over_rayleigh * rep.rayleigh_time,
+                 rep.recommended.skin, rep.dt_limit_over_rayleigh, out_dir.c_str(),
+                 plotted == 0 ? ", accuracy.png" : (" (no plot: run " + cmd + ")").c_str());
+  return 0;
+}
+
+}  // namespace silodem
