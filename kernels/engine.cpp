@@ -348,6 +348,9 @@ void Engine::init_common(const SystemSpec& spec) {
   if (spec.stability.check_every < 1)
     throw std::invalid_argument("stability.check_every must be >= 1");
   stability_ = spec.stability;
+  deep_.seen = Kokkos::View<unsigned long long, MemSpace>("silodem::deep_contact");
+  Kokkos::deep_copy(deep_.seen, DeepContactWatch::none);
+  deep_.max_overlap = stability_.max_overlap;
   if (!(spec.skin >= 0)) throw std::invalid_argument("skin must be >= 0");
   dt_ = spec.timestep;
   skin_ = spec.skin;
@@ -608,7 +611,8 @@ void Engine::shift_cell_grid(const Vec3d& offset) {
 
 template <bool F, bool P>
 void Engine::launch_pairs(real spring_dt) {
-  PairForces<F, P> k{p_, list_, pair_buffers_, HertzMindlin<F>(pair_constants_), box_, spring_dt};
+  PairForces<F, P> k{p_,   list_,     pair_buffers_, HertzMindlin<F>(pair_constants_),
+                     box_, spring_dt, deep_};
   if constexpr (std::is_same_v<ExecSpace::memory_space, Kokkos::HostSpace>) {
     constexpr int W = kPairLanes;
     Kokkos::parallel_for("silodem::pair_forces",
@@ -626,7 +630,7 @@ void Engine::launch_gather(real spring_dt, real half_dt) {
       p_,
       list_,
       pair_buffers_,
-      WallContacts<WF>{p_, walls_, HertzMindlin<WF>(wall_constants_), spring_dt},
+      WallContacts<WF>{p_, walls_, HertzMindlin<WF>(wall_constants_), spring_dt, deep_},
       gravity_,
       half_dt};
   Kokkos::parallel_for("silodem::gather_walls_kick",
@@ -667,12 +671,13 @@ void Engine::advance(long steps) {
       hooks_.step = steps_ + 1;
       hooks_.perturb.key =
           mix64(perturbation_.seed ^ mix64(static_cast<std::uint64_t>(steps_ + 1)));
-      Kokkos::parallel_reduce("silodem::kick_drift", policy, KickDrift<true>{p_, dt_, hooks_},
+      Kokkos::parallel_reduce("silodem::kick_drift", policy, KickDrift<true>{p_, dt_, hooks_, deep_},
                               Kokkos::Max<real>(max_d2));
     } else {
-      Kokkos::parallel_reduce("silodem::kick_drift", policy, KickDrift<false>{p_, dt_, hooks_},
+      Kokkos::parallel_reduce("silodem::kick_drift", policy, KickDrift<false>{p_, dt_, hooks_, deep_},
                               Kokkos::Max<real>(max_d2));
     }
+    if (max_d2 == Kokkos::Experimental::infinity_v<real>) check_health();
     if (max_d2 > half_skin2) rebuild();
     compute_forces(dt_, 0.5 * dt_);
     ++steps_;
@@ -805,6 +810,22 @@ void Engine::check_health() {
     }
     what << "grain id " << ids.front() << " has a position, velocity or spin that is NaN or "
          << "infinite";
+  } else if (unsigned long long seen = 0;
+             (Kokkos::deep_copy(seen, deep_.seen), seen != DeepContactWatch::none)) {
+    cause = BlowUpCause::overlap;
+    s = snapshot();
+    const ParticleId a = static_cast<ParticleId>(seen >> 32);
+    const unsigned long long b = seen & 0xffffffffull;
+    ids = {a};
+    if (b == 0xffffffffull) {
+      what << "grain " << a << " went deeper than " << stability_.max_overlap
+           << " of its radius into a wall";
+    } else {
+      ids.push_back(static_cast<ParticleId>(b));
+      what << "grains " << a << " and " << b << " overlapped by more than "
+           << stability_.max_overlap << " of the smaller radius";
+    }
+    what << " since the last check (stability.max_overlap)";
   } else if (h.worst_overlap.val > stability_.max_overlap) {
     cause = BlowUpCause::overlap;
     s = snapshot();

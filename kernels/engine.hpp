@@ -114,6 +114,7 @@ class Engine {
   SiloHooks hooks_;
   PerturbationSpec perturbation_;
   StabilitySpec stability_;
+  DeepContactWatch deep_;
   // Kinetic + elastic energy at the last check (none yet while the engine is being built).
   double energy_reference_ = std::numeric_limits<double>::infinity();
 };

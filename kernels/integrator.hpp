@@ -17,8 +17,12 @@ struct KickDrift {
   Particles p;
   real dt;
   SiloHooks silo;
+  DeepContactWatch deep;
 
+  // An infinite displacement stands for "a force pass saw a contact too deep" (deep_contact.hpp):
+  // the host then runs the blow-up check at once.
   KOKKOS_INLINE_FUNCTION void operator()(const int i, real& max_d2) const {
+    if (i == 0 && deep.seen.data() != nullptr && deep.seen() != DeepContactWatch::none) max_d2 = Kokkos::Experimental::infinity_v<real>;
     const real half_dt = 0.5 * dt;
     const real inv_m = p.inv_mass(i);
     Vec3 v = load(p.velocity, i) + (half_dt * inv_m) * load(p.force, i);

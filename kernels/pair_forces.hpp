@@ -6,6 +6,7 @@
 
 #include "cell_grid.hpp"
 #include "contact_law.hpp"
+#include "deep_contact.hpp"
 #include "neighbor_list.hpp"
 #include "particles.hpp"
 
@@ -65,6 +66,7 @@ struct PairForces {
   HertzMindlin<Friction> law;
   PeriodicBox box;
   real dt;
+  DeepContactWatch deep;
 
   KOKKOS_INLINE_FUNCTION void operator()(const int s) const {
     const int i = list.owners(s), j = list.partners(s);
@@ -85,6 +87,7 @@ struct PairForces {
       }
       return;
     }
+    deep.check(c.overlap, ri < rj ? ri : rj, p.id(i), p.id(j));
     const real r_eff = ri * rj / (ri + rj);
     const real m_eff = 1.0 / (p.inv_mass(i) + p.inv_mass(j));
     Vec3 spring{0, 0, 0};
@@ -142,7 +145,8 @@ struct PairForceLanes {
         sx[l] = sy[l] = sz[l] = 0;
       }
     }
-    real fx[W], fy[W], fz[W], tix[W], tiy[W], tiz[W], tjx[W], tjy[W], tjz[W];
+    real fx[W], fy[W], fz[W], tix[W], tiy[W], tiz[W], tjx[W], tjy[W], tjz[W], too_deep[W];
+    const real max_overlap = one.deep.max_overlap;
     // (g++ 12 vectorises this loop as written; under `omp simd` it keeps the Vec3 temporaries
     // in memory and gives up.)
 #pragma GCC ivdep
@@ -154,6 +158,7 @@ struct PairForceLanes {
       const real dist = Kokkos::sqrt(r2);
       const Vec3 n = (1.0 / dist) * d;
       const real overlap = touching * (rs - dist);
+      too_deep[l] = overlap > max_overlap * (ri[l] < rj[l] ? ri[l] : rj[l]) ? 1.0 : 0.0;
       const real arm_i = ri[l] - 0.5 * overlap, arm_j = rj[l] - 0.5 * overlap;
       const Vec3 wi{wix[l], wiy[l], wiz[l]}, wj{wjx[l], wjy[l], wjz[l]};
       const Vec3 v_rel = Vec3{vx[l], vy[l], vz[l]} - cross(arm_i * wi + arm_j * wj, n);
@@ -171,6 +176,9 @@ struct PairForceLanes {
     }
     for (int l = 0; l < W; ++l) {
       const int s = s0 + l;
+      if (too_deep[l] != 0 && one.deep.seen.data() != nullptr)
+        Kokkos::atomic_min(&one.deep.seen(),
+                           DeepContactWatch::key(p.id(list.owners(s)), p.id(list.partners(s))));
       store(one.out.force, s, Vec3{fx[l], fy[l], fz[l]});
       if constexpr (Friction) {
         store(list.tangential_spring, s, Vec3{sx[l], sy[l], sz[l]});

@@ -3,6 +3,7 @@
 #pragma once
 
 #include "contact_law.hpp"
+#include "deep_contact.hpp"
 #include "particles.hpp"
 #include "walls.hpp"
 
@@ -59,6 +60,7 @@ struct WallContacts {
   WallSet walls;
   HertzMindlin<Friction> law;
   real spring_dt;  // dt, or 0 when forces are evaluated without advancing time
+  DeepContactWatch deep;
 
   // History of a wall contact that is not (or no longer) touching: gone. Written only when
   // there is something to erase, so that grains far from walls cost a read, not a write.
@@ -75,6 +77,7 @@ struct WallContacts {
       if constexpr (Friction) clear_spring(i, feature);
       return;
     }
+    deep.check(c.overlap, r, p.id(i), -1);
     Vec3 spring{0, 0, 0};
     if constexpr (Friction)
       spring = {p.wall_spring(i, feature, 0), p.wall_spring(i, feature, 1),

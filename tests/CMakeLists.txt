@@ -44,7 +44,8 @@ foreach(mode outputs bad_input info reproducible silo blowup accuracy)
 endforeach()
 
 # Stability: the blow-up watch and stress cases (reduced forms; the full sweeps live in perf/).
-add_executable(silodem_stability_tests engine/main.cpp stability/test_blowup.cpp)
+add_executable(silodem_stability_tests engine/main.cpp stability/test_blowup.cpp
+  stability/test_extremes.cpp)
 target_link_libraries(silodem_stability_tests PRIVATE silodem_engine silodem_host GTest::gtest)
 gtest_discover_tests(silodem_stability_tests DISCOVERY_MODE PRE_TEST
   PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
