@@ -343,15 +343,18 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
       rep.rows.push_back(r);
     }
 
-  // Stability scan: the column and a head-on impact at ten times the fall speed, at steps
-  // up to three Rayleigh times; the limit is the largest step before the first blow-up.
+  // Stability scan: the column and a head-on impact at the fall speed, at steps up to three
+  // Rayleigh times; the limit is the largest step before the first blow-up. (Ten times the
+  // fall speed would drive the grains of the reference scene 0.4 radii deep: beyond the
+  // contact model at any step, which the blow-up watch reports as such.)
   rep.dt_limit_over_rayleigh = 0;
-  for (double dt : {0.5, 0.75, 1.0, 1.5, 2.0, 3.0}) {
+  for (double dt : {0.35, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0}) {
     const AccuracySetting st{dt, "double", 0.2};
+    if (dt < dts.back()) continue;  // the grid itself ran up to its largest step
     bool ok = true;
     try {
       column(sc, st, tr, 0.25 * settle_s);
-      const Impact fast = head_on(sc, st, tr, false, 10 * v);
+      const Impact fast = head_on(sc, st, tr, false, v);
       ok = std::isfinite(fast.restitution) && fast.restitution < 1.5;
     } catch (const BlowUpError&) {
       ok = false;
