@@ -59,7 +59,9 @@ struct DomainSpec {
 // How the engine watches for numerical blow-up (Engine::check_health).
 struct StabilitySpec {
   long check_every = 100;    // steps between checks; each costs one small reduction
-  double max_overlap = 0.2;  // largest pair overlap, as a fraction of the smaller radius
+  // Largest pair or wall overlap, as a fraction of the smaller radius. Not smaller: the 3D
+  // reference silo's own fill impacts (9 cm grains of E = 1e8 at 13 m/s) reach 0.22 (Hertz).
+  double max_overlap = 0.5;
   // Largest growth of the kinetic energy from one check to the next, beyond the energy that
   // gravity and the perturbation can supply in between (infinity: not watched).
   double energy_jump = 10;

@@ -56,7 +56,7 @@ TEST_P(ExtremeImpacts, WithinHertzAccurateBeyondItStopped) {
       const GrainSnapshot g = eng.snapshot();
       const double out = g.velocity[1][2] - g.velocity[0][2];
       EXPECT_NEAR(out / v, 0.9, 0.01 * 0.9) << factor << "x free fall, depth " << depth;
-    } else if (depth > 0.3) {
+    } else if (depth > 1.5 * s.stability.max_overlap) {
       // Beyond it: the watch must stop the run with the pair named.
       try {
         eng.advance(steps);
