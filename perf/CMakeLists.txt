@@ -1,2 +1,4 @@
 add_executable(silodem_bench_packing bench_packing.cpp)
 target_link_libraries(silodem_bench_packing PRIVATE silodem_engine silodem_host)
+add_executable(silodem_long_run stability/long_run.cpp)
+target_link_libraries(silodem_long_run PRIVATE silodem_engine silodem_host)
