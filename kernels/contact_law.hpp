@@ -57,26 +57,23 @@ struct HertzMindlin {
       const real gt = tangential_damping * damping_root;
       const Vec3 vt = v_rel - vn * n;
       // The contact frame turns: bring the spring back into the tangent plane, keeping its length.
-      // Written with selects instead of branches so that the CPU pair pass can run it on SIMD
-      // lanes; each select multiplies by exactly 1 where the branch would not have been taken.
-      const real len2 = norm2(tangential_spring);
-      Vec3 s = tangential_spring - dot(tangential_spring, n) * n;
-      const real proj2 = norm2(s);
-      const bool turned = proj2 > 0;
-      const real keep_length = Kokkos::sqrt(len2 / (turned ? proj2 : 1.0));
-      s = s * (turned ? keep_length : 1.0);
+      Vec3 s = tangential_spring;
+      const real len2 = norm2(s);
+      if (len2 > 0) {
+        s -= dot(s, n) * n;
+        const real proj2 = norm2(s);
+        if (proj2 > 0) s = s * Kokkos::sqrt(len2 / proj2);
+      }
       s += dt * vt;
       Vec3 ft = -kt * s - gt * vt;
       const real limit = friction * Kokkos::fabs(fn);
       const real ft2 = norm2(ft);
-      const bool sliding = ft2 > limit * limit;
-      const real to_limit = limit / Kokkos::sqrt(sliding ? ft2 : 1.0);
-      ft = ft * (sliding ? to_limit : 1.0);
-      // Sliding: the spring alone carries no more than the Coulomb limit.
-      const real spring_force = kt * norm(s);
-      const bool cap = sliding & (spring_force > limit);
-      const real spring_to_limit = limit / (cap ? spring_force : 1.0);
-      s = s * (cap ? spring_to_limit : 1.0);
+      if (ft2 > limit * limit) {
+        ft = ft * (limit / Kokkos::sqrt(ft2));
+        // Sliding: the spring alone carries no more than the Coulomb limit.
+        const real spring_force = kt * norm(s);
+        if (spring_force > limit) s = s * (limit / spring_force);
+      }
       tangential_spring = s;
       out.tangential = ft;
     }

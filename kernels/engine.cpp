@@ -33,9 +33,6 @@ double beta_of(double e) {
   const double l = std::log(e);
   return l / std::sqrt(l * l + kPi * kPi);
 }
-// Slots per SIMD batch of the CPU pair pass: two AVX2 registers of doubles.
-constexpr int kPairLanes = 8;
-
 const char* axis_name(int a) {
   return a == 0 ? "x" : (a == 1 ? "y" : "z");
 }
@@ -613,15 +610,8 @@ template <bool F, bool P>
 void Engine::launch_pairs(real spring_dt) {
   PairForces<F, P> k{p_,   list_,     pair_buffers_, HertzMindlin<F>(pair_constants_),
                      box_, spring_dt, deep_};
-  if constexpr (std::is_same_v<ExecSpace::memory_space, Kokkos::HostSpace>) {
-    constexpr int W = kPairLanes;
-    Kokkos::parallel_for("silodem::pair_forces",
-                         Kokkos::RangePolicy<ExecSpace>(exec_, 0, (list_.pairs + W - 1) / W),
-                         PairForceLanes<F, P, W>{k, list_.pairs});
-  } else {
-    Kokkos::parallel_for("silodem::pair_forces",
-                         Kokkos::RangePolicy<ExecSpace>(exec_, 0, list_.pairs), k);
-  }
+  Kokkos::parallel_for("silodem::pair_forces",
+                       Kokkos::RangePolicy<ExecSpace>(exec_, 0, list_.pairs), k);
 }
 
 template <bool PF, bool WF>

@@ -7,7 +7,6 @@ add_executable(silodem_engine_tests
   engine/test_contact_law.cpp
   engine/test_impacts.cpp
   engine/test_neighbor_list.cpp
-  engine/test_pair_pass.cpp
   engine/test_springs.cpp
   engine/test_walls.cpp
   engine/test_conservation.cpp)
