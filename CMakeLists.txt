@@ -44,11 +44,6 @@ if(SILODEM_CPU_ARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   # For a CUDA Kokkos this reaches the host compiler through nvcc_wrapper.
   target_compile_options(silodem_engine PUBLIC -march=${SILODEM_CPU_ARCH})
 endif()
-# Nothing reads errno or traps on floating-point exceptions. Without these a square root is a
-# branch to libm, a guarded division stays a branch, and the CPU pair pass cannot run its
-# lanes on SIMD registers. Neither changes a single result (no -ffast-math).
-target_compile_options(silodem_engine
-  PUBLIC $<$<CXX_COMPILER_ID:GNU,Clang>:-fno-math-errno -fno-trapping-math>)
 
 # Host code: scenes, I/O, statistics, CLI. Plain C++, no Kokkos headers.
 # The default scene of `silodem run` with no scene file, compiled in so that the binary
