@@ -18,9 +18,13 @@ struct DeepContactWatch {
     const unsigned long long lo = b < 0 ? 0xffffffffull : static_cast<unsigned long long>(b) & 0x7fffffffull;
     return ((static_cast<unsigned long long>(a) & 0x7fffffffull) << 32) | lo;
   }
-  KOKKOS_INLINE_FUNCTION void check(real overlap, real r_small, ParticleId a, ParticleId b) const {
-    if (overlap > max_overlap * r_small && seen.data() != nullptr)
+  // ids(): the pair's ids, read only for a contact that is too deep (off the hot path).
+  template <class Ids>
+  KOKKOS_INLINE_FUNCTION void check(real overlap, real r_small, const Ids& ids) const {
+    if (overlap > max_overlap * r_small && seen.data() != nullptr) {
+      const auto [a, b] = ids();
       Kokkos::atomic_min(&seen(), key(a, b));
+    }
   }
 };
 

@@ -87,7 +87,8 @@ struct PairForces {
       }
       return;
     }
-    deep.check(c.overlap, ri < rj ? ri : rj, p.id(i), p.id(j));
+    deep.check(c.overlap, ri < rj ? ri : rj,
+               [&] { return Kokkos::pair<ParticleId, ParticleId>(p.id(i), p.id(j)); });
     const real r_eff = ri * rj / (ri + rj);
     const real m_eff = 1.0 / (p.inv_mass(i) + p.inv_mass(j));
     Vec3 spring{0, 0, 0};

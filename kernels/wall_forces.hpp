@@ -77,7 +77,7 @@ struct WallContacts {
       if constexpr (Friction) clear_spring(i, feature);
       return;
     }
-    deep.check(c.overlap, r, p.id(i), -1);
+    deep.check(c.overlap, r, [&] { return Kokkos::pair<ParticleId, ParticleId>(p.id(i), -1); });
     Vec3 spring{0, 0, 0};
     if constexpr (Friction)
       spring = {p.wall_spring(i, feature, 0), p.wall_spring(i, feature, 1),
