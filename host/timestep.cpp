@@ -14,16 +14,7 @@ constexpr double kPi = 3.14159265358979323846;
 double hertz_integral() {
   return std::sqrt(kPi) * std::tgamma(1.4) / std::tgamma(0.9);
 }
-double estar(const Material& a, const Material& b) {
-  return 1.0 / ((1 - a.poisson_ratio * a.poisson_ratio) / a.youngs_modulus +
-                (1 - b.poisson_ratio * b.poisson_ratio) / b.youngs_modulus);
-}
 }  // namespace
-
-double rayleigh_time(double radius, const Material& m) {
-  const double G = m.youngs_modulus / (2.0 * (1.0 + m.poisson_ratio));
-  return kPi * radius * std::sqrt(m.density / G) / (0.1631 * m.poisson_ratio + 0.8766);
-}
 
 double hertz_max_overlap(double m_eff, double r_eff, double e_star, double v) {
   return std::pow(15.0 * m_eff * v * v / (16.0 * e_star * std::sqrt(r_eff)), 0.4);
@@ -60,10 +51,10 @@ TimestepReport resolve_timestep(const SystemSpec& s, double requested, bool forc
   const double m = gm.density * 4.0 / 3.0 * kPi * r_min * r_min * r_min;
   r.rayleigh_time = rayleigh_time(r_min, gm);
   r.impact_speed = expected_impact_speed(s);
-  const double tc_gg = hertz_contact_time(0.5 * m, 0.5 * r_min, estar(gm, gm), r.impact_speed);
+  const double tc_gg = hertz_contact_time(0.5 * m, 0.5 * r_min, effective_youngs_modulus(gm, gm), r.impact_speed);
   const double tc_gw =
       s.walls.empty() ? tc_gg
-                      : hertz_contact_time(m, r_min, estar(gm, s.wall_material), r.impact_speed);
+                      : hertz_contact_time(m, r_min, effective_youngs_modulus(gm, s.wall_material), r.impact_speed);
   r.hertz_time = std::min(tc_gg, tc_gw);
   r.limit = std::min(policy.max_fraction_rayleigh * r.rayleigh_time,
                      r.hertz_time / policy.min_steps_per_contact);

@@ -7,8 +7,7 @@
 
 namespace silodem {
 
-// Rayleigh time of a grain: t_R = pi r sqrt(rho/G) / (0.1631 nu + 0.8766), G = E/(2(1+nu)).
-double rayleigh_time(double radius, const Material& m);
+// rayleigh_time(radius, material) is in kernels/system.hpp.
 
 // Duration of an elastic Hertz impact at relative normal speed v:
 // t_c = 2 I (delta_max / v), delta_max = (15 m* v^2 / (16 E* sqrt(R*)))^(2/5),

@@ -861,10 +861,7 @@ void Engine::check_health() {
   }
   double r_min = std::numeric_limits<double>::infinity();
   for (double r : s.radius) r_min = std::min(r_min, r);
-  const Material& m = grain_material_;
-  const double shear = m.youngs_modulus / (2 * (1 + m.poisson_ratio));
-  const double rayleigh = kPi * r_min * std::sqrt(m.density / shear) /
-                          (0.1631 * m.poisson_ratio + 0.8766);
+  const double rayleigh = rayleigh_time(r_min, grain_material_);
   std::ostringstream msg;
   msg << std::setprecision(3) << "numerical blow-up at step " << steps_ << " (t = " << time_ << " s): " << what.str()
       << ". Likely cause: the time step " << dt_ << " s (" << dt_ / rayleigh

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <array>
+#include <cmath>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -20,6 +21,19 @@ struct Material {
   double restitution = 0.9;
   double friction = 0.5;
 };
+
+// Rayleigh time of a grain: t_R = pi r sqrt(rho/G) / (0.1631 nu + 0.8766), G = E/(2(1+nu)).
+inline double rayleigh_time(double radius, const Material& m) {
+  const double G = m.youngs_modulus / (2.0 * (1.0 + m.poisson_ratio));
+  return 3.14159265358979323846 * radius * std::sqrt(m.density / G) /
+         (0.1631 * m.poisson_ratio + 0.8766);
+}
+
+// Effective Young's modulus of a contact, 1/E* = (1-nu1^2)/E1 + (1-nu2^2)/E2.
+inline double effective_youngs_modulus(const Material& a, const Material& b) {
+  return 1.0 / ((1 - a.poisson_ratio * a.poisson_ratio) / a.youngs_modulus +
+                (1 - b.poisson_ratio * b.poisson_ratio) / b.youngs_modulus);
+}
 
 struct GrainSpec {
   std::int64_t id = 0;
@@ -49,6 +63,26 @@ struct WallSpec {
   double hole_diameter = 0;
   bool open = true;
 };
+
+inline GrainSpec grain_spec(std::int64_t id, double diameter, Vec3d position,
+                            Vec3d velocity = {0, 0, 0}, Vec3d angular_velocity = {0, 0, 0}) {
+  GrainSpec g;
+  g.id = id;
+  g.diameter = diameter;
+  g.position = position;
+  g.velocity = velocity;
+  g.angular_velocity = angular_velocity;
+  return g;
+}
+
+inline WallSpec plane_wall(Vec3d point, Vec3d normal) {
+  WallSpec w;
+  w.type = WallType::plane;
+  w.name = "plane";
+  w.point = point;
+  w.normal = normal;
+  return w;
+}
 
 struct DomainSpec {
   Vec3d min{0, 0, 0};

@@ -33,11 +33,6 @@ double mass(const AccuracyScene& sc) {
   return sc.grain.density * kPi * d * d * d / 6.0;
 }
 
-double e_star(const Material& a, const Material& b) {
-  return 1.0 / ((1 - a.poisson_ratio * a.poisson_ratio) / a.youngs_modulus +
-                (1 - b.poisson_ratio * b.poisson_ratio) / b.youngs_modulus);
-}
-
 SystemSpec base_system(const AccuracyScene& sc, const AccuracySetting& st, double tr) {
   SystemSpec s;
   const double d = sc.grain_diameter;
@@ -52,21 +47,7 @@ SystemSpec base_system(const AccuracyScene& sc, const AccuracySetting& st, doubl
 }
 
 GrainSpec grain(std::int64_t id, double d, Vec3d x, Vec3d v = {0, 0, 0}) {
-  GrainSpec g;
-  g.id = id;
-  g.diameter = d;
-  g.position = x;
-  g.velocity = v;
-  return g;
-}
-
-WallSpec plane(Vec3d point, Vec3d normal) {
-  WallSpec w;
-  w.type = WallType::plane;
-  w.name = "plane";
-  w.point = point;
-  w.normal = normal;
-  return w;
+  return grain_spec(id, d, x, v);
 }
 
 // Speed of a grain falling the scene's height: the impacts the silo produces.
@@ -86,7 +67,7 @@ Impact head_on(const AccuracyScene& sc, const AccuracySetting& st, double tr, bo
   const double d = sc.grain_diameter, gap = 1e-3 * d;
   if (wall) {
     s.grains = {grain(1, d, {0, 0, 0.5 * d + gap}, {0, 0, -v})};
-    s.walls = {plane({0, 0, 0}, {0, 0, 1})};
+    s.walls = {plane_wall({0, 0, 0}, {0, 0, 1})};
   } else {
     s.grains = {grain(1, d, {0, 0, -0.5 * d - 0.5 * gap}, {0, 0, 0.5 * v}),
                 grain(2, d, {0, 0, 0.5 * d + 0.5 * gap}, {0, 0, -0.5 * v})};
@@ -125,7 +106,7 @@ double rolling(const AccuracyScene& sc, const AccuracySetting& st, double tr) {
   const double t_roll = 2 * v0 / (7 * mu * sc.gravity);
   s.domain.max[0] = std::max(s.domain.max[0], 2 * v0 * 3 * t_roll);
   s.grains = {grain(1, d, {0, 0, 0.5 * d}, {v0, 0, 0})};
-  s.walls = {plane({0, 0, 0}, {0, 0, 1})};
+  s.walls = {plane_wall({0, 0, 0}, {0, 0, 1})};
   Simulation sim(s);
   sim.advance(static_cast<long>(std::ceil(3 * t_roll / s.timestep)));
   return sim.snapshot().velocity[0][0] / v0;
@@ -138,7 +119,7 @@ struct RimRest {
 };
 RimRest rim_rest(const AccuracyScene& sc, const AccuracySetting& st, double tr) {
   const double d = sc.grain_diameter, r = 0.5 * d, D = 0.6 * d;
-  const double m = mass(sc), es = e_star(sc.grain, sc.wall);
+  const double m = mass(sc), es = effective_youngs_modulus(sc.grain, sc.wall);
   auto excess = [&](double z) {
     const double L = std::sqrt(0.25 * D * D + z * z), delta = r - L;
     const double f = delta > 0 ? (4.0 / 3.0) * es * std::sqrt(r * delta) * delta : 0;
@@ -182,33 +163,12 @@ struct Column {
 Column column(const AccuracyScene& sc, const AccuracySetting& st, double tr, double settle_s,
               unsigned seed = 12345) {
   SystemSpec s = base_system(sc, st, tr);
-  const double d = sc.grain_diameter, side = 6 * d;
-  const int nx = 5, nz = 12;
-  const double pitch = side / nx;
-  s.domain.min = {-d, -d, -d};
-  s.domain.max = {side + d, side + d, (nz + 4) * pitch};
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> jitter(-0.04 * d, 0.04 * d);
-  std::int64_t id = 1;
-  for (int k = 0; k < nz; ++k)
-    for (int j = 0; j < nx; ++j)
-      for (int i = 0; i < nx; ++i)
-        s.grains.push_back(grain(id++, d,
-                                 {(i + 0.5) * pitch + jitter(rng), (j + 0.5) * pitch + jitter(rng),
-                                  (k + 0.5) * pitch + 0.5 * d + jitter(rng)}));
-  s.walls = {plane({0, 0, 0}, {0, 0, 1}), plane({0, 0, 0}, {1, 0, 0}),
-             plane({side, 0, 0}, {-1, 0, 0}), plane({0, 0, 0}, {0, 1, 0}),
-             plane({0, side, 0}, {0, -1, 0})};
+  const double d = sc.grain_diameter;
+  const double side = rain_column(s, d, 5, 12, seed);
   Simulation sim(s);
   sim.advance(static_cast<long>(std::ceil(settle_s / s.timestep)));
   const GrainSnapshot g = sim.snapshot();
-  double top = 0;
-  for (const Vec3d& x : g.position) top = std::max(top, x[2]);
-  const double z0 = 2 * d, z1 = top - 2 * d;
-  int inside = 0;
-  for (const Vec3d& x : g.position) inside += (x[2] >= z0 && x[2] < z1) ? 1 : 0;
-  const double v = kPi * d * d * d / 6.0;
-  const double phi = inside * v / (side * side * (z1 - z0));
+  const double phi = middle_packing_fraction(g, d, side);
   double floor_force = 0;
   for (const ContactRecord& c : sim.contacts())
     if (c.id_b < 0 && c.wall == 0) floor_force += c.normal_force[2];
@@ -217,6 +177,35 @@ Column column(const AccuracyScene& sc, const AccuracySetting& st, double tr, dou
 }
 
 }  // namespace
+
+double rain_column(SystemSpec& s, double d, int nx, int nz, unsigned seed) {
+  const double side = nx * 1.2 * d, pitch = side / nx;
+  s.domain.min = {-d, -d, -d};
+  s.domain.max = {side + d, side + d, (nz + 4) * pitch};
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> jitter(-0.04 * d, 0.04 * d);
+  std::int64_t id = 1;
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < nx; ++j)
+      for (int i = 0; i < nx; ++i)
+        s.grains.push_back(grain_spec(id++, d,
+                                      {(i + 0.5) * pitch + jitter(rng),
+                                       (j + 0.5) * pitch + jitter(rng),
+                                       (k + 0.5) * pitch + 0.5 * d + jitter(rng)}));
+  s.walls = {plane_wall({0, 0, 0}, {0, 0, 1}), plane_wall({0, 0, 0}, {1, 0, 0}),
+             plane_wall({side, 0, 0}, {-1, 0, 0}), plane_wall({0, 0, 0}, {0, 1, 0}),
+             plane_wall({0, side, 0}, {0, -1, 0})};
+  return side;
+}
+
+double middle_packing_fraction(const GrainSnapshot& g, double d, double side) {
+  double top = 0;
+  for (const Vec3d& x : g.position) top = std::max(top, x[2]);
+  const double z0 = 2 * d, z1 = top - 2 * d;
+  int inside = 0;
+  for (const Vec3d& x : g.position) inside += (x[2] >= z0 && x[2] < z1) ? 1 : 0;
+  return inside * (kPi * d * d * d / 6.0) / (side * side * (z1 - z0));
+}
 
 double accuracy_tolerance(const std::string& name) {
   static const std::map<std::string, double> tol = {

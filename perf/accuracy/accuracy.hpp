@@ -55,6 +55,14 @@ struct AccuracyReport {
   std::map<std::string, double> seed_spread;  // macro cases: standard deviation over seeds
 };
 
+// A closed box nx * 1.2 d wide (walls: the floor first, then the four sides) and nx * nx * nz
+// grains of diameter d on a jittered lattice above its floor, to rain down into a column.
+// Sets domain, grains and walls of `s`; returns the box width.
+double rain_column(SystemSpec& s, double d, int nx, int nz, unsigned seed);
+// Packing fraction of the column's middle: grain centres from 2 d above the floor to 2 d below
+// the top grain.
+double middle_packing_fraction(const GrainSnapshot& g, double d, double side);
+
 // Fixed tolerances of the micro cases (relative, or of the overlap for rim_rest).
 double accuracy_tolerance(const std::string& case_name);
 

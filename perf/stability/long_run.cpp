@@ -13,11 +13,11 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <random>
 #include <string>
 
 #include "host/timestep.hpp"
 #include "kernels/engine.hpp"
+#include "perf/accuracy/accuracy.hpp"
 
 int main(int argc, char** argv) {
   Kokkos::ScopeGuard kokkos(argc, argv);
@@ -35,36 +35,12 @@ int main(int argc, char** argv) {
     }
   }
   using namespace silodem;
-  const double d = 0.01, side = nx * 1.2 * d, pitch = side / nx, pi = 3.14159265358979323846;
+  const double d = 0.01;
   SystemSpec s;
   s.grain_material = {1500, 1e8, 0.3, 0.9, 0.5};
   s.wall_material = s.grain_material;
   s.gravity = {0, 0, -9.81};
-  s.domain.min = {-d, -d, -d};
-  s.domain.max = {side + d, side + d, (nz + 4) * pitch};
-  std::mt19937_64 rng(1);
-  std::uniform_real_distribution<double> jitter(-0.04 * d, 0.04 * d);
-  std::int64_t id = 1;
-  for (int k = 0; k < nz; ++k)
-    for (int j = 0; j < nx; ++j)
-      for (int i = 0; i < nx; ++i) {
-        GrainSpec g;
-        g.id = id++;
-        g.diameter = d;
-        g.position = {(i + 0.5) * pitch + jitter(rng), (j + 0.5) * pitch + jitter(rng),
-                      (k + 0.5) * pitch + 0.5 * d + jitter(rng)};
-        s.grains.push_back(g);
-      }
-  auto wall = [](Vec3d p, Vec3d n) {
-    WallSpec w;
-    w.type = WallType::plane;
-    w.name = "plane";
-    w.point = p;
-    w.normal = n;
-    return w;
-  };
-  s.walls = {wall({0, 0, 0}, {0, 0, 1}), wall({0, 0, 0}, {1, 0, 0}), wall({side, 0, 0}, {-1, 0, 0}),
-             wall({0, 0, 0}, {0, 1, 0}), wall({0, side, 0}, {0, -1, 0})};
+  const double side = rain_column(s, d, nx, nz, 1);
   s.skin = 0.2 * d;
   const TimestepReport ts = resolve_timestep(s, 0, false);
   s.timestep = ts.timestep;
@@ -84,10 +60,7 @@ int main(int argc, char** argv) {
       const auto& v = g.velocity[q];
       vmax = std::max(vmax, std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]));
     }
-    const double z0 = 2 * d, z1 = top - 2 * d;
-    int inside = 0;
-    for (const auto& x : g.position) inside += (x[2] >= z0 && x[2] < z1) ? 1 : 0;
-    const double phi = inside * pi * d * d * d / 6 / (side * side * (z1 - z0));
+    const double phi = middle_packing_fraction(g, d, side);
     const double wall_s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     std::printf("{\"step\": %ld, \"packing_fraction\": %.6f, \"mean_height\": %.9f, "

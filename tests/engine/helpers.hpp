@@ -32,22 +32,11 @@ inline SystemSpec empty_system(double restitution = 0.9, double friction = 0.5) 
 
 inline GrainSpec grain(std::int64_t id, double d, Vec3d x, Vec3d v = {0, 0, 0},
                        Vec3d w = {0, 0, 0}) {
-  GrainSpec g;
-  g.id = id;
-  g.diameter = d;
-  g.position = x;
-  g.velocity = v;
-  g.angular_velocity = w;
-  return g;
+  return grain_spec(id, d, x, v, w);
 }
 
 inline WallSpec plane(Vec3d point, Vec3d normal) {
-  WallSpec w;
-  w.type = WallType::plane;
-  w.name = "plane";
-  w.point = point;
-  w.normal = normal;
-  return w;
+  return plane_wall(point, normal);
 }
 
 // Random non-overlapping grains in [lo, hi]^3 (rejection sampling, fixed seed).
