@@ -667,7 +667,7 @@ void Engine::advance(long steps) {
       Kokkos::parallel_reduce("silodem::kick_drift", policy, KickDrift<false>{p_, dt_, hooks_, deep_},
                               Kokkos::Max<real>(max_d2));
     }
-    if (max_d2 == Kokkos::Experimental::infinity_v<real>) check_health();
+    if (max_d2 == Kokkos::Experimental::infinity_v<real>) report_deep_contact();
     if (max_d2 > half_skin2) rebuild();
     compute_forces(dt_, 0.5 * dt_);
     ++steps_;
@@ -784,13 +784,24 @@ void Engine::check_health() {
   const double reference = energy_reference_;
   // Kinetic plus elastic: an arch that gives way turns stored energy into motion honestly.
   energy_reference_ = h.kinetic + h.elastic;
-  BlowUpCause cause;
+  // Energy the interval could have gained honestly besides the reference: gravity acting on
+  // grains at rest for the whole interval, and what the perturbation imparts.
+  const double g_dt = norm(gravity_) * dt_ * stability_.check_every;
+  double supply = 0.5 * h.mass * g_dt * g_dt;
+  if (perturbation_.active)
+    supply += 0.5 * h.mass *
+              (perturbation_.vz * perturbation_.vz +
+               2.0 * perturbation_.horizontal * perturbation_.horizontal);
+  const bool non_finite = h.first_non_finite < p_.count;
+  const bool deep_pair = h.worst_overlap.val > stability_.max_overlap;
+  const bool deep_wall = h.worst_wall.val > stability_.max_overlap;
+  const bool jump = h.kinetic > stability_.energy_jump * (reference + supply);
+  if (!(non_finite || deep_pair || deep_wall || jump)) return;
+
+  const GrainSnapshot s = snapshot();
   std::ostringstream what;
   std::vector<ParticleId> ids;
-  GrainSnapshot s;
-  if (h.first_non_finite < p_.count) {
-    cause = BlowUpCause::non_finite;
-    s = snapshot();
+  if (non_finite) {
     for (size_t i = 0; i < s.id.size() && ids.size() < 5; ++i) {
       bool bad = false;
       for (int a = 0; a < 3; ++a)
@@ -800,25 +811,9 @@ void Engine::check_health() {
     }
     what << "grain id " << ids.front() << " has a position, velocity or spin that is NaN or "
          << "infinite";
-  } else if (unsigned long long seen = 0;
-             (Kokkos::deep_copy(seen, deep_.seen), seen != DeepContactWatch::none)) {
-    cause = BlowUpCause::overlap;
-    s = snapshot();
-    const ParticleId a = static_cast<ParticleId>(seen >> 32);
-    const unsigned long long b = seen & 0xffffffffull;
-    ids = {a};
-    if (b == 0xffffffffull) {
-      what << "grain " << a << " went deeper than " << stability_.max_overlap
-           << " of its radius into a wall";
-    } else {
-      ids.push_back(static_cast<ParticleId>(b));
-      what << "grains " << a << " and " << b << " overlapped by more than "
-           << stability_.max_overlap << " of the smaller radius";
-    }
-    what << " since the last check (stability.max_overlap)";
-  } else if (h.worst_overlap.val > stability_.max_overlap) {
-    cause = BlowUpCause::overlap;
-    s = snapshot();
+    throw_blow_up(BlowUpCause::non_finite, what.str(), ids, s);
+  }
+  if (deep_pair) {
     const int slot = h.worst_overlap.loc;
     int owner = 0, partner = 0;
     Kokkos::deep_copy(owner, Kokkos::subview(list_.owners, slot));
@@ -826,45 +821,57 @@ void Engine::check_health() {
     ids = {s.id[owner], s.id[partner]};
     what << "grains " << ids[0] << " and " << ids[1] << " overlap by " << h.worst_overlap.val
          << " of the smaller radius (stability.max_overlap = " << stability_.max_overlap << ")";
-  } else if (h.worst_wall.val > stability_.max_overlap) {
-    cause = BlowUpCause::overlap;
-    s = snapshot();
+    throw_blow_up(BlowUpCause::overlap, what.str(), ids, s);
+  }
+  if (deep_wall) {
     ids = {s.id[h.worst_wall.loc]};
     what << "grain " << ids[0] << " is " << h.worst_wall.val
          << " of its radius into a wall (stability.max_overlap = " << stability_.max_overlap
          << ")";
-  } else {
-    // Energy the interval could have gained honestly besides the reference: gravity acting on
-    // grains at rest for the whole interval, and what the perturbation imparts.
-    const double g_dt = norm(gravity_) * dt_ * stability_.check_every;
-    double supply = 0.5 * h.mass * g_dt * g_dt;
-    if (perturbation_.active)
-      supply += 0.5 * h.mass *
-                (perturbation_.vz * perturbation_.vz +
-                 2.0 * perturbation_.horizontal * perturbation_.horizontal);
-    if (!(h.kinetic > stability_.energy_jump * (reference + supply)))
-      return;
-    cause = BlowUpCause::energy_jump;
-    s = snapshot();
-    std::vector<std::pair<double, ParticleId>> speed;
-    for (size_t i = 0; i < s.id.size(); ++i)
-      speed.push_back({-(s.velocity[i][0] * s.velocity[i][0] + s.velocity[i][1] * s.velocity[i][1] +
-                         s.velocity[i][2] * s.velocity[i][2]),
-                       s.id[i]});
-    std::partial_sort(speed.begin(), speed.begin() + std::min<size_t>(5, speed.size()),
-                      speed.end());
-    for (size_t k = 0; k < std::min<size_t>(5, speed.size()); ++k) ids.push_back(speed[k].second);
-    what << "the kinetic energy jumped to " << h.kinetic << " J from " << reference
-         << " J (kinetic + elastic) at the last check " << stability_.check_every
-         << " steps ago (stability.energy_jump = " << stability_.energy_jump
-         << "); fastest grain id " << ids.front();
+    throw_blow_up(BlowUpCause::overlap, what.str(), ids, s);
   }
+  std::vector<std::pair<double, ParticleId>> speed;
+  for (size_t i = 0; i < s.id.size(); ++i)
+    speed.push_back({-(s.velocity[i][0] * s.velocity[i][0] + s.velocity[i][1] * s.velocity[i][1] +
+                       s.velocity[i][2] * s.velocity[i][2]),
+                     s.id[i]});
+  std::partial_sort(speed.begin(), speed.begin() + std::min<size_t>(5, speed.size()),
+                    speed.end());
+  for (size_t k = 0; k < std::min<size_t>(5, speed.size()); ++k) ids.push_back(speed[k].second);
+  what << "the kinetic energy jumped to " << h.kinetic << " J from " << reference
+       << " J (kinetic + elastic) at the last check " << stability_.check_every
+       << " steps ago (stability.energy_jump = " << stability_.energy_jump
+       << "); fastest grain id " << ids.front();
+  throw_blow_up(BlowUpCause::energy_jump, what.str(), ids, s);
+}
+
+void Engine::report_deep_contact() {
+  unsigned long long seen = 0;
+  Kokkos::deep_copy(seen, deep_.seen);
+  const ParticleId a = static_cast<ParticleId>(seen >> 32);
+  const unsigned long long b = seen & 0xffffffffull;
+  std::vector<ParticleId> ids = {a};
+  std::ostringstream what;
+  if (b == 0xffffffffull) {
+    what << "grain " << a << " went deeper than " << stability_.max_overlap
+         << " of its radius into a wall";
+  } else {
+    ids.push_back(static_cast<ParticleId>(b));
+    what << "grains " << a << " and " << b << " overlapped by more than "
+         << stability_.max_overlap << " of the smaller radius";
+  }
+  what << " since the last check (stability.max_overlap)";
+  throw_blow_up(BlowUpCause::overlap, what.str(), ids, snapshot());
+}
+
+void Engine::throw_blow_up(BlowUpCause cause, const std::string& what,
+                           const std::vector<ParticleId>& ids, const GrainSnapshot& s) const {
   double r_min = std::numeric_limits<double>::infinity();
   for (double r : s.radius) r_min = std::min(r_min, r);
   const double rayleigh = rayleigh_time(r_min, grain_material_);
   std::ostringstream msg;
-  msg << std::setprecision(3) << "numerical blow-up at step " << steps_ << " (t = " << time_ << " s): " << what.str()
-      << ". Likely cause: the time step " << dt_ << " s (" << dt_ / rayleigh
+  msg << std::setprecision(3) << "numerical blow-up at step " << steps_ << " (t = " << time_
+      << " s): " << what << ". Likely cause: the time step " << dt_ << " s (" << dt_ / rayleigh
       << " x the Rayleigh time) is too large for these grains and impacts. Fix: a smaller "
          "[run] timestep (try half), or timestep = \"auto\"";
   throw BlowUpError(msg.str(), cause, steps_, time_, ids);
