@@ -22,7 +22,8 @@ PreparedRun prepare_run(const Scene& scene) {
   PreparedRun r;
   r.scene = scene;
   SystemSpec& sys = r.scene.system;
-  r.timestep = resolve_timestep(sys, scene.run.timestep, scene.run.force_timestep);
+  r.timestep = resolve_timestep(sys, scene.run.timestep, scene.run.force_timestep,
+                                timestep_policy(scene.run));
   sys.timestep = r.timestep.timestep;
   double d_max = 0;
   for (const GrainSpec& g : sys.grains) d_max = std::max(d_max, g.diameter);
@@ -47,6 +48,7 @@ nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const T
   j["timestep"] = ts.timestep;
   j["timestep_auto"] = ts.automatic;
   j["timestep_forced"] = ts.forced;
+  j["timestep_source"] = ts.source;
   j["rayleigh_time"] = ts.rayleigh_time;
   j["timestep_over_rayleigh"] = ts.timestep / ts.rayleigh_time;
   j["hertz_time"] = ts.hertz_time;

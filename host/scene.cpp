@@ -9,6 +9,7 @@
 
 #include <fmt/core.h>
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 #include <toml++/toml.h>
 
 namespace silodem {
@@ -342,6 +343,43 @@ double parse_timestep(const Section& s) {
   return dt;
 }
 
+// run.recommendation: `silodem accuracy`'s recommended.json for these grains; "auto" then takes
+// its step. A file that is missing, malformed or out of range is an error, never ignored.
+void parse_recommendation(const Section& run, const std::string& base_dir, RunSettings& rs) {
+  if (!run.has("recommendation")) return;
+  fs::path p = run.string("recommendation");
+  if (p.is_relative()) p = fs::path(base_dir) / p;
+  const std::string key = run.name("recommendation");
+  if (rs.timestep > 0)
+    throw SceneError(fmt::format("{} = '{}' sets the step of timestep = \"auto\", but {} is a "
+                                 "number; give one or the other",
+                                 key, p.string(), run.name("timestep")));
+  std::ifstream in(p);
+  if (!in) throw SceneError(fmt::format("{}: cannot open '{}'", key, p.string()));
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(in);
+  } catch (const std::exception& e) {
+    throw SceneError(fmt::format("{}: '{}' is not JSON: {}", key, p.string(), e.what()));
+  }
+  auto number = [&](const char* field) {
+    if (!j.is_object() || !j.contains(field) || !j[field].is_number())
+      throw SceneError(fmt::format("{}: '{}' has no number '{}' (written by silodem accuracy?)",
+                                   key, p.string(), field));
+    return j[field].get<double>();
+  };
+  const double dt = number("dt_over_rayleigh"), limit = number("dt_limit_over_rayleigh");
+  if (!(dt > 0) || !(dt <= limit))
+    throw SceneError(fmt::format("{}: dt_over_rayleigh = {} in '{}' must lie in (0, "
+                                 "dt_limit_over_rayleigh = {}]",
+                                 key, dt, p.string(), limit));
+  if (j.contains("precision") && j["precision"] != "double")
+    throw SceneError(fmt::format("{}: '{}' recommends precision {}; this build has double only",
+                                 key, p.string(), j["precision"].dump()));
+  rs.recommendation = p.string();
+  rs.recommended_fraction_rayleigh = dt;
+}
+
 void validate_grains(const Scene& sc, const std::string& where) {
   const auto& g = sc.system.grains;
   if (g.empty())
@@ -423,9 +461,11 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
   if (const toml::table* run_t = top.table("run")) {
     const Section run(
         *run_t, "run",
-        {"duration", "timestep", "force_timestep", "skin", "initial_overlap_tolerance"});
+        {"duration", "timestep", "force_timestep", "skin", "initial_overlap_tolerance",
+         "recommendation"});
     sc.run.duration = positive(run, "duration", 0.0, "simulated seconds");
     sc.run.timestep = parse_timestep(run);
+    parse_recommendation(run, base_dir, sc.run);
     sc.run.force_timestep = run.boolean("force_timestep", false);
     sc.run.skin = run.number("skin", sc.run.skin);
     require(sc.run.skin >= 0 && sc.run.skin <= 10, "run.skin", sc.run.skin,
@@ -461,7 +501,7 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
   return sc;
 }
 
-Scene build_silo_scene(const toml::table& root, const std::string& source,
+Scene build_silo_scene(const toml::table& root, const std::string& source, const std::string& base_dir,
                        const std::string& kind) {
   Scene sc;
   sc.source = source;
@@ -597,8 +637,10 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
 
   if (const toml::table* run_t = top.table("run")) {
     const Section run(*run_t, "run",
-                      {"timestep", "force_timestep", "skin", "initial_overlap_tolerance"});
+                      {"timestep", "force_timestep", "skin", "initial_overlap_tolerance",
+                       "recommendation"});
     sc.run.timestep = parse_timestep(run);
+    parse_recommendation(run, base_dir, sc.run);
     sc.run.force_timestep = run.boolean("force_timestep", false);
     sc.run.skin = run.number("skin", sc.run.skin);
     require(sc.run.skin >= 0 && sc.run.skin <= 10, "run.skin", sc.run.skin,
@@ -699,11 +741,15 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
   if (kind == "particles") {
     sc = build_particles_scene(root, source, base_dir);
   } else if (kind == "silo_quasi2d" || kind == "silo3d") {
-    sc = build_silo_scene(root, source, kind);
+    sc = build_silo_scene(root, source, base_dir, kind);
   } else {
     throw SceneError(fmt::format(
         "scene.kind = \"{}\": allowed values are particles, silo_quasi2d, silo3d", kind));
   }
+  // The record (and a resumed run) must find the recommendation from anywhere.
+  if (!sc.run.recommendation.empty())
+    if (toml::table* run = root["run"].as_table())
+      run->insert_or_assign("recommendation", fs::absolute(sc.run.recommendation).string());
   std::ostringstream o;
   o << root;
   sc.resolved_toml = o.str();

@@ -21,6 +21,10 @@ struct RunSettings {
   double duration = 0;          // simulated seconds
   double timestep = 0;          // seconds; 0 means "auto"
   bool force_timestep = false;  // accept a step above the stability limit
+  // "auto" from `silodem accuracy`'s recommended.json for these grains (run.recommendation):
+  // the file and its dt_over_rayleigh; empty and 0: the built-in recommendation.
+  std::string recommendation;
+  double recommended_fraction_rayleigh = 0;
   double skin = 0.1;            // neighbour skin in (largest) grain diameters
   double initial_overlap_tolerance = 0.05;
 };

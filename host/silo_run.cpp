@@ -46,7 +46,8 @@ PreparedSilo prepare_silo(const Scene& scene) {
   grain.position = {0, 0, g.height - g.grain_diameter};
   grain.velocity = {0, 0, -scene.silo.fill_velocity};
   probe.grains = {grain};
-  p.timestep = resolve_timestep(probe, scene.run.timestep, scene.run.force_timestep);
+  p.timestep = resolve_timestep(probe, scene.run.timestep, scene.run.force_timestep,
+                                timestep_policy(scene.run));
   p.system.timestep = p.timestep.timestep;
   p.system.skin = scene.run.skin * g.grain_diameter;
   return p;

@@ -7,6 +7,8 @@
 
 #include <fmt/core.h>
 
+#include "host/scene.hpp"
+
 namespace silodem {
 
 namespace {
@@ -60,11 +62,24 @@ TimestepReport resolve_timestep(const SystemSpec& s, double requested, bool forc
                      r.hertz_time / policy.min_steps_per_contact);
   if (requested <= 0) {
     r.automatic = true;
-    r.timestep = std::min(policy.auto_fraction_rayleigh * r.rayleigh_time,
-                          r.hertz_time / policy.auto_steps_per_contact);
+    if (policy.recommended_fraction_rayleigh > 0) {
+      r.timestep = policy.recommended_fraction_rayleigh * r.rayleigh_time;
+      r.source = fmt::format("auto: {:.3g} Rayleigh times, recommended by {}",
+                             policy.recommended_fraction_rayleigh, policy.recommendation);
+      return r;
+    }
+    const double by_rayleigh = policy.auto_fraction_rayleigh * r.rayleigh_time;
+    const double by_contact = r.hertz_time / policy.auto_steps_per_contact;
+    r.timestep = std::min(by_rayleigh, by_contact);
+    r.source = by_rayleigh <= by_contact
+                   ? fmt::format("auto: {:.3g} Rayleigh times (the built-in recommendation)",
+                                 policy.auto_fraction_rayleigh)
+                   : fmt::format("auto: Hertz contact time / {:.3g} at impact speed {:.3g} m/s",
+                                 policy.auto_steps_per_contact, r.impact_speed);
     return r;
   }
   r.timestep = requested;
+  r.source = "run.timestep";
   if (requested > r.limit) {
     if (!force)
       throw std::invalid_argument(fmt::format(
@@ -74,8 +89,16 @@ TimestepReport resolve_timestep(const SystemSpec& s, double requested, bool forc
           requested, r.limit, policy.max_fraction_rayleigh, r.rayleigh_time, r.hertz_time,
           policy.min_steps_per_contact, r.impact_speed));
     r.forced = true;
+    r.source = "run.timestep, forced above the limit (run.force_timestep)";
   }
   return r;
+}
+
+TimestepPolicy timestep_policy(const RunSettings& run) {
+  TimestepPolicy p;
+  p.recommended_fraction_rayleigh = run.recommended_fraction_rayleigh;
+  p.recommendation = run.recommendation;
+  return p;
 }
 
 }  // namespace silodem

@@ -19,13 +19,18 @@ double hertz_contact_time(double m_eff, double r_eff, double e_star, double v);
 double hertz_max_overlap(double m_eff, double r_eff, double e_star, double v);
 
 struct TimestepPolicy {
-  // Provisional bounds until the accuracy study (issue 4) measures them: a step is refused
-  // above max_fraction_rayleigh * t_R or above t_c / min_steps_per_contact.
+  // A step is refused above max_fraction_rayleigh * t_R or above t_c / min_steps_per_contact:
+  // restitution leaves its 1 % band between 0.2 and 0.35 t_R (perf/RESULTS.md, accuracy).
   double max_fraction_rayleigh = 0.2;
   double min_steps_per_contact = 10.0;
-  // "auto" takes the smaller of these.
+  // "auto" takes the smaller of these: the step `silodem accuracy` recommends for the
+  // reference grains (perf/RESULTS.md), and enough steps per impact for faster scenes.
   double auto_fraction_rayleigh = 0.1;
   double auto_steps_per_contact = 20.0;
+  // > 0: "auto" takes exactly this fraction, measured by `silodem accuracy` for these grains
+  // (run.recommendation), instead of the two above.
+  double recommended_fraction_rayleigh = 0;
+  std::string recommendation;  // where it came from, for the summary
 };
 
 struct TimestepReport {
@@ -36,6 +41,7 @@ struct TimestepReport {
   double limit = 0;          // largest step accepted without force_timestep
   bool automatic = false;
   bool forced = false;
+  std::string source;  // how the step was chosen, for summary.json
 };
 
 // The fastest expected impact: the largest initial grain speed, or free fall over the
@@ -46,5 +52,9 @@ double expected_impact_speed(const SystemSpec& s);
 // run.timestep when a step above the limit is asked for without force.
 TimestepReport resolve_timestep(const SystemSpec& s, double requested, bool force,
                                 const TimestepPolicy& policy = {});
+
+// The policy a scene's [run] table asks for (run.recommendation).
+struct RunSettings;
+TimestepPolicy timestep_policy(const RunSettings& run);
 
 }  // namespace silodem

@@ -16,7 +16,9 @@
 #include <nlohmann/json.hpp>
 
 #include "host/output.hpp"
+#include "host/protocol.hpp"
 #include "host/scene.hpp"
+#include "host/silo_device.hpp"
 #include "host/timestep.hpp"
 #include "kernels/simulation.hpp"
 
@@ -176,6 +178,101 @@ Column column(const AccuracyScene& sc, const AccuracySetting& st, double tr, dou
   return {phi, floor_force / weight};
 }
 
+// A quasi-2D silo half the reference width (20.2 d, 600 grains, 55 d high) with the scene's
+// grains, gravity and walls, at one setting. The pile only has to be at rest enough for its
+// first opening (that avalanche is not counted), so it settles to 1e-4 m g d per grain rather
+// than the reference study's 1e-9 J.
+Scene small_silo(const AccuracyScene& sc, double orifice, const AccuracySetting& st, double tr,
+                 unsigned seed, long avalanches) {
+  const double d = sc.grain_diameter;
+  const long grains = 600;
+  auto material = [](const Material& m) {
+    return fmt::format("density = {:.17g}\nyoungs_modulus = {:.17g}\npoisson_ratio = {:.17g}\n"
+                       "restitution = {:.17g}\nfriction = {:.17g}\n",
+                       m.density, m.youngs_modulus, m.poisson_ratio, m.restitution, m.friction);
+  };
+  const std::string toml = fmt::format(
+      "[scene]\nkind = \"silo_quasi2d\"\ngrain_diameter = {d:.17g}\norifice_diameter = {D:.17g}\n"
+      "width = {w:.17g}\nthickness = {t:.17g}\nheight = {h:.17g}\ngrain_count = {n}\n"
+      "gravity = {g:.17g}\nfill_bottom = {fb:.17g}\n"
+      "[grain_material]\n{gm}[wall_material]\n{wm}"
+      "[protocol]\navalanches = {a}\nseed = {seed}\nsettle_kinetic_energy = {ke:.17g}\n"
+      "settle_max_time = 20\nmax_avalanche_time = 20\n"
+      "[run]\ntimestep = {dt:.17g}\nforce_timestep = true\nskin = {skin:.17g}\n",
+      fmt::arg("d", d), fmt::arg("D", orifice), fmt::arg("w", 20.2 * d), fmt::arg("t", 1.1 * d),
+      fmt::arg("h", 55 * d), fmt::arg("n", grains), fmt::arg("g", sc.gravity),
+      fmt::arg("fb", 32 * d), fmt::arg("gm", material(sc.grain)), fmt::arg("wm", material(sc.wall)),
+      fmt::arg("a", avalanches), fmt::arg("seed", seed),
+      fmt::arg("ke", 1e-4 * grains * mass(sc) * sc.gravity * d),
+      fmt::arg("dt", st.dt_over_rayleigh * tr), fmt::arg("skin", st.skin));
+  return parse_scene(toml, "the accuracy harness's small quasi-2D silo", ".");
+}
+
+// A measured mean with its standard error.
+struct Estimate {
+  double value = NAN, stderr_ = NAN;
+};
+
+// Discharge rate (grains/s) of the small silo with an 8 d slot, too wide to clog: fill, settle,
+// open, 0.2 s for the flow to establish, then `windows` windows of 0.1 s; the standard error is
+// that of the windows' mean.
+Estimate discharge_rate(const AccuracyScene& sc, const AccuracySetting& st, double tr,
+                        unsigned seed, int windows) {
+  const Scene scene = small_silo(sc, 8 * sc.grain_diameter, st, tr, seed, 1);
+  const PreparedSilo prep = prepare_silo(scene);
+  Simulation sim(prep.system);
+  sim.enable_silo(silo_planes(scene.silo.geometry));
+  SiloDevice dev(sim, scene.silo);
+  Protocol proto(scene.silo.protocol, dev);
+  while (proto.state() != ProtocolState::flow) proto.advance();
+  const long window = std::lround(0.1 / sim.timestep());
+  auto run_window = [&] {
+    const SiloCounters a = dev.counters();
+    for (long done = 0; done < window;) {
+      const long n = std::min(window - done, std::max(1L, window / 10));
+      dev.advance(n);
+      dev.reinject();
+      done += n;
+    }
+    const SiloCounters b = dev.counters();
+    return static_cast<double>((b.crossings_down - b.crossings_up) -
+                               (a.crossings_down - a.crossings_up)) /
+           (window * sim.timestep());
+  };
+  run_window();
+  run_window();
+  std::vector<double> rates;
+  for (int k = 0; k < windows; ++k) rates.push_back(run_window());
+  double m = 0, v = 0;
+  for (double r : rates) m += r / rates.size();
+  for (double r : rates) v += (r - m) * (r - m) / (rates.size() - 1);
+  return {m, std::sqrt(v / rates.size())};
+}
+
+// Mean avalanche size <s> of the small silo with the scene's slot, from the full protocol
+// (clog, perturb, relax), over `avalanches` counted avalanches.
+struct AvalancheCase {
+  Estimate mean;
+  double std = NAN;  // of the sizes: the statistical error of 200 avalanches is std / sqrt(200)
+};
+AvalancheCase mean_avalanche(const AccuracyScene& sc, const AccuracySetting& st, double tr,
+                             long avalanches) {
+  const double orifice =
+      sc.orifice_diameter > 0 ? sc.orifice_diameter : 3 * sc.grain_diameter;
+  const Scene scene = small_silo(sc, orifice, st, tr, 1, avalanches);
+  const PreparedSilo prep = prepare_silo(scene);
+  Simulation sim(prep.system);
+  sim.enable_silo(silo_planes(scene.silo.geometry));
+  SiloDevice dev(sim, scene.silo);
+  Protocol proto(scene.silo.protocol, dev);
+  while (proto.advance()) {
+  }
+  if (!proto.stop_reason().empty() && proto.counted() < avalanches)
+    throw std::runtime_error("accuracy: the <s> case stopped early: " + proto.stop_reason());
+  const AvalancheStatistics s = statistics(proto.avalanches());
+  return {{s.mean, s.stderr_}, s.std};
+}
+
 }  // namespace
 
 double rain_column(SystemSpec& s, double d, int nx, int nz, unsigned seed) {
@@ -240,7 +337,15 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
     AccuracySetting st;
     std::map<std::string, std::pair<double, double>> value_and_seconds;
     std::map<std::string, bool> blew_up;
+    std::map<std::string, double> value_stderr;  // the silo cases
   };
+  // The <s> case is the dearest by far (a clog, t_wait, t_pert and t_relax per avalanche): it
+  // runs on fewer steps, the finest of them its reference.
+  const std::vector<double> avalanche_dts =
+      o.quick ? std::vector<double>{0.1, 0.2} : std::vector<double>{0.05, 0.1, 0.2, 0.35};
+  const long avalanches = o.avalanches > 0 ? o.avalanches : (o.quick ? 8 : 40);
+  double avalanche_std = NAN;
+  const int rate_windows = o.quick ? 10 : 30;  // of 0.1 s of flow
   std::vector<Measured> all;
   for (double dt : dts)
     for (double skin : skins) {
@@ -254,6 +359,9 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
             value = f();
           } catch (const BlowUpError&) {
             blew = true;
+          } catch (const ProtocolError& e) {
+            // A silo that never settles or never clogs at this step: no value, and said so.
+            rep.notes.push_back(fmt::format("{} at dt = {} t_R: {}", name, dt, e.what()));
           }
         });
         m.value_and_seconds[name] = {value, secs};
@@ -276,6 +384,29 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
           rim = rim_rest(sc, m.st, tr);
           return (rim.height - rim.expected) / rim.overlap;
         });
+        guarded("discharge_rate", [&] {
+          const Estimate e = discharge_rate(sc, m.st, tr, 1, rate_windows);
+          m.value_stderr["discharge_rate"] = e.stderr_;
+          return e.value;
+        });
+        if (std::find(avalanche_dts.begin(), avalanche_dts.end(), dt) != avalanche_dts.end())
+          guarded("mean_avalanche", [&] {
+            const AvalancheCase a = mean_avalanche(sc, m.st, tr, avalanches);
+            m.value_stderr["mean_avalanche"] = a.mean.stderr_;
+            if (dt == avalanche_dts.front()) avalanche_std = a.std;
+            return a.mean.value;
+          });
+        if (o.verbose)
+          std::fprintf(stderr, "  dt = %.3g t_R: discharge %.1f +- %.1f grains/s%s\n", dt,
+                       m.value_and_seconds["discharge_rate"].first,
+                       m.value_stderr["discharge_rate"],
+                       m.value_and_seconds.count("mean_avalanche")
+                           ? fmt::format(", <s> = {:.3g} +- {:.2g} ({} avalanches, {:.0f} s)",
+                                         m.value_and_seconds["mean_avalanche"].first,
+                                         m.value_stderr["mean_avalanche"], avalanches,
+                                         m.value_and_seconds["mean_avalanche"].second)
+                                 .c_str()
+                           : "");
       }
       Column col{NAN, NAN};
       guarded("packing_fraction", [&] {
@@ -293,10 +424,17 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
     }
   for (const auto& [name, vs] : all.front().value_and_seconds) ref[name] = vs.first;
   // The middle skin ran the micro cases at the finest step.
+  std::map<std::string, double> ref_stderr;
   for (const Measured& m : all)
-    if (m.st.dt_over_rayleigh == dts.front())
+    if (m.st.dt_over_rayleigh == dts.front() ||
+        (m.st.dt_over_rayleigh == avalanche_dts.front() && m.value_and_seconds.count("mean_avalanche")))
       for (const auto& [name, vs] : m.value_and_seconds)
-        if (!std::isnan(vs.first)) ref[name] = vs.first;
+        if (!std::isnan(vs.first) &&
+            (name == "mean_avalanche" ? m.st.dt_over_rayleigh == avalanche_dts.front()
+                                      : m.st.dt_over_rayleigh == dts.front())) {
+          ref[name] = vs.first;
+          if (m.value_stderr.count(name)) ref_stderr[name] = m.value_stderr.at(name);
+        }
 
   const double e_gg = sc.grain.restitution, e_gw = sc.wall.restitution;
   for (const Measured& m : all)
@@ -307,7 +445,8 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
       r.value = vs.first;
       r.wall_seconds = vs.second;
       r.blew_up = m.blew_up.at(name);
-      r.macro = name == "packing_fraction" || name == "floor_load";
+      r.macro = name == "packing_fraction" || name == "floor_load" || name == "discharge_rate" ||
+                name == "mean_avalanche";
       if (name == "restitution_grain_grain") {
         r.error = std::fabs(vs.first - e_gg) / e_gg;
         r.error_kind = "relative_to_analytic";
@@ -327,8 +466,14 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
       } else {
         r.error = std::fabs(vs.first - ref[name]) / std::fabs(ref[name]);
         r.error_kind = "relative_to_finest";
+        // Both sides of the difference are estimates (the reference itself is 0 +- its own).
+        if (m.value_stderr.count(name)) {
+          const double a = m.value_stderr.at(name), b = ref_stderr[name];
+          r.error_stderr = (vs.first == ref[name] ? a : std::sqrt(a * a + b * b)) /
+                           std::fabs(ref[name]);
+        }
       }
-      if (r.blew_up) r.error = std::numeric_limits<double>::infinity();
+      if (r.blew_up || std::isnan(vs.first)) r.error = std::numeric_limits<double>::infinity();
       rep.rows.push_back(r);
     }
 
@@ -372,20 +517,33 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
     };
     rep.seed_spread["packing_fraction"] = spread(phi);
     rep.seed_spread["floor_load"] = spread(load);
+    std::vector<double> rate{1.0};
+    for (unsigned seed : {2u, 3u})
+      rate.push_back(discharge_rate(sc, st, tr, seed, rate_windows).value / ref["discharge_rate"]);
+    rep.seed_spread["discharge_rate"] = spread(rate);
     if (o.verbose)
-      std::fprintf(stderr, "  seed-to-seed spread at the reference: phi %.4f, floor load %.4f\n",
-                   rep.seed_spread["packing_fraction"], rep.seed_spread["floor_load"]);
+      std::fprintf(stderr,
+                   "  seed-to-seed spread at the reference: phi %.4f, floor load %.4f, discharge "
+                   "rate %.4f\n",
+                   rep.seed_spread["packing_fraction"], rep.seed_spread["floor_load"],
+                   rep.seed_spread["discharge_rate"]);
   }
   for (const AccuracyRow& r : rep.rows)
     rep.tolerance[r.name] =
         r.macro ? 2 * rep.seed_spread[r.name] : accuracy_tolerance(r.name);
+  // <s>: what a sweep point of 200 avalanches resolves, relative.
+  rep.tolerance["mean_avalanche"] = avalanche_std / std::sqrt(200.0) / ref["mean_avalanche"];
 
   // Recommendation: the largest step (cost goes as 1/dt) at which every case is within its
   // tolerance, then the skin with the cheapest column there.
   std::map<double, bool> step_ok;
   for (const AccuracyRow& r : rep.rows) {
     auto [it, fresh] = step_ok.insert({r.setting.dt_over_rayleigh, true});
-    it->second = it->second && r.error <= rep.tolerance[r.name];
+    // The silo cases are estimates: <s> from tens of avalanches cannot resolve the 200-avalanche
+    // error, nor a second of flow the seed spread of the discharge rate. A step passes when it is
+    // within the tolerance or within two standard errors of its difference from the reference.
+    const bool within = r.error <= rep.tolerance[r.name] || r.error <= 2 * r.error_stderr;
+    it->second = it->second && within;
   }
   double best_dt = dts.front();
   for (const auto& [dt, ok] : step_ok)
@@ -398,24 +556,33 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
       best_seconds = r.wall_seconds;
       rep.recommended = r.setting;
     }
-  rep.notes = {
+  rep.notes.insert(rep.notes.begin(), {
       "recommended: the largest dt/t_R of the grid at which every case is within its tolerance "
-      "(micro cases: fixed; macro cases: twice their seed-to-seed spread), then the skin with "
+      "(micro cases: fixed; column and discharge rate: twice their seed-to-seed spread; <s>: the "
+      "statistical error of 200 avalanches; the silo cases also pass within two standard errors "
+      "of their measured difference, which is what they resolve), then the skin with "
       "the cheapest column at that step",
       "only double precision exists so far; float storage is not implemented",
-      "not yet measured: discharge rate and <s> of the quasi-2D silo (issue 4 stays open)"};
+      fmt::format("silo cases on a quasi-2D silo of 600 grains, 20.2 d wide: discharge rate with "
+                  "an 8 d slot over {} s of flow; <s> with a {:.3g} d slot over {} avalanches per "
+                  "step, which resolves it to 2 standard errors, not to the 200-avalanche error",
+                  0.1 * rate_windows,
+                  (sc.orifice_diameter > 0 ? sc.orifice_diameter : 3 * sc.grain_diameter) /
+                      sc.grain_diameter,
+                  avalanches)});
   return rep;
 }
 
 void write_accuracy(const std::string& dir, const AccuracyReport& rep) {
   fs::create_directories(dir);
   std::string csv =
-      "case,dt_over_rayleigh,precision,skin,wall_seconds,value,error,error_kind,tolerance,macro\n";
+      "case,dt_over_rayleigh,precision,skin,wall_seconds,value,error,error_stderr,error_kind,"
+      "tolerance,macro\n";
   for (const AccuracyRow& r : rep.rows)
-    csv += fmt::format("{},{},{},{},{:.6g},{:.10g},{:.6g},{},{},{}\n", r.name,
+    csv += fmt::format("{},{},{},{},{:.6g},{:.10g},{:.6g},{:.6g},{},{},{}\n", r.name,
                        r.setting.dt_over_rayleigh, r.setting.precision, r.setting.skin,
-                       r.wall_seconds, r.value, r.error, r.error_kind, rep.tolerance.at(r.name),
-                       r.macro ? 1 : 0);
+                       r.wall_seconds, r.value, r.error, r.error_stderr, r.error_kind,
+                       rep.tolerance.at(r.name), r.macro ? 1 : 0);
   write_text_atomically((fs::path(dir) / "accuracy.csv").string(), csv);
   nlohmann::json j{{"dt_over_rayleigh", rep.recommended.dt_over_rayleigh},
                    {"precision", rep.recommended.precision},
@@ -446,6 +613,8 @@ int run_accuracy_command(const std::string& scene_path, const std::vector<std::s
     a.grain_diameter = scene.silo.geometry.grain_diameter;
     a.gravity = scene.silo.geometry.gravity;
     a.height = scene.silo.geometry.height;
+    if (scene.silo.geometry.kind == SiloKind::quasi2d)
+      a.orifice_diameter = scene.silo.geometry.orifice_diameter;
   } else {
     a.grain_diameter = 0;
     for (const GrainSpec& g : scene.system.grains) a.grain_diameter = std::max(a.grain_diameter, g.diameter);

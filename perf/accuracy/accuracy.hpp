@@ -24,6 +24,7 @@ struct AccuracyRow {
   double wall_seconds = 0;
   double value = 0;      // what was measured (restitution, height, packing fraction, ...)
   double error = 0;      // against error_kind's reference
+  double error_stderr = 0;  // statistical error of `error` (the silo cases), 0 where exact
   std::string error_kind;  // "relative_to_analytic", "relative_to_finest", "absolute_to_finest"
   bool macro = false;      // a many-grain case (its error decides the recommendation)
   bool blew_up = false;    // the blow-up watch stopped it; error is infinite
@@ -35,10 +36,12 @@ struct AccuracyScene {
   Material grain, wall;
   double gravity = 9.81;  // magnitude, along -z
   double height = 0.65;   // fall height for the expected impact speed
+  double orifice_diameter = 0;  // slot of the <s> case; 0: 3 grain diameters
 };
 
 struct AccuracyOptions {
   bool quick = false;
+  long avalanches = 0;  // per setting in the <s> case; 0: 8 with quick, 40 without
   bool verbose = true;
 };
 

@@ -17,6 +17,7 @@ blowup:    a forced step far above the stability limit stops with status 4, a me
            names the step, the grains and the fix, and the state of that step in blowup.h5.
 """
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -277,10 +278,11 @@ def accuracy():
     check(r.returncode == 0, f"accuracy exited {r.returncode}: {r.stderr}")
     rows = list(csv.DictReader(open(os.path.join(out, "accuracy.csv"))))
     cases = {"restitution_grain_grain", "restitution_grain_wall", "contact_time_grain_grain",
-             "rolling_5_7", "rim_rest", "packing_fraction", "floor_load"}
+             "rolling_5_7", "rim_rest", "packing_fraction", "floor_load", "discharge_rate"}
     steps = {0.05, 0.1, 0.2, 0.35}
     got = {(x["case"], float(x["dt_over_rayleigh"])) for x in rows}
-    check(got == {(c, s) for c in cases for s in steps}, f"accuracy.csv rows: {sorted(got)}")
+    want = {(c, s) for c in cases for s in steps} | {("mean_avalanche", 0.1), ("mean_avalanche", 0.2)}
+    check(got == want, f"accuracy.csv rows: {sorted(got)}")
     for x in rows:
         check(x["precision"] == "double" and float(x["wall_seconds"]) > 0, f"row {x}")
     fine = {x["case"]: x for x in rows if float(x["dt_over_rayleigh"]) == 0.05}
@@ -292,6 +294,15 @@ def accuracy():
     check(abs(float(fine["rolling_5_7"]["value"]) - 5 / 7) < 0.01, "rolling speed")
     phi = float(fine["packing_fraction"]["value"])
     check(0.45 < phi < 0.66, f"packing fraction {phi} is not that of a random packing")
+    # Discharge through the 8 d slot against Beverloo in 2D, W = C n sqrt(g) (D - k d)^(3/2),
+    # with n the number of discs per area at a packing fraction of 0.82, k = 1.5: experiments
+    # and simulations of quasi-2D silos give C between 0.5 and 1.2.
+    d, D, g = 0.01, 0.08, 9.81
+    n = 0.82 / (math.pi / 4 * d * d)
+    c = float(fine["discharge_rate"]["value"]) / (n * math.sqrt(g) * (D - 1.5 * d) ** 1.5)
+    check(0.5 < c < 1.2, f"Beverloo coefficient {c} of the discharge rate")
+    s_ref = next(x for x in rows if x["case"] == "mean_avalanche" and float(x["dt_over_rayleigh"]) == 0.1)
+    check(float(s_ref["value"]) >= 1, f"<s> = {s_ref['value']}: the silo never flowed")
     rec = json.load(open(os.path.join(out, "recommended.json")))
     for k in ("dt_over_rayleigh", "precision", "skin", "dt_limit_over_rayleigh"):
         check(k in rec, f"recommended.json lacks {k}")

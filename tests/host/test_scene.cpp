@@ -1,10 +1,12 @@
 // Scene files: what parses, and that bad input is refused with the key named.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 
 #include "host/scene.hpp"
+#include "host/silo_device.hpp"
 
 namespace silodem {
 namespace {
@@ -216,6 +218,56 @@ TEST(Scene, GrainsFromCsvRelativeToTheSceneFile) {
     EXPECT_NE(std::string(e.what()).find("diameter"), std::string::npos);
     EXPECT_NE(std::string(e.what()).find(":2"), std::string::npos);  // the line
   }
+  fs::remove_all(dir);
+}
+
+// run.recommendation: "auto" takes the step `silodem accuracy` measured for these grains; a
+// file it cannot trust is refused with the key named.
+TEST(Scene, AutoStepFromARecommendation) {
+  const fs::path dir = fs::temp_directory_path() / "silodem_scene_recommendation";
+  fs::create_directories(dir);
+  auto write = [&](const std::string& json) {
+    std::ofstream(dir / "recommended.json") << json;
+  };
+  const std::string silo =
+      "[scene]\nkind = \"silo_quasi2d\"\n[run]\ntimestep = \"auto\"\n"
+      "recommendation = \"recommended.json\"\n";
+  std::ofstream(dir / "silo.toml") << silo;
+  write(R"({"dt_over_rayleigh": 0.15, "dt_limit_over_rayleigh": 1.0, "precision": "double"})");
+  const Scene sc = load_scene((dir / "silo.toml").string());
+  EXPECT_DOUBLE_EQ(sc.run.recommended_fraction_rayleigh, 0.15);
+  const TimestepReport r = prepare_silo(sc).timestep;
+  // Independent of the engine's helper: t_R = pi r sqrt(rho / G) / (0.1631 nu + 0.8766).
+  const double g = 1e8 / (2 * 1.3);
+  const double t_r = 3.14159265358979 * 0.005 * std::sqrt(1500 / g) / (0.1631 * 0.3 + 0.8766);
+  EXPECT_NEAR(r.timestep, 0.15 * t_r, 1e-9 * t_r);
+  EXPECT_TRUE(r.automatic);
+  EXPECT_NE(r.source.find("recommended.json"), std::string::npos);
+  // The record holds the absolute path, so a resumed run finds it from its own directory.
+  EXPECT_NE(sc.resolved_toml.find((dir / "recommended.json").string()), std::string::npos);
+
+  auto refused = [&](const std::string& json, const std::string& scene, const char* what) {
+    write(json);
+    std::ofstream(dir / "silo.toml") << scene;
+    try {
+      load_scene((dir / "silo.toml").string());
+      ADD_FAILURE() << "accepted: " << json;
+    } catch (const SceneError& e) {
+      EXPECT_NE(std::string(e.what()).find("run.recommendation"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  refused(R"({"dt_over_rayleigh": 1.5, "dt_limit_over_rayleigh": 1.0})", silo,
+          "dt_limit_over_rayleigh");
+  refused(R"({"dt_limit_over_rayleigh": 1.0})", silo, "dt_over_rayleigh");
+  refused("not json", silo, "not JSON");
+  refused(R"({"dt_over_rayleigh": 0.1, "dt_limit_over_rayleigh": 1.0, "precision": "float"})",
+          silo, "precision");
+  refused(R"({"dt_over_rayleigh": 0.1, "dt_limit_over_rayleigh": 1.0})",
+          replace(silo, "timestep = \"auto\"", "timestep = 1e-5"), "run.timestep");
+  fs::remove(dir / "recommended.json");
+  std::ofstream(dir / "silo.toml") << silo;
+  EXPECT_THROW(load_scene((dir / "silo.toml").string()), SceneError);
   fs::remove_all(dir);
 }
 
