@@ -40,6 +40,15 @@ add_library(silodem_engine STATIC
 target_include_directories(silodem_engine PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(silodem_engine PUBLIC Kokkos::kokkos)
 target_compile_options(silodem_engine PRIVATE $<$<CXX_COMPILER_ID:GNU>:-Wall -Wextra>)
+# The device scalar (kernels/types.hpp): one per build; `silodem info` and summary.json say
+# which. The accuracy study runs each (perf/accuracy/precision.sh).
+set(SILODEM_PRECISION "double" CACHE STRING "device scalar: double or float")
+set_property(CACHE SILODEM_PRECISION PROPERTY STRINGS double float)
+if(SILODEM_PRECISION STREQUAL "float")
+  target_compile_definitions(silodem_engine PUBLIC SILODEM_PRECISION_FLOAT)
+elseif(NOT SILODEM_PRECISION STREQUAL "double")
+  message(FATAL_ERROR "SILODEM_PRECISION = '${SILODEM_PRECISION}': allowed values are double, float")
+endif()
 if(SILODEM_CPU_ARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   # For a CUDA Kokkos this reaches the host compiler through nvcc_wrapper.
   target_compile_options(silodem_engine PUBLIC -march=${SILODEM_CPU_ARCH})
@@ -56,6 +65,7 @@ add_library(silodem_host STATIC
   host/scene.cpp
   host/timestep.cpp
   host/output.cpp
+  host/motion.cpp
   host/run.cpp
   host/protocol.cpp
   host/checkpoint.cpp

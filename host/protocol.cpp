@@ -144,11 +144,13 @@ bool Protocol::advance() {
         last_activity_ = -1;
         net_base_ = net(dev_.counters());
       } else if ((now - state_start_) * dt >= p_.settle_max_time) {
+        const std::string where = dev_.describe_kinetic_energy();
         stop_reason_ = fmt::format(
             "settle: the kinetic energy is still {:.3g} J after protocol.settle_max_time = {} s, "
-            "above protocol.settle_kinetic_energy = {:.3g} J; raise either, or check the "
-            "materials (a higher restitution settles more slowly)",
-            ke, p_.settle_max_time, p_.settle_kinetic_energy);
+            "above protocol.settle_kinetic_energy = {:.3g} J{}. Fix: raise "
+            "protocol.settle_kinetic_energy above what these grains hold, or "
+            "protocol.settle_max_time; a higher restitution also settles more slowly",
+            ke, p_.settle_max_time, p_.settle_kinetic_energy, where.empty() ? "" : ": " + where);
         enter(ProtocolState::done);
         throw ProtocolError(stop_reason_);
       }

@@ -64,6 +64,8 @@ class ProtocolDevice {
   // Called after every chunk: grains that reached the re-injection plane go back on top.
   virtual void reinject() = 0;
   virtual void on_clog(const Avalanche&) {}
+  // Where the kinetic energy is, in words, for the error of a settle that never ends.
+  virtual std::string describe_kinetic_energy() const { return ""; }
 };
 
 // Why a run stopped before its avalanches were done: the protocol ends in DONE and says so.

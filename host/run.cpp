@@ -38,6 +38,7 @@ nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const T
   j["scene"] = scene.source;
   j["kind"] = scene.kind;
   j["backend"] = Runtime::backend();
+  j["precision"] = Runtime::precision();
   j["concurrency"] = Runtime::concurrency();
   j["grains"] = sim.grain_count();
   j["steps"] = sim.step_count();

@@ -1,5 +1,7 @@
 #include "host/scene.hpp"
 
+#include "kernels/simulation.hpp"
+
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -373,9 +375,10 @@ void parse_recommendation(const Section& run, const std::string& base_dir, RunSe
     throw SceneError(fmt::format("{}: dt_over_rayleigh = {} in '{}' must lie in (0, "
                                  "dt_limit_over_rayleigh = {}]",
                                  key, dt, p.string(), limit));
-  if (j.contains("precision") && j["precision"] != "double")
-    throw SceneError(fmt::format("{}: '{}' recommends precision {}; this build has double only",
-                                 key, p.string(), j["precision"].dump()));
+  if (j.contains("precision") && j["precision"] != Runtime::precision())
+    throw SceneError(fmt::format("{}: '{}' was measured with precision {}; this build is {} "
+                                 "(SILODEM_PRECISION): use a recommendation of this build",
+                                 key, p.string(), j["precision"].dump(), Runtime::precision()));
   rs.recommendation = p.string();
   rs.recommended_fraction_rayleigh = dt;
 }

@@ -10,6 +10,7 @@
 #include <fmt/core.h>
 #include <nlohmann/json.hpp>
 
+#include "host/motion.hpp"
 #include "host/output.hpp"
 #include "host/protocol.hpp"
 #include "host/scene.hpp"
@@ -54,6 +55,10 @@ class SiloDevice : public ProtocolDevice {
   }
 
   void set_orifice_open(bool open) override { sim_.set_orifice_open(open); }
+
+  std::string describe_kinetic_energy() const override {
+    return silodem::describe_kinetic_energy(sim_.snapshot(), sim_.contacts());
+  }
 
   void set_perturbation(bool active) override {
     const SiloGeometry& g = spec_.geometry;

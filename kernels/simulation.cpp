@@ -14,6 +14,10 @@ Runtime::~Runtime() {
   Kokkos::finalize();
 }
 
+std::string Runtime::precision() {
+  return sizeof(real) == sizeof(double) ? "double" : "float";
+}
+
 std::string Runtime::backend() {
   return ExecSpace::name();
 }
@@ -38,7 +42,7 @@ std::string Runtime::describe() {
   o << "\n";
   o << "default execution space: " << ExecSpace::name() << "\n";
   o << "concurrency: " << ExecSpace().concurrency() << "\n";
-  o << "precision: " << (sizeof(real) == 8 ? "double" : "float") << "\n";
+  o << "precision: " << precision() << "\n";
   o << "\nKokkos configuration:\n";
   Kokkos::print_configuration(o, false);
   return o.str();

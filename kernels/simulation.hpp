@@ -20,6 +20,8 @@ class Runtime {
 
   // e.g. "OpenMP" or "Cuda"
   static std::string backend();
+  // "double" or "float": the device scalar this engine was built with (SILODEM_PRECISION).
+  static std::string precision();
   // Human-readable description: version, backends, default space, threads or devices.
   static std::string describe();
   static int concurrency();

@@ -6,9 +6,13 @@
 
 namespace silodem {
 
-// One scalar for the whole engine for now; the accuracy study (issue 4) decides whether
-// a float storage variant pays off.
+// One scalar for the whole device state and arithmetic, chosen when the engine is built
+// (CMake SILODEM_PRECISION = double | float; the accuracy study measures what float costs).
+#if defined(SILODEM_PRECISION_FLOAT)
+using real = float;
+#else
 using real = double;
+#endif
 
 using ExecSpace = Kokkos::DefaultExecutionSpace;
 using MemSpace = ExecSpace::memory_space;

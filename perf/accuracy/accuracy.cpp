@@ -350,7 +350,7 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
   for (double dt : dts)
     for (double skin : skins) {
       Measured m;
-      m.st = {dt, "double", skin};
+      m.st = {dt, Runtime::precision(), skin};
       auto guarded = [&](const std::string& name, const std::function<double()>& f) {
         double value = std::numeric_limits<double>::quiet_NaN();
         bool blew = false;
@@ -483,7 +483,7 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
   // contact model at any step, which the blow-up watch reports as such.)
   rep.dt_limit_over_rayleigh = 0;
   for (double dt : {0.35, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0}) {
-    const AccuracySetting st{dt, "double", 0.2};
+    const AccuracySetting st{dt, Runtime::precision(), 0.2};
     if (dt < dts.back()) continue;  // the grid itself ran up to its largest step
     bool ok = true;
     try {
@@ -501,7 +501,7 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
 
   // The macro cases' statistical error: the column at the reference setting, other seeds.
   {
-    const AccuracySetting st{dts.front(), "double", skins[skins.size() / 2]};
+    const AccuracySetting st{dts.front(), Runtime::precision(), skins[skins.size() / 2]};
     std::vector<double> phi{ref["packing_fraction"]}, load{ref["floor_load"]};
     for (unsigned seed : {7u, 8u, 9u}) {
       const Column c = column(sc, st, tr, settle_s, seed);
@@ -549,7 +549,7 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
   for (const auto& [dt, ok] : step_ok)
     if (ok) best_dt = std::max(best_dt, dt);
   double best_seconds = std::numeric_limits<double>::infinity();
-  rep.recommended = {best_dt, "double", skins[skins.size() / 2]};
+  rep.recommended = {best_dt, Runtime::precision(), skins[skins.size() / 2]};
   for (const AccuracyRow& r : rep.rows)
     if (r.name == "packing_fraction" && r.setting.dt_over_rayleigh == best_dt &&
         r.wall_seconds < best_seconds) {
@@ -562,7 +562,10 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
       "statistical error of 200 avalanches; the silo cases also pass within two standard errors "
       "of their measured difference, which is what they resolve), then the skin with "
       "the cheapest column at that step",
-      "only double precision exists so far; float storage is not implemented",
+      fmt::format("precision: this build's ({}); the reference is the finest step of this build, "
+                  "so a float build is measured against its own finest step: compare builds "
+                  "with perf/accuracy/precision.sh",
+                  Runtime::precision()),
       fmt::format("silo cases on a quasi-2D silo of 600 grains, 20.2 d wide: discharge rate with "
                   "an 8 d slot over {} s of flow; <s> with a {:.3g} d slot over {} avalanches per "
                   "step, which resolves it to 2 standard errors, not to the 200-avalanche error",

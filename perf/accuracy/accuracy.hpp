@@ -13,7 +13,7 @@ namespace silodem {
 // One point of the settings grid.
 struct AccuracySetting {
   double dt_over_rayleigh = 0.1;
-  std::string precision = "double";  // the only storage the engine has so far
+  std::string precision = "double";  // the build's device scalar (Runtime::precision())
   double skin = 0.2;                 // grain diameters
 };
 

@@ -43,8 +43,13 @@ for ax, case in zip(axes.flat, cases):
             continue
         shown = max(e, floor)  # an exact result sits on the bottom edge
         pts.append((t, shown, dt, sk))
-        ax.scatter(t, shown, color=cmap(dts.index(dt) / max(1, len(dts) - 1)),
-                   marker=markers[skins.index(sk) % len(markers)], s=40, zorder=3)
+        colour = cmap(dts.index(dt) / max(1, len(dts) - 1))
+        ax.scatter(t, shown, color=colour, marker=markers[skins.index(sk) % len(markers)], s=40,
+                   zorder=3)
+        se = float(r.get("error_stderr") or 0)
+        if se > 0:  # a statistical estimate (the silo cases): one standard error, clipped at 0
+            ax.errorbar(t, shown, yerr=[[min(se, shown - floor)], [se]], color=colour, lw=1,
+                        capsize=2, zorder=2)
     pts.sort()
     front, best = [], float("inf")
     for t, e, _, _ in pts:
@@ -70,6 +75,6 @@ handles += [plt.Line2D([], [], ls="", marker=markers[i % len(markers)], color="k
                        label=f"skin {sk:g} d") for i, sk in enumerate(skins)]
 handles += [plt.Line2D([], [], color="crimson", label="Pareto front"),
             plt.Line2D([], [], color="grey", ls="--", label="tolerance")]
-fig.legend(handles=handles, loc="lower right", fontsize=8, ncol=2)
-fig.tight_layout()
+fig.tight_layout(rect=(0, 0.08, 1, 1))
+fig.legend(handles=handles, loc="lower center", fontsize=8, ncol=min(6, len(handles)))
 fig.savefig(os.path.join(d, "accuracy.png"), dpi=120)

@@ -60,6 +60,8 @@ class FakeDevice : public ProtocolDevice {
   }
   void reinject() override {}
   void on_clog(const Avalanche& a) override { clogs.push_back(a); }
+  std::string motion;  // what describe_kinetic_energy says
+  std::string describe_kinetic_energy() const override { return motion; }
 
   // Crossings every `every` steps in [from, to).
   void flow(long from, long to, long every) {
@@ -209,6 +211,19 @@ TEST(Protocol, SettleThatNeverEndsIsAnError) {
     EXPECT_NE(std::string(e.what()).find("settle_max_time"), std::string::npos);
   }
   EXPECT_EQ(proto.state(), ProtocolState::done);
+  // The error says where the energy is, as the device tells it.
+  dev.now = 0;
+  dev.motion = "most of it is held by grain 42";
+  Protocol again(p, dev);
+  try {
+    run_to_end(again);
+    FAIL() << "no error";
+  } catch (const ProtocolError& e) {
+    EXPECT_NE(std::string(e.what()).find("1e-09 J: most of it is held by grain 42. Fix: raise "
+                                         "protocol.settle_kinetic_energy"),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(Protocol, FillWithoutRoomIsAnError) {

@@ -7,6 +7,7 @@
 
 #include "host/scene.hpp"
 #include "host/silo_device.hpp"
+#include "kernels/simulation.hpp"
 
 namespace silodem {
 namespace {
@@ -233,7 +234,10 @@ TEST(Scene, AutoStepFromARecommendation) {
       "[scene]\nkind = \"silo_quasi2d\"\n[run]\ntimestep = \"auto\"\n"
       "recommendation = \"recommended.json\"\n";
   std::ofstream(dir / "silo.toml") << silo;
-  write(R"({"dt_over_rayleigh": 0.15, "dt_limit_over_rayleigh": 1.0, "precision": "double"})");
+  const std::string mine = Runtime::precision();
+  const std::string other = mine == "double" ? "float" : "double";
+  write(R"({"dt_over_rayleigh": 0.15, "dt_limit_over_rayleigh": 1.0, "precision": ")" + mine +
+        "\"}");
   const Scene sc = load_scene((dir / "silo.toml").string());
   EXPECT_DOUBLE_EQ(sc.run.recommended_fraction_rayleigh, 0.15);
   const TimestepReport r = prepare_silo(sc).timestep;
@@ -261,7 +265,8 @@ TEST(Scene, AutoStepFromARecommendation) {
           "dt_limit_over_rayleigh");
   refused(R"({"dt_limit_over_rayleigh": 1.0})", silo, "dt_over_rayleigh");
   refused("not json", silo, "not JSON");
-  refused(R"({"dt_over_rayleigh": 0.1, "dt_limit_over_rayleigh": 1.0, "precision": "float"})",
+  refused(R"({"dt_over_rayleigh": 0.1, "dt_limit_over_rayleigh": 1.0, "precision": ")" + other +
+              "\"}",
           silo, "precision");
   refused(R"({"dt_over_rayleigh": 0.1, "dt_limit_over_rayleigh": 1.0})",
           replace(silo, "timestep = \"auto\"", "timestep = 1e-5"), "run.timestep");
