@@ -388,7 +388,8 @@ void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset) {
   const double max_d = 2.0 * max_radius_;
   for (int i = 0; i < n; ++i) {
     const GrainSpec& g = grains[i];
-    if (g.diameter > max_d * (1 + 1e-12))
+    // max_radius_ is stored in the device scalar: allow its rounding (float builds).
+    if (g.diameter > max_d * (1 + 8 * std::numeric_limits<real>::epsilon()))
       throw std::invalid_argument(
           "grain " + std::to_string(g.id) + " of diameter " + std::to_string(g.diameter) +
           " m is larger than the cell grid was made for (" + std::to_string(max_d) + " m)");
