@@ -1,6 +1,8 @@
 // Conservation laws of the integrator and the contact loop.
 #include <gtest/gtest.h>
 
+#include "precision.hpp"
+
 #include <cmath>
 
 #include "helpers.hpp"
@@ -60,7 +62,7 @@ TEST(Conservation, IsolatedGasKeepsItsMomentum) {
                        g.velocity[2] * g.velocity[2]);
   eng.advance(20000);
   const Vec3d p1 = eng.momentum();
-  for (int a = 0; a < 3; ++a) EXPECT_NEAR(p1[a], p0[a], 1e-12 * scale) << "axis " << a;
+  for (int a = 0; a < 3; ++a) EXPECT_NEAR(p1[a], p0[a], roundoff(1e-12 * scale)) << "axis " << a;
   EXPECT_GT(eng.rebuild_count(), 5);
   // Dissipative: the gas has cooled, so collisions really happened.
   EXPECT_LT(eng.energy().translational, 0.9 * ke0);
@@ -78,8 +80,8 @@ TEST(Conservation, PeriodicCrossingKeepsVelocity) {
   eng.rebuild();      // coordinates are wrapped at rebuilds
   const GrainSnapshot g = eng.snapshot();
   const double z = 0.045 + 2.0 * eng.time();
-  EXPECT_NEAR(g.position[0][2], z - 0.05 * std::floor(z / 0.05), 1e-12);
-  EXPECT_DOUBLE_EQ(g.velocity[0][2], 2.0);
+  EXPECT_NEAR(g.position[0][2], z - 0.05 * std::floor(z / 0.05), at_least_ulps(1e-12 / 0.05, 8) * 0.05);
+  EXPECT_SCALAR_EQ(g.velocity[0][2], 2.0);
 }
 
 }  // namespace

@@ -1,6 +1,8 @@
 // The contact law on its own (host-callable device struct), against closed-form values.
 #include <gtest/gtest.h>
 
+#include "precision.hpp"
+
 #include <cmath>
 
 #include "helpers.hpp"
@@ -20,13 +22,13 @@ TEST(ContactLaw, StaticNormalForceIsHertz) {
   Vec3 spring{0, 0, 0};
   const ContactForce f = law(overlap, {0, 0, 1}, {0, 0, 0}, r_eff, m_eff, spring, 1e-6);
   const double hertz = 4.0 / 3.0 * c.e_star * std::sqrt(r_eff) * std::pow(overlap, 1.5);
-  EXPECT_NEAR(f.normal.z, hertz, 1e-12 * hertz);
+  EXPECT_NEAR(f.normal.z, hertz, roundoff(1e-12 * hertz));
   EXPECT_EQ(f.normal.x, 0.0);
   EXPECT_EQ(f.tangential.x, 0.0);
   // E* and G* of identical grains, SPEC §2: E* = E / (2 (1 - nu^2)), G* = E / (4 (2 - nu)(1 + nu)).
-  EXPECT_NEAR(c.e_star, 1e8 / (2 * (1 - 0.09)), 1e-6);
-  EXPECT_NEAR(c.g_star, 1e8 / (4 * 1.7 * 1.3), 1e-6);
-  EXPECT_NEAR(c.beta, std::log(0.9) / std::sqrt(std::pow(std::log(0.9), 2) + M_PI * M_PI), 1e-15);
+  EXPECT_NEAR(c.e_star, 1e8 / (2 * (1 - 0.09)), roundoff(1e-6));
+  EXPECT_NEAR(c.g_star, 1e8 / (4 * 1.7 * 1.3), roundoff(1e-6));
+  EXPECT_NEAR(c.beta, std::log(0.9) / std::sqrt(std::pow(std::log(0.9), 2) + M_PI * M_PI), roundoff(1e-15));
 }
 
 TEST(ContactLaw, NormalDampingMatchesSpec) {
@@ -38,7 +40,7 @@ TEST(ContactLaw, NormalDampingMatchesSpec) {
   const double sn = 2 * c.e_star * std::sqrt(r_eff * overlap);
   const double gn = -2 * std::sqrt(5.0 / 6.0) * c.beta * std::sqrt(sn * m_eff);
   const double kn = 4.0 / 3.0 * c.e_star * std::sqrt(r_eff * overlap);
-  EXPECT_NEAR(f.normal.x, kn * overlap - gn * vn, 1e-12 * std::fabs(kn * overlap));
+  EXPECT_NEAR(f.normal.x, kn * overlap - gn * vn, roundoff(1e-12 * std::fabs(kn * overlap)));
 }
 
 TEST(ContactLaw, SpringFollowsTheRotatingContactFrame) {
@@ -52,12 +54,12 @@ TEST(ContactLaw, SpringFollowsTheRotatingContactFrame) {
     const double th = 0.5 * M_PI * k / steps;
     const Vec3 n{std::cos(th), std::sin(th), 0};
     law(1e-6, n, {0, 0, 0}, 0.0025, 3e-4, spring, 1e-6);
-    EXPECT_NEAR(dot(spring, n), 0.0, 1e-20);
+    EXPECT_NEAR(dot(spring, n), 0.0, roundoff(1e-20));
   }
-  EXPECT_NEAR(norm(spring), s0, 1e-12 * s0);
+  EXPECT_NEAR(norm(spring), s0, roundoff(1e-12 * s0));
   // Rotated with the frame: y -> -x.
-  EXPECT_NEAR(spring.x, -s0, 1e-9 * s0);
-  EXPECT_NEAR(spring.y, 0.0, 1e-9 * s0);
+  EXPECT_NEAR(spring.x, -s0, roundoff(1e-9 * s0));
+  EXPECT_NEAR(spring.y, 0.0, roundoff(1e-9 * s0));
 }
 
 TEST(ContactLaw, CoulombLimitCapsForceAndSpring) {
@@ -68,10 +70,10 @@ TEST(ContactLaw, CoulombLimitCapsForceAndSpring) {
   Vec3 spring{1e-4, 0, 0};  // far beyond the sticking range
   const ContactForce f = law(overlap, {0, 0, 1}, {0.01, 0, 0}, r_eff, m_eff, spring, 1e-6);
   const double fn = norm(f.normal);
-  EXPECT_NEAR(norm(f.tangential), mu * fn, 1e-12 * fn);
+  EXPECT_NEAR(norm(f.tangential), mu * fn, roundoff(1e-12 * fn));
   EXPECT_LT(f.tangential.x, 0.0);  // opposes the displacement
   const double kt = 8 * c.g_star * std::sqrt(r_eff * overlap);
-  EXPECT_NEAR(kt * norm(spring), mu * fn, 1e-12 * fn);  // the spring alone carries the limit
+  EXPECT_NEAR(kt * norm(spring), mu * fn, roundoff(1e-12 * fn));  // the spring alone carries the limit
 }
 
 TEST(ContactLaw, StickingSpringIsLinearMindlin) {
@@ -81,8 +83,8 @@ TEST(ContactLaw, StickingSpringIsLinearMindlin) {
   Vec3 spring{0, 0, 0};
   const ContactForce f = law(overlap, {0, 0, 1}, {vt, 0, 0}, r_eff, 3e-4, spring, dt);
   const double kt = 8 * c.g_star * std::sqrt(r_eff * overlap);
-  EXPECT_NEAR(spring.x, vt * dt, 1e-24);
-  EXPECT_NEAR(f.tangential.x, -kt * vt * dt, 1e-12 * kt * vt * dt);
+  EXPECT_NEAR(spring.x, vt * dt, roundoff(1e-24));
+  EXPECT_NEAR(f.tangential.x, -kt * vt * dt, roundoff(1e-12 * kt * vt * dt));
 }
 
 }  // namespace

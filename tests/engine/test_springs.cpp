@@ -2,6 +2,8 @@
 // when the contact opens.
 #include <gtest/gtest.h>
 
+#include "precision.hpp"
+
 #include <cmath>
 #include <map>
 #include <tuple>
@@ -83,11 +85,11 @@ TEST(TangentialSprings, TrajectoryUnchangedByResort) {
   for (size_t i = 0; i < sa.id.size(); ++i)
     for (int k = 0; k < 3; ++k)
       worst = std::max(worst, std::fabs(sa.position[i][k] - sb.position[where[sa.id[i]]][k]));
-  EXPECT_LT(worst, 1e-9 * 0.01);
+  EXPECT_LT(worst, at_least_ulps(1e-9, 1e2) * 0.01);
   const auto pa = testing::pair_springs(a), pb = testing::pair_springs(b);
   ASSERT_EQ(pa.size(), pb.size());
   for (const auto& [k, v] : pa)
-    for (int q = 0; q < 3; ++q) EXPECT_NEAR(pb.at(k)[q], v[q], 1e-9 * 1e-5);
+    for (int q = 0; q < 3; ++q) EXPECT_NEAR(pb.at(k)[q], v[q], at_least_ulps(1e-9, 1e3) * 1e-5);
 }
 
 TEST(TangentialSprings, DeletedWhenTheContactOpens) {

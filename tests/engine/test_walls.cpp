@@ -1,6 +1,8 @@
 // Wall geometry and wall contacts: rolling on a plane, the orifice rim, falling through.
 #include <gtest/gtest.h>
 
+#include "precision.hpp"
+
 #include <cmath>
 
 #include "helpers.hpp"
@@ -14,19 +16,19 @@ using testing::grain;
 
 TEST(WallGeometry, NearestPoints) {
   const PlaneWall plane{{0, 0, 1}, {0, 0, 1}};
-  EXPECT_DOUBLE_EQ(plane.proximity({3, 4, 1.5}).distance, 0.5);
-  EXPECT_DOUBLE_EQ(plane.proximity({3, 4, 0.5}).distance, -0.5);  // behind: still pushed out
+  EXPECT_SCALAR_EQ(plane.proximity({3, 4, 1.5}).distance, 0.5);
+  EXPECT_SCALAR_EQ(plane.proximity({3, 4, 0.5}).distance, -0.5);  // behind: still pushed out
 
   const RectangleWall rect{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, 1.0, 2.0};
-  EXPECT_DOUBLE_EQ(rect.proximity({0.5, 0.5, 0.3}).distance, 0.3);              // face
-  EXPECT_DOUBLE_EQ(rect.proximity({0.5, 0.5, -0.3}).distance, 0.3);             // other face
-  EXPECT_DOUBLE_EQ(rect.proximity({1.3, 0.0, 0.4}).distance, 0.5);              // edge
-  EXPECT_DOUBLE_EQ(rect.proximity({1.0 + 0.2, 2.0 + 0.2, 0.1}).distance, 0.3);  // corner
+  EXPECT_SCALAR_EQ(rect.proximity({0.5, 0.5, 0.3}).distance, 0.3);              // face
+  EXPECT_SCALAR_EQ(rect.proximity({0.5, 0.5, -0.3}).distance, 0.3);             // other face
+  EXPECT_SCALAR_EQ(rect.proximity({1.3, 0.0, 0.4}).distance, 0.5);              // edge
+  EXPECT_SCALAR_EQ(rect.proximity({1.0 + 0.2, 2.0 + 0.2, 0.1}).distance, 0.3);  // corner
 
   const CylinderWall cyl{{0, 0, 0}, {0, 0, 1}, 2.0};
   const WallProximity c = cyl.proximity({1.5, 0, 7});
-  EXPECT_DOUBLE_EQ(c.distance, 0.5);
-  EXPECT_DOUBLE_EQ(c.normal.x, -1.0);  // towards the axis
+  EXPECT_SCALAR_EQ(c.distance, 0.5);
+  EXPECT_SCALAR_EQ(c.normal.x, -1.0);  // towards the axis
 
   FloorWithHoleWall circle{};
   circle.point = {0, 0, 0};
@@ -34,13 +36,13 @@ TEST(WallGeometry, NearestPoints) {
   circle.half_width = 1.0;
   circle.kind = FloorWithHoleWall::circle;
   circle.open = 1;
-  EXPECT_DOUBLE_EQ(circle.proximity({2, 0, 0.3}, 0).distance, 0.3);  // flat part
+  EXPECT_SCALAR_EQ(circle.proximity({2, 0, 0.3}, 0).distance, 0.3);  // flat part
   const WallProximity rim = circle.proximity({0.6, 0.0, 0.3}, 0);    // over the hole
-  EXPECT_NEAR(rim.distance, 0.5, 1e-15);                             // to (1, 0, 0)
-  EXPECT_NEAR(rim.normal.x, -0.8, 1e-15);
-  EXPECT_NEAR(rim.normal.z, 0.6, 1e-15);
+  EXPECT_NEAR(rim.distance, 0.5, roundoff(1e-15));                             // to (1, 0, 0)
+  EXPECT_NEAR(rim.normal.x, -0.8, roundoff(1e-15));
+  EXPECT_NEAR(rim.normal.z, 0.6, roundoff(1e-15));
   circle.open = 0;
-  EXPECT_DOUBLE_EQ(circle.proximity({0.6, 0, 0.3}, 0).distance, 0.3);  // closed: a full plate
+  EXPECT_SCALAR_EQ(circle.proximity({0.6, 0, 0.3}, 0).distance, 0.3);  // closed: a full plate
 
   FloorWithHoleWall slot{};
   slot.point = {0, 0, 0};
@@ -54,9 +56,9 @@ TEST(WallGeometry, NearestPoints) {
   // x = -1 (1.6 horizontally).
   const WallProximity e0 = slot.proximity({0.6, 5, 0.3}, 0);
   const WallProximity e1 = slot.proximity({0.6, 5, 0.3}, 1);
-  EXPECT_NEAR(std::min(e0.distance, e1.distance), 0.5, 1e-15);
-  EXPECT_NEAR(std::max(e0.distance, e1.distance), std::hypot(1.6, 0.3), 1e-15);
-  EXPECT_DOUBLE_EQ(
+  EXPECT_NEAR(std::min(e0.distance, e1.distance), 0.5, roundoff(1e-15));
+  EXPECT_NEAR(std::max(e0.distance, e1.distance), std::hypot(1.6, 0.3), roundoff(1e-15));
+  EXPECT_SCALAR_EQ(
       slot.proximity({3, 5, 0.3}, 0).distance + slot.proximity({3, 5, 0.3}, 1).distance,
       0.3 + std::hypot(4.0, 0.3));
 }
@@ -137,14 +139,14 @@ TEST(WallContact, GrainRestsOnSlotRimWithForcesNormalToEdges) {
   const double h = std::sqrt((r - delta) * (r - delta) - a * a);
 
   const GrainSnapshot sn = eng.snapshot();
-  EXPECT_NEAR(sn.position[0][0], 0.0, 1e-12);
+  EXPECT_NEAR(sn.position[0][0], 0.0, roundoff(1e-12));
   EXPECT_NEAR(sn.position[0][2], h, 1e-4 * delta);
   const auto contacts = eng.contacts();
   ASSERT_EQ(contacts.size(), 2u);
   for (const ContactRecord& c : contacts) {
     EXPECT_NEAR(c.overlap, delta, 1e-3 * delta);
     // Normal to the rim edge (along y): no y component, pointing from the edge to the centre.
-    EXPECT_NEAR(c.normal[1], 0.0, 1e-12);
+    EXPECT_NEAR(c.normal[1], 0.0, roundoff(1e-12));
     EXPECT_NEAR(std::fabs(c.normal[0]), a / (r - delta), 1e-6);
     EXPECT_NEAR(c.normal[2], h / (r - delta), 1e-6);
   }
@@ -172,11 +174,11 @@ TEST(WallContact, CircularRimForceIsNormalToTheRimEdge) {
   ASSERT_EQ(c.size(), 1u);
   const double rim[3] = {R * std::cos(phi), R * std::sin(phi), 0};
   const double x[3] = {rho * std::cos(phi), rho * std::sin(phi), h};
-  for (int k = 0; k < 3; ++k) EXPECT_NEAR(c[0].normal[k], (x[k] - rim[k]) / (r - overlap), 1e-12);
-  EXPECT_NEAR(c[0].overlap, overlap, 1e-15);
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(c[0].normal[k], (x[k] - rim[k]) / (r - overlap), roundoff(1e-12));
+  EXPECT_NEAR(c[0].overlap, overlap, roundoff(1e-15));
   const double e_star = grain_wall_constants(s.grain_material, s.wall_material).e_star;
   const double fn = 4.0 / 3.0 * e_star * std::sqrt(r) * std::pow(overlap, 1.5);
-  for (int k = 0; k < 3; ++k) EXPECT_NEAR(c[0].normal_force[k], fn * c[0].normal[k], 1e-9 * fn);
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(c[0].normal_force[k], fn * c[0].normal[k], roundoff(1e-9 * fn));
 }
 
 class FallThrough : public ::testing::TestWithParam<HoleShape> {};

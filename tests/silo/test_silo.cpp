@@ -121,7 +121,10 @@ TEST(SiloRun, ReinjectionConservesGrainsWithoutOverlap) {
         EXPECT_GT(m.position[2], sc.silo.geometry.height - 4 * d);
         for (size_t b = 0; b < s.id.size(); ++b) {
           if (s.id[b] == m.id) {
-            for (int k = 0; k < 3; ++k) ASSERT_EQ(s.position[b][k], m.position[k]);
+            // Exactly where it was put, to the rounding of the device scalar (float builds).
+            const double ulp = Runtime::precision() == "float" ? 6e-8 : 0.0;
+            for (int k = 0; k < 3; ++k)
+              ASSERT_NEAR(s.position[b][k], m.position[k], ulp * std::fabs(m.position[k]));
             continue;
           }
           double r2 = 0;
