@@ -31,9 +31,8 @@ std::vector<GrainMotion> kinetic_energy_holders(const GrainSnapshot& s,
   if (!(total > 0)) return out;
   std::vector<size_t> order(n);
   std::iota(order.begin(), order.end(), size_t{0});
-  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
-    return trans[a] + rot[a] > trans[b] + rot[b];
-  });
+  std::sort(order.begin(), order.end(),
+            [&](size_t a, size_t b) { return trans[a] + rot[a] > trans[b] + rot[b]; });
   std::unordered_map<std::int64_t, size_t> slot;
   double covered = 0;
   for (size_t k = 0; k < n && static_cast<int>(out.size()) < at_most && covered < fraction; ++k) {
@@ -58,8 +57,7 @@ std::vector<GrainMotion> kinetic_energy_holders(const GrainSnapshot& s,
       if (id < 0 || it == slot.end()) continue;
       GrainMotion& g = out[it->second];
       ++g.contacts;
-      const double cosine =
-          g.spin > 0 ? std::fabs(dot(omega[id], c.normal)) / g.spin : 0;
+      const double cosine = g.spin > 0 ? std::fabs(dot(omega[id], c.normal)) / g.spin : 0;
       // The worst-aligned contact decides whether the spin slides anywhere.
       g.spin_on_contacts = std::min(g.spin_on_contacts, cosine);
     }
@@ -74,8 +72,8 @@ std::string describe_kinetic_energy(const GrainSnapshot& s,
   bool spinning_on_axis = false;
   for (const GrainMotion& g : held) {
     if (!what.empty()) what += "; ";
-    what += fmt::format("grain {} ({:.0f} %, {:.0f} % of it spin at {:.3g} rad/s, {} contacts", g.id,
-                        100 * g.share, 100 * g.rotational, g.spin, g.contacts);
+    what += fmt::format("grain {} ({:.0f} %, {:.0f} % of it spin at {:.3g} rad/s, {} contacts",
+                        g.id, 100 * g.share, 100 * g.rotational, g.spin, g.contacts);
     // Every contact normal within ~8 degrees of the spin axis: the contact points lie on it,
     // so nothing slides and friction cannot take the spin.
     if (g.rotational > 0.5 && g.contacts > 0 && g.spin_on_contacts > 0.99) {
@@ -86,9 +84,10 @@ std::string describe_kinetic_energy(const GrainSnapshot& s,
   }
   std::string msg = "most of it is held by " + what + ".";
   if (spinning_on_axis)
-    msg += " A grain whose contacts lie on its spin axis spins on: nothing slides at its "
-           "contacts, and the Hertz-Mindlin law has no rolling or twisting resistance to "
-           "stop it; such a grain carries no load";
+    msg +=
+        " A grain whose contacts lie on its spin axis spins on: nothing slides at its "
+        "contacts, and the Hertz-Mindlin law has no rolling or twisting resistance to "
+        "stop it; such a grain carries no load";
   return msg;
 }
 

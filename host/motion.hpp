@@ -11,9 +11,9 @@ namespace silodem {
 
 struct GrainMotion {
   std::int64_t id = 0;
-  double share = 0;           // of the total kinetic energy
-  double rotational = 0;      // share of this grain's own kinetic energy that is spin
-  double spin = 0;            // |omega|, rad/s
+  double share = 0;       // of the total kinetic energy
+  double rotational = 0;  // share of this grain's own kinetic energy that is spin
+  double spin = 0;        // |omega|, rad/s
   int contacts = 0;
   double spin_on_contacts = 0;  // smallest |cos| between the spin axis and a contact normal
 };

@@ -11,8 +11,8 @@
 
 #include <fmt/core.h>
 #include <fmt/format.h>
-#include <nlohmann/json.hpp>
 #include <toml++/toml.h>
+#include <nlohmann/json.hpp>
 
 namespace silodem {
 
@@ -167,8 +167,8 @@ void parse_stability(const Section& top, StabilitySpec& w) {
   require(w.max_overlap > 0 && w.max_overlap <= 2, "stability.max_overlap", w.max_overlap,
           "must lie in (0, 2] (fraction of the smaller radius)");
   w.energy_jump = st.number("energy_jump", w.energy_jump);
-  require(w.energy_jump > 1 && std::isfinite(w.energy_jump), "stability.energy_jump",
-          w.energy_jump, "must be a finite number > 1 (growth factor between checks)");
+  require(w.energy_jump > 1 && std::isfinite(w.energy_jump), "stability.energy_jump", w.energy_jump,
+          "must be a finite number > 1 (growth factor between checks)");
 }
 
 double positive(const Section& s, const std::string& key, double fallback,
@@ -353,9 +353,10 @@ void parse_recommendation(const Section& run, const std::string& base_dir, RunSe
   if (p.is_relative()) p = fs::path(base_dir) / p;
   const std::string key = run.name("recommendation");
   if (rs.timestep > 0)
-    throw SceneError(fmt::format("{} = '{}' sets the step of timestep = \"auto\", but {} is a "
-                                 "number; give one or the other",
-                                 key, p.string(), run.name("timestep")));
+    throw SceneError(
+        fmt::format("{} = '{}' sets the step of timestep = \"auto\", but {} is a "
+                    "number; give one or the other",
+                    key, p.string(), run.name("timestep")));
   std::ifstream in(p);
   if (!in) throw SceneError(fmt::format("{}: cannot open '{}'", key, p.string()));
   nlohmann::json j;
@@ -372,13 +373,15 @@ void parse_recommendation(const Section& run, const std::string& base_dir, RunSe
   };
   const double dt = number("dt_over_rayleigh"), limit = number("dt_limit_over_rayleigh");
   if (!(dt > 0) || !(dt <= limit))
-    throw SceneError(fmt::format("{}: dt_over_rayleigh = {} in '{}' must lie in (0, "
-                                 "dt_limit_over_rayleigh = {}]",
-                                 key, dt, p.string(), limit));
+    throw SceneError(
+        fmt::format("{}: dt_over_rayleigh = {} in '{}' must lie in (0, "
+                    "dt_limit_over_rayleigh = {}]",
+                    key, dt, p.string(), limit));
   if (j.contains("precision") && j["precision"] != Runtime::precision())
-    throw SceneError(fmt::format("{}: '{}' was measured with precision {}; this build is {} "
-                                 "(SILODEM_PRECISION): use a recommendation of this build",
-                                 key, p.string(), j["precision"].dump(), Runtime::precision()));
+    throw SceneError(
+        fmt::format("{}: '{}' was measured with precision {}; this build is {} "
+                    "(SILODEM_PRECISION): use a recommendation of this build",
+                    key, p.string(), j["precision"].dump(), Runtime::precision()));
   rs.recommendation = p.string();
   rs.recommended_fraction_rayleigh = dt;
 }
@@ -408,9 +411,9 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
                             const std::string& base_dir) {
   Scene sc;
   sc.source = source;
-  const Section top(
-      root, "",
-      {"scene", "grain_material", "wall_material", "grains", "walls", "run", "output", "stability"});
+  const Section top(root, "",
+                    {"scene", "grain_material", "wall_material", "grains", "walls", "run", "output",
+                     "stability"});
   const toml::table* scene_t = top.table("scene");
   if (!scene_t) throw SceneError("missing table [scene]");
   const Section scene(*scene_t, "scene", {"kind", "gravity", "domain", "grains_file"});
@@ -462,10 +465,9 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
   }
 
   if (const toml::table* run_t = top.table("run")) {
-    const Section run(
-        *run_t, "run",
-        {"duration", "timestep", "force_timestep", "skin", "initial_overlap_tolerance",
-         "recommendation"});
+    const Section run(*run_t, "run",
+                      {"duration", "timestep", "force_timestep", "skin",
+                       "initial_overlap_tolerance", "recommendation"});
     sc.run.duration = positive(run, "duration", 0.0, "simulated seconds");
     sc.run.timestep = parse_timestep(run);
     parse_recommendation(run, base_dir, sc.run);
@@ -504,16 +506,16 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
   return sc;
 }
 
-Scene build_silo_scene(const toml::table& root, const std::string& source, const std::string& base_dir,
-                       const std::string& kind) {
+Scene build_silo_scene(const toml::table& root, const std::string& source,
+                       const std::string& base_dir, const std::string& kind) {
   Scene sc;
   sc.source = source;
   sc.kind = kind;
   sc.is_silo = true;
   const bool q2d = kind == "silo_quasi2d";
-  const Section top(root, "",
-                    {"scene", "grain_material", "wall_material", "protocol", "run", "output",
-                     "stability"});
+  const Section top(
+      root, "",
+      {"scene", "grain_material", "wall_material", "protocol", "run", "output", "stability"});
   const toml::table* scene_t = top.table("scene");
   if (!scene_t) throw SceneError("missing table [scene]");
   std::vector<std::string> keys = {"kind",         "grain_diameter", "orifice_diameter",
@@ -639,9 +641,9 @@ Scene build_silo_scene(const toml::table& root, const std::string& source, const
           fmt::format("must be at least one grain diameter ({} m) to reach the arch", d));
 
   if (const toml::table* run_t = top.table("run")) {
-    const Section run(*run_t, "run",
-                      {"timestep", "force_timestep", "skin", "initial_overlap_tolerance",
-                       "recommendation"});
+    const Section run(
+        *run_t, "run",
+        {"timestep", "force_timestep", "skin", "initial_overlap_tolerance", "recommendation"});
     sc.run.timestep = parse_timestep(run);
     parse_recommendation(run, base_dir, sc.run);
     sc.run.force_timestep = run.boolean("force_timestep", false);

@@ -53,10 +53,12 @@ TimestepReport resolve_timestep(const SystemSpec& s, double requested, bool forc
   const double m = gm.density * 4.0 / 3.0 * kPi * r_min * r_min * r_min;
   r.rayleigh_time = rayleigh_time(r_min, gm);
   r.impact_speed = expected_impact_speed(s);
-  const double tc_gg = hertz_contact_time(0.5 * m, 0.5 * r_min, effective_youngs_modulus(gm, gm), r.impact_speed);
+  const double tc_gg =
+      hertz_contact_time(0.5 * m, 0.5 * r_min, effective_youngs_modulus(gm, gm), r.impact_speed);
   const double tc_gw =
       s.walls.empty() ? tc_gg
-                      : hertz_contact_time(m, r_min, effective_youngs_modulus(gm, s.wall_material), r.impact_speed);
+                      : hertz_contact_time(m, r_min, effective_youngs_modulus(gm, s.wall_material),
+                                           r.impact_speed);
   r.hertz_time = std::min(tc_gg, tc_gw);
   r.limit = std::min(policy.max_fraction_rayleigh * r.rayleigh_time,
                      r.hertz_time / policy.min_steps_per_contact);

@@ -662,11 +662,11 @@ void Engine::advance(long steps) {
       hooks_.step = steps_ + 1;
       hooks_.perturb.key =
           mix64(perturbation_.seed ^ mix64(static_cast<std::uint64_t>(steps_ + 1)));
-      Kokkos::parallel_reduce("silodem::kick_drift", policy, KickDrift<true>{p_, dt_, hooks_, deep_},
-                              Kokkos::Max<real>(max_d2));
+      Kokkos::parallel_reduce("silodem::kick_drift", policy,
+                              KickDrift<true>{p_, dt_, hooks_, deep_}, Kokkos::Max<real>(max_d2));
     } else {
-      Kokkos::parallel_reduce("silodem::kick_drift", policy, KickDrift<false>{p_, dt_, hooks_, deep_},
-                              Kokkos::Max<real>(max_d2));
+      Kokkos::parallel_reduce("silodem::kick_drift", policy,
+                              KickDrift<false>{p_, dt_, hooks_, deep_}, Kokkos::Max<real>(max_d2));
     }
     if (max_d2 == Kokkos::Experimental::infinity_v<real>) report_deep_contact();
     if (max_d2 > half_skin2) rebuild();
@@ -772,16 +772,16 @@ void Engine::add_grains(const std::vector<GrainSpec>& grains) {
 }
 
 void Engine::reset_energy_reference() {
-  const Health h = measure_health(exec_, p_, list_, box_, walls_,
-                                  HertzMindlin<false>(pair_constants_),
-                                  HertzMindlin<false>(wall_constants_));
+  const Health h =
+      measure_health(exec_, p_, list_, box_, walls_, HertzMindlin<false>(pair_constants_),
+                     HertzMindlin<false>(wall_constants_));
   energy_reference_ = h.kinetic + h.elastic;
 }
 
 void Engine::check_health() {
-  const Health h = measure_health(exec_, p_, list_, box_, walls_,
-                                  HertzMindlin<false>(pair_constants_),
-                                  HertzMindlin<false>(wall_constants_));
+  const Health h =
+      measure_health(exec_, p_, list_, box_, walls_, HertzMindlin<false>(pair_constants_),
+                     HertzMindlin<false>(wall_constants_));
   const double reference = energy_reference_;
   // Kinetic plus elastic: an arch that gives way turns stored energy into motion honestly.
   energy_reference_ = h.kinetic + h.elastic;
@@ -827,8 +827,7 @@ void Engine::check_health() {
   if (deep_wall) {
     ids = {s.id[h.worst_wall.loc]};
     what << "grain " << ids[0] << " is " << h.worst_wall.val
-         << " of its radius into a wall (stability.max_overlap = " << stability_.max_overlap
-         << ")";
+         << " of its radius into a wall (stability.max_overlap = " << stability_.max_overlap << ")";
     throw_blow_up(BlowUpCause::overlap, what.str(), ids, s);
   }
   std::vector<std::pair<double, ParticleId>> speed;
@@ -836,13 +835,12 @@ void Engine::check_health() {
     speed.push_back({-(s.velocity[i][0] * s.velocity[i][0] + s.velocity[i][1] * s.velocity[i][1] +
                        s.velocity[i][2] * s.velocity[i][2]),
                      s.id[i]});
-  std::partial_sort(speed.begin(), speed.begin() + std::min<size_t>(5, speed.size()),
-                    speed.end());
+  std::partial_sort(speed.begin(), speed.begin() + std::min<size_t>(5, speed.size()), speed.end());
   for (size_t k = 0; k < std::min<size_t>(5, speed.size()); ++k) ids.push_back(speed[k].second);
   what << "the kinetic energy jumped to " << h.kinetic << " J from " << reference
        << " J (kinetic + elastic) at the last check " << stability_.check_every
-       << " steps ago (stability.energy_jump = " << stability_.energy_jump
-       << "); fastest grain id " << ids.front();
+       << " steps ago (stability.energy_jump = " << stability_.energy_jump << "); fastest grain id "
+       << ids.front();
   throw_blow_up(BlowUpCause::energy_jump, what.str(), ids, s);
 }
 
@@ -858,8 +856,8 @@ void Engine::report_deep_contact() {
          << " of its radius into a wall";
   } else {
     ids.push_back(static_cast<ParticleId>(b));
-    what << "grains " << a << " and " << b << " overlapped by more than "
-         << stability_.max_overlap << " of the smaller radius";
+    what << "grains " << a << " and " << b << " overlapped by more than " << stability_.max_overlap
+         << " of the smaller radius";
   }
   what << " since the last check (stability.max_overlap)";
   throw_blow_up(BlowUpCause::overlap, what.str(), ids, snapshot());

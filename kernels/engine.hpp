@@ -82,8 +82,7 @@ class Engine {
   // The force passes flagged a contact past max_overlap (deep_contact.hpp): throws.
   [[noreturn]] void report_deep_contact();
   [[noreturn]] void throw_blow_up(BlowUpCause cause, const std::string& what,
-                                  const std::vector<ParticleId>& ids,
-                                  const GrainSnapshot& s) const;
+                                  const std::vector<ParticleId>& ids, const GrainSnapshot& s) const;
   // The energy the next check compares with: now, after the host changed the state.
   void reset_energy_reference();
   void upload_floors();  // floors_host_ to the device

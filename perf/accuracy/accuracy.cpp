@@ -62,8 +62,7 @@ struct Impact {
 };
 
 // Head on at relative speed v, grain-grain or grain-wall, no gravity.
-Impact head_on(const AccuracyScene& sc, const AccuracySetting& st, double tr, bool wall,
-               double v) {
+Impact head_on(const AccuracyScene& sc, const AccuracySetting& st, double tr, bool wall, double v) {
   SystemSpec s = base_system(sc, st, tr);
   s.gravity = {0, 0, 0};
   const double d = sc.grain_diameter, gap = 1e-3 * d;
@@ -82,8 +81,8 @@ Impact head_on(const AccuracyScene& sc, const AccuracySetting& st, double tr, bo
   for (long k = 0; k < cap; ++k) {
     sim.advance(1);
     const GrainSnapshot g = sim.snapshot();
-    const double sep = wall ? g.position[0][2] - 0.5 * d
-                            : std::fabs(g.position[1][2] - g.position[0][2]) - d;
+    const double sep =
+        wall ? g.position[0][2] - 0.5 * d : std::fabs(g.position[1][2] - g.position[0][2]) - d;
     const double t = sim.time();
     const double crossing = last_t + (t - last_t) * last_sep / (last_sep - sep);
     if (sep < 0 && t_in < 0) {
@@ -187,9 +186,10 @@ Scene small_silo(const AccuracyScene& sc, double orifice, const AccuracySetting&
   const double d = sc.grain_diameter;
   const long grains = 600;
   auto material = [](const Material& m) {
-    return fmt::format("density = {:.17g}\nyoungs_modulus = {:.17g}\npoisson_ratio = {:.17g}\n"
-                       "restitution = {:.17g}\nfriction = {:.17g}\n",
-                       m.density, m.youngs_modulus, m.poisson_ratio, m.restitution, m.friction);
+    return fmt::format(
+        "density = {:.17g}\nyoungs_modulus = {:.17g}\npoisson_ratio = {:.17g}\n"
+        "restitution = {:.17g}\nfriction = {:.17g}\n",
+        m.density, m.youngs_modulus, m.poisson_ratio, m.restitution, m.friction);
   };
   const std::string toml = fmt::format(
       "[scene]\nkind = \"silo_quasi2d\"\ngrain_diameter = {d:.17g}\norifice_diameter = {D:.17g}\n"
@@ -257,8 +257,7 @@ struct AvalancheCase {
 };
 AvalancheCase mean_avalanche(const AccuracyScene& sc, const AccuracySetting& st, double tr,
                              long avalanches) {
-  const double orifice =
-      sc.orifice_diameter > 0 ? sc.orifice_diameter : 3 * sc.grain_diameter;
+  const double orifice = sc.orifice_diameter > 0 ? sc.orifice_diameter : 3 * sc.grain_diameter;
   const Scene scene = small_silo(sc, orifice, st, tr, 1, avalanches);
   const PreparedSilo prep = prepare_silo(scene);
   Simulation sim(prep.system);
@@ -285,10 +284,10 @@ double rain_column(SystemSpec& s, double d, int nx, int nz, unsigned seed) {
   for (int k = 0; k < nz; ++k)
     for (int j = 0; j < nx; ++j)
       for (int i = 0; i < nx; ++i)
-        s.grains.push_back(grain_spec(id++, d,
-                                      {(i + 0.5) * pitch + jitter(rng),
-                                       (j + 0.5) * pitch + jitter(rng),
-                                       (k + 0.5) * pitch + 0.5 * d + jitter(rng)}));
+        s.grains.push_back(
+            grain_spec(id++, d,
+                       {(i + 0.5) * pitch + jitter(rng), (j + 0.5) * pitch + jitter(rng),
+                        (k + 0.5) * pitch + 0.5 * d + jitter(rng)}));
   s.walls = {plane_wall({0, 0, 0}, {0, 0, 1}), plane_wall({0, 0, 0}, {1, 0, 0}),
              plane_wall({side, 0, 0}, {-1, 0, 0}), plane_wall({0, 0, 0}, {0, 1, 0}),
              plane_wall({0, side, 0}, {0, -1, 0})};
@@ -305,10 +304,11 @@ double middle_packing_fraction(const GrainSnapshot& g, double d, double side) {
 }
 
 double accuracy_tolerance(const std::string& name) {
-  static const std::map<std::string, double> tol = {
-      {"restitution_grain_grain", 0.01}, {"restitution_grain_wall", 0.01},
-      {"contact_time_grain_grain", 0.02}, {"rolling_5_7", 0.01},
-      {"rim_rest", 0.05}};
+  static const std::map<std::string, double> tol = {{"restitution_grain_grain", 0.01},
+                                                    {"restitution_grain_wall", 0.01},
+                                                    {"contact_time_grain_grain", 0.02},
+                                                    {"rolling_5_7", 0.01},
+                                                    {"rim_rest", 0.05}};
   const auto it = tol.find(name);
   return it == tol.end() ? 0 : it->second;
 }
@@ -317,9 +317,8 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
   AccuracyReport rep;
   rep.rayleigh_time = rayleigh_time(0.5 * sc.grain_diameter, sc.grain);
   const double tr = rep.rayleigh_time;
-  const std::vector<double> dts =
-      o.quick ? std::vector<double>{0.05, 0.1, 0.2, 0.35}
-              : std::vector<double>{0.02, 0.05, 0.1, 0.2, 0.35, 0.5};
+  const std::vector<double> dts = o.quick ? std::vector<double>{0.05, 0.1, 0.2, 0.35}
+                                          : std::vector<double>{0.02, 0.05, 0.1, 0.2, 0.35, 0.5};
   const std::vector<double> skins =
       o.quick ? std::vector<double>{0.2} : std::vector<double>{0.1, 0.2, 0.4};
   // Settling time of the column: its fall time, several times over.
@@ -377,7 +376,8 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
         m.value_and_seconds["contact_time_grain_grain"] = {
             gg.duration, m.value_and_seconds["restitution_grain_grain"].second};
         m.blew_up["contact_time_grain_grain"] = m.blew_up["restitution_grain_grain"];
-        guarded("restitution_grain_wall", [&] { return head_on(sc, m.st, tr, true, v).restitution; });
+        guarded("restitution_grain_wall",
+                [&] { return head_on(sc, m.st, tr, true, v).restitution; });
         guarded("rolling_5_7", [&] { return rolling(sc, m.st, tr); });
         RimRest rim{NAN, NAN, NAN};
         guarded("rim_rest", [&] {
@@ -426,8 +426,8 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
   // The middle skin ran the micro cases at the finest step.
   std::map<std::string, double> ref_stderr;
   for (const Measured& m : all)
-    if (m.st.dt_over_rayleigh == dts.front() ||
-        (m.st.dt_over_rayleigh == avalanche_dts.front() && m.value_and_seconds.count("mean_avalanche")))
+    if (m.st.dt_over_rayleigh == dts.front() || (m.st.dt_over_rayleigh == avalanche_dts.front() &&
+                                                 m.value_and_seconds.count("mean_avalanche")))
       for (const auto& [name, vs] : m.value_and_seconds)
         if (!std::isnan(vs.first) &&
             (name == "mean_avalanche" ? m.st.dt_over_rayleigh == avalanche_dts.front()
@@ -469,8 +469,8 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
         // Both sides of the difference are estimates (the reference itself is 0 +- its own).
         if (m.value_stderr.count(name)) {
           const double a = m.value_stderr.at(name), b = ref_stderr[name];
-          r.error_stderr = (vs.first == ref[name] ? a : std::sqrt(a * a + b * b)) /
-                           std::fabs(ref[name]);
+          r.error_stderr =
+              (vs.first == ref[name] ? a : std::sqrt(a * a + b * b)) / std::fabs(ref[name]);
         }
       }
       if (r.blew_up || std::isnan(vs.first)) r.error = std::numeric_limits<double>::infinity();
@@ -529,8 +529,7 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
                    rep.seed_spread["discharge_rate"]);
   }
   for (const AccuracyRow& r : rep.rows)
-    rep.tolerance[r.name] =
-        r.macro ? 2 * rep.seed_spread[r.name] : accuracy_tolerance(r.name);
+    rep.tolerance[r.name] = r.macro ? 2 * rep.seed_spread[r.name] : accuracy_tolerance(r.name);
   // <s>: what a sweep point of 200 avalanches resolves, relative.
   rep.tolerance["mean_avalanche"] = avalanche_std / std::sqrt(200.0) / ref["mean_avalanche"];
 
@@ -556,23 +555,24 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
       best_seconds = r.wall_seconds;
       rep.recommended = r.setting;
     }
-  rep.notes.insert(rep.notes.begin(), {
-      "recommended: the largest dt/t_R of the grid at which every case is within its tolerance "
-      "(micro cases: fixed; column and discharge rate: twice their seed-to-seed spread; <s>: the "
-      "statistical error of 200 avalanches; the silo cases also pass within two standard errors "
-      "of their measured difference, which is what they resolve), then the skin with "
-      "the cheapest column at that step",
-      fmt::format("precision: this build's ({}); the reference is the finest step of this build, "
-                  "so a float build is measured against its own finest step: compare builds "
-                  "with perf/accuracy/precision.sh",
-                  Runtime::precision()),
-      fmt::format("silo cases on a quasi-2D silo of 600 grains, 20.2 d wide: discharge rate with "
-                  "an 8 d slot over {} s of flow; <s> with a {:.3g} d slot over {} avalanches per "
-                  "step, which resolves it to 2 standard errors, not to the 200-avalanche error",
-                  0.1 * rate_windows,
-                  (sc.orifice_diameter > 0 ? sc.orifice_diameter : 3 * sc.grain_diameter) /
-                      sc.grain_diameter,
-                  avalanches)});
+  rep.notes.insert(
+      rep.notes.begin(),
+      {"recommended: the largest dt/t_R of the grid at which every case is within its tolerance "
+       "(micro cases: fixed; column and discharge rate: twice their seed-to-seed spread; <s>: the "
+       "statistical error of 200 avalanches; the silo cases also pass within two standard errors "
+       "of their measured difference, which is what they resolve), then the skin with "
+       "the cheapest column at that step",
+       fmt::format("precision: this build's ({}); the reference is the finest step of this build, "
+                   "so a float build is measured against its own finest step: compare builds "
+                   "with perf/accuracy/precision.sh",
+                   Runtime::precision()),
+       fmt::format("silo cases on a quasi-2D silo of 600 grains, 20.2 d wide: discharge rate with "
+                   "an 8 d slot over {} s of flow; <s> with a {:.3g} d slot over {} avalanches per "
+                   "step, which resolves it to 2 standard errors, not to the 200-avalanche error",
+                   0.1 * rate_windows,
+                   (sc.orifice_diameter > 0 ? sc.orifice_diameter : 3 * sc.grain_diameter) /
+                       sc.grain_diameter,
+                   avalanches)});
   return rep;
 }
 
@@ -605,10 +605,10 @@ extern const char* const kDefaultSceneToml;
 
 int run_accuracy_command(const std::string& scene_path, const std::vector<std::string>& overrides,
                          const std::string& out_dir, bool quick, bool quiet) {
-  const Scene scene = scene_path.empty()
-                          ? parse_scene(kDefaultSceneToml, "silo/scenes/quasi2d.toml (built in)",
-                                        ".", overrides)
-                          : load_scene(scene_path, overrides);
+  const Scene scene =
+      scene_path.empty()
+          ? parse_scene(kDefaultSceneToml, "silo/scenes/quasi2d.toml (built in)", ".", overrides)
+          : load_scene(scene_path, overrides);
   AccuracyScene a;
   a.grain = scene.system.grain_material;
   a.wall = scene.system.wall_material;
@@ -620,12 +620,14 @@ int run_accuracy_command(const std::string& scene_path, const std::vector<std::s
       a.orifice_diameter = scene.silo.geometry.orifice_diameter;
   } else {
     a.grain_diameter = 0;
-    for (const GrainSpec& g : scene.system.grains) a.grain_diameter = std::max(a.grain_diameter, g.diameter);
+    for (const GrainSpec& g : scene.system.grains)
+      a.grain_diameter = std::max(a.grain_diameter, g.diameter);
     const Vec3d& g = scene.system.gravity;
     a.gravity = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
     if (!(a.gravity > 0))
-      throw std::invalid_argument("scene.gravity: the accuracy cases need gravity (they rest "
-                                  "and roll under it); this scene has none");
+      throw std::invalid_argument(
+          "scene.gravity: the accuracy cases need gravity (they rest "
+          "and roll under it); this scene has none");
     a.height = scene.system.domain.max[2] - scene.system.domain.min[2];
   }
   if (!quiet)
@@ -646,8 +648,9 @@ int run_accuracy_command(const std::string& scene_path, const std::vector<std::s
     std::fprintf(stderr,
                  "silodem accuracy: recommended dt = %.3g t_R (%.4g s), skin %.2g d; stable up to "
                  "%.3g t_R; %s/accuracy.csv, recommended.json%s\n",
-                 rep.recommended.dt_over_rayleigh, rep.recommended.dt_over_rayleigh * rep.rayleigh_time,
-                 rep.recommended.skin, rep.dt_limit_over_rayleigh, out_dir.c_str(),
+                 rep.recommended.dt_over_rayleigh,
+                 rep.recommended.dt_over_rayleigh * rep.rayleigh_time, rep.recommended.skin,
+                 rep.dt_limit_over_rayleigh, out_dir.c_str(),
                  plotted == 0 ? ", accuracy.png" : (" (no plot: run " + cmd + ")").c_str());
   return 0;
 }

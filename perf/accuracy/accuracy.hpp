@@ -22,20 +22,20 @@ struct AccuracyRow {
   std::string name;
   AccuracySetting setting;
   double wall_seconds = 0;
-  double value = 0;      // what was measured (restitution, height, packing fraction, ...)
-  double error = 0;      // against error_kind's reference
+  double value = 0;         // what was measured (restitution, height, packing fraction, ...)
+  double error = 0;         // against error_kind's reference
   double error_stderr = 0;  // statistical error of `error` (the silo cases), 0 where exact
-  std::string error_kind;  // "relative_to_analytic", "relative_to_finest", "absolute_to_finest"
-  bool macro = false;      // a many-grain case (its error decides the recommendation)
-  bool blew_up = false;    // the blow-up watch stopped it; error is infinite
+  std::string error_kind;   // "relative_to_analytic", "relative_to_finest", "absolute_to_finest"
+  bool macro = false;       // a many-grain case (its error decides the recommendation)
+  bool blew_up = false;     // the blow-up watch stopped it; error is infinite
 };
 
 // The grains, walls and gravity the cases are built from: taken from a scene.
 struct AccuracyScene {
   double grain_diameter = 0.01;
   Material grain, wall;
-  double gravity = 9.81;  // magnitude, along -z
-  double height = 0.65;   // fall height for the expected impact speed
+  double gravity = 9.81;        // magnitude, along -z
+  double height = 0.65;         // fall height for the expected impact speed
   double orifice_diameter = 0;  // slot of the <s> case; 0: 3 grain diameters
 };
 

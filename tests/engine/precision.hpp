@@ -11,9 +11,8 @@
 
 namespace silodem {
 
-constexpr double kRoundoffScale =
-    static_cast<double>(std::numeric_limits<real>::epsilon()) /
-    std::numeric_limits<double>::epsilon();
+constexpr double kRoundoffScale = static_cast<double>(std::numeric_limits<real>::epsilon()) /
+                                  std::numeric_limits<double>::epsilon();
 
 // For a single evaluation: the double tolerance, scaled.
 constexpr double roundoff(double double_tolerance) {

@@ -80,7 +80,8 @@ TEST(Conservation, PeriodicCrossingKeepsVelocity) {
   eng.rebuild();      // coordinates are wrapped at rebuilds
   const GrainSnapshot g = eng.snapshot();
   const double z = 0.045 + 2.0 * eng.time();
-  EXPECT_NEAR(g.position[0][2], z - 0.05 * std::floor(z / 0.05), at_least_ulps(1e-12 / 0.05, 8) * 0.05);
+  EXPECT_NEAR(g.position[0][2], z - 0.05 * std::floor(z / 0.05),
+              at_least_ulps(1e-12 / 0.05, 8) * 0.05);
   EXPECT_SCALAR_EQ(g.velocity[0][2], 2.0);
 }
 

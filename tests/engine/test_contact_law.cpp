@@ -28,7 +28,8 @@ TEST(ContactLaw, StaticNormalForceIsHertz) {
   // E* and G* of identical grains, SPEC §2: E* = E / (2 (1 - nu^2)), G* = E / (4 (2 - nu)(1 + nu)).
   EXPECT_NEAR(c.e_star, 1e8 / (2 * (1 - 0.09)), roundoff(1e-6));
   EXPECT_NEAR(c.g_star, 1e8 / (4 * 1.7 * 1.3), roundoff(1e-6));
-  EXPECT_NEAR(c.beta, std::log(0.9) / std::sqrt(std::pow(std::log(0.9), 2) + M_PI * M_PI), roundoff(1e-15));
+  EXPECT_NEAR(c.beta, std::log(0.9) / std::sqrt(std::pow(std::log(0.9), 2) + M_PI * M_PI),
+              roundoff(1e-15));
 }
 
 TEST(ContactLaw, NormalDampingMatchesSpec) {
@@ -73,7 +74,8 @@ TEST(ContactLaw, CoulombLimitCapsForceAndSpring) {
   EXPECT_NEAR(norm(f.tangential), mu * fn, roundoff(1e-12 * fn));
   EXPECT_LT(f.tangential.x, 0.0);  // opposes the displacement
   const double kt = 8 * c.g_star * std::sqrt(r_eff * overlap);
-  EXPECT_NEAR(kt * norm(spring), mu * fn, roundoff(1e-12 * fn));  // the spring alone carries the limit
+  EXPECT_NEAR(kt * norm(spring), mu * fn,
+              roundoff(1e-12 * fn));  // the spring alone carries the limit
 }
 
 TEST(ContactLaw, StickingSpringIsLinearMindlin) {

@@ -38,7 +38,7 @@ TEST(WallGeometry, NearestPoints) {
   circle.open = 1;
   EXPECT_SCALAR_EQ(circle.proximity({2, 0, 0.3}, 0).distance, 0.3);  // flat part
   const WallProximity rim = circle.proximity({0.6, 0.0, 0.3}, 0);    // over the hole
-  EXPECT_NEAR(rim.distance, 0.5, roundoff(1e-15));                             // to (1, 0, 0)
+  EXPECT_NEAR(rim.distance, 0.5, roundoff(1e-15));                   // to (1, 0, 0)
   EXPECT_NEAR(rim.normal.x, -0.8, roundoff(1e-15));
   EXPECT_NEAR(rim.normal.z, 0.6, roundoff(1e-15));
   circle.open = 0;
@@ -174,11 +174,13 @@ TEST(WallContact, CircularRimForceIsNormalToTheRimEdge) {
   ASSERT_EQ(c.size(), 1u);
   const double rim[3] = {R * std::cos(phi), R * std::sin(phi), 0};
   const double x[3] = {rho * std::cos(phi), rho * std::sin(phi), h};
-  for (int k = 0; k < 3; ++k) EXPECT_NEAR(c[0].normal[k], (x[k] - rim[k]) / (r - overlap), roundoff(1e-12));
+  for (int k = 0; k < 3; ++k)
+    EXPECT_NEAR(c[0].normal[k], (x[k] - rim[k]) / (r - overlap), roundoff(1e-12));
   EXPECT_NEAR(c[0].overlap, overlap, roundoff(1e-15));
   const double e_star = grain_wall_constants(s.grain_material, s.wall_material).e_star;
   const double fn = 4.0 / 3.0 * e_star * std::sqrt(r) * std::pow(overlap, 1.5);
-  for (int k = 0; k < 3; ++k) EXPECT_NEAR(c[0].normal_force[k], fn * c[0].normal[k], roundoff(1e-9 * fn));
+  for (int k = 0; k < 3; ++k)
+    EXPECT_NEAR(c[0].normal_force[k], fn * c[0].normal[k], roundoff(1e-9 * fn));
 }
 
 class FallThrough : public ::testing::TestWithParam<HoleShape> {};

@@ -227,9 +227,7 @@ TEST(Scene, GrainsFromCsvRelativeToTheSceneFile) {
 TEST(Scene, AutoStepFromARecommendation) {
   const fs::path dir = fs::temp_directory_path() / "silodem_scene_recommendation";
   fs::create_directories(dir);
-  auto write = [&](const std::string& json) {
-    std::ofstream(dir / "recommended.json") << json;
-  };
+  auto write = [&](const std::string& json) { std::ofstream(dir / "recommended.json") << json; };
   const std::string silo =
       "[scene]\nkind = \"silo_quasi2d\"\n[run]\ntimestep = \"auto\"\n"
       "recommendation = \"recommended.json\"\n";
@@ -265,9 +263,9 @@ TEST(Scene, AutoStepFromARecommendation) {
           "dt_limit_over_rayleigh");
   refused(R"({"dt_limit_over_rayleigh": 1.0})", silo, "dt_over_rayleigh");
   refused("not json", silo, "not JSON");
-  refused(R"({"dt_over_rayleigh": 0.1, "dt_limit_over_rayleigh": 1.0, "precision": ")" + other +
-              "\"}",
-          silo, "precision");
+  refused(
+      R"({"dt_over_rayleigh": 0.1, "dt_limit_over_rayleigh": 1.0, "precision": ")" + other + "\"}",
+      silo, "precision");
   refused(R"({"dt_over_rayleigh": 0.1, "dt_limit_over_rayleigh": 1.0})",
           replace(silo, "timestep = \"auto\"", "timestep = 1e-5"), "run.timestep");
   fs::remove(dir / "recommended.json");
