@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Error against wall time from `silodem accuracy`: one panel per case, one marker per setting
-(colour: dt / Rayleigh time, marker: skin), the Pareto front (no setting both cheaper and more
+(colour: dt / Rayleigh time, marker: skin, hollow: float build), the Pareto front (no setting both cheaper and more
 accurate) drawn as a line, the tolerance as a dashed line.
 
 usage: plot_accuracy.py DIR   (reads DIR/accuracy.csv, writes DIR/accuracy.png)
@@ -44,8 +44,9 @@ for ax, case in zip(axes.flat, cases):
         shown = max(e, floor)  # an exact result sits on the bottom edge
         pts.append((t, shown, dt, sk))
         colour = cmap(dts.index(dt) / max(1, len(dts) - 1))
-        ax.scatter(t, shown, color=colour, marker=markers[skins.index(sk) % len(markers)], s=40,
-                   zorder=3)
+        hollow = r.get("precision") == "float"  # precision.sh merges both builds' rows
+        ax.scatter(t, shown, marker=markers[skins.index(sk) % len(markers)], s=40, zorder=3,
+                   facecolors="none" if hollow else colour, edgecolors=colour)
         se = float(r.get("error_stderr") or 0)
         if se > 0:  # a statistical estimate (the silo cases): one standard error, clipped at 0
             ax.errorbar(t, shown, yerr=[[min(se, shown - floor)], [se]], color=colour, lw=1,
@@ -73,6 +74,9 @@ handles = [plt.Line2D([], [], ls="", marker="o", color=cmap(i / max(1, len(dts) 
                       label=f"dt = {dt:g} t_R") for i, dt in enumerate(dts)]
 handles += [plt.Line2D([], [], ls="", marker=markers[i % len(markers)], color="k",
                        label=f"skin {sk:g} d") for i, sk in enumerate(skins)]
+if any(r.get("precision") == "float" for r in rows):
+    handles.append(plt.Line2D([], [], ls="", marker="o", color="k", markerfacecolor="none",
+                              label="float (hollow)"))
 handles += [plt.Line2D([], [], color="crimson", label="Pareto front"),
             plt.Line2D([], [], color="grey", ls="--", label="tolerance")]
 fig.tight_layout(rect=(0, 0.08, 1, 1))
