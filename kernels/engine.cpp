@@ -159,9 +159,8 @@ Health measure_health(const ExecSpace& exec, const Particles& p, const NeighborL
 
 ContactConstants grain_grain_constants(const Material& g) {
   ContactConstants c;
-  const double nu = g.poisson_ratio, E = g.youngs_modulus;
-  c.e_star = 1.0 / (2.0 * (1 - nu * nu) / E);
-  c.g_star = 1.0 / (2.0 * 2.0 * (2 - nu) * (1 + nu) / E);
+  c.e_star = effective_youngs_modulus(g, g);
+  c.g_star = effective_shear_modulus(g, g);
   c.beta = beta_of(g.restitution);
   c.friction = g.friction;
   return c;
@@ -169,10 +168,8 @@ ContactConstants grain_grain_constants(const Material& g) {
 
 ContactConstants grain_wall_constants(const Material& g, const Material& w) {
   ContactConstants c;
-  const double n1 = g.poisson_ratio, E1 = g.youngs_modulus;
-  const double n2 = w.poisson_ratio, E2 = w.youngs_modulus;
-  c.e_star = 1.0 / ((1 - n1 * n1) / E1 + (1 - n2 * n2) / E2);
-  c.g_star = 1.0 / (2 * (2 - n1) * (1 + n1) / E1 + 2 * (2 - n2) * (1 + n2) / E2);
+  c.e_star = effective_youngs_modulus(g, w);
+  c.g_star = effective_shear_modulus(g, w);
   c.beta = beta_of(w.restitution);
   c.friction = w.friction;
   return c;

@@ -7,8 +7,8 @@
 #include <cstdint>
 #include <stdexcept>
 #include <string>
-#include <vector>
 #include <utility>
+#include <vector>
 
 namespace silodem {
 
@@ -33,6 +33,12 @@ inline double rayleigh_time(double radius, const Material& m) {
 inline double effective_youngs_modulus(const Material& a, const Material& b) {
   return 1.0 / ((1 - a.poisson_ratio * a.poisson_ratio) / a.youngs_modulus +
                 (1 - b.poisson_ratio * b.poisson_ratio) / b.youngs_modulus);
+}
+
+// Effective shear modulus of a contact, 1/G* = 2(2-nu1)(1+nu1)/E1 + 2(2-nu2)(1+nu2)/E2.
+inline double effective_shear_modulus(const Material& a, const Material& b) {
+  return 1.0 / (2 * (2 - a.poisson_ratio) * (1 + a.poisson_ratio) / a.youngs_modulus +
+                2 * (2 - b.poisson_ratio) * (1 + b.poisson_ratio) / b.youngs_modulus);
 }
 
 struct GrainSpec {
@@ -92,7 +98,7 @@ struct DomainSpec {
 
 // How the engine watches for numerical blow-up (Engine::check_health).
 struct StabilitySpec {
-  long check_every = 100;    // steps between checks; each costs one small reduction
+  long check_every = 100;  // steps between checks; each costs one small reduction
   // Largest pair or wall overlap, as a fraction of the smaller radius. Not smaller: the 3D
   // reference silo's own fill impacts (9 cm grains of E = 1e8 at 13 m/s) reach 0.22 (Hertz).
   double max_overlap = 0.5;
