@@ -33,7 +33,8 @@ std::vector<GrainMotion> kinetic_energy_holders(const GrainSnapshot& s,
   std::iota(order.begin(), order.end(), size_t{0});
   std::sort(order.begin(), order.end(),
             [&](size_t a, size_t b) { return trans[a] + rot[a] > trans[b] + rot[b]; });
-  std::unordered_map<std::int64_t, size_t> slot;
+  std::unordered_map<std::int64_t, size_t> slot;  // grain id -> entry of out
+  std::vector<size_t> grain;                      // entry of out -> grain index in s
   double covered = 0;
   for (size_t k = 0; k < n && static_cast<int>(out.size()) < at_most && covered < fraction; ++k) {
     const size_t i = order[k];
@@ -46,18 +47,17 @@ std::vector<GrainMotion> kinetic_energy_holders(const GrainSnapshot& s,
     g.spin_on_contacts = 1;
     covered += g.share;
     slot[g.id] = out.size();
+    grain.push_back(i);
     out.push_back(g);
   }
-  std::unordered_map<std::int64_t, Vec3d> omega;
-  for (size_t i = 0; i < n; ++i)
-    if (slot.count(s.id[i])) omega[s.id[i]] = s.angular_velocity[i];
   for (const ContactRecord& c : contacts)
     for (const std::int64_t id : {c.id_a, c.id_b}) {
       const auto it = slot.find(id);
       if (id < 0 || it == slot.end()) continue;
       GrainMotion& g = out[it->second];
       ++g.contacts;
-      const double cosine = g.spin > 0 ? std::fabs(dot(omega[id], c.normal)) / g.spin : 0;
+      const Vec3d& omega = s.angular_velocity[grain[it->second]];
+      const double cosine = g.spin > 0 ? std::fabs(dot(omega, c.normal)) / g.spin : 0;
       // The worst-aligned contact decides whether the spin slides anywhere.
       g.spin_on_contacts = std::min(g.spin_on_contacts, cosine);
     }

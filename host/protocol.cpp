@@ -244,25 +244,37 @@ void Protocol::restore(const nlohmann::json& j) {
   }
 }
 
+SampleStatistics sample_statistics(const std::vector<double>& x) {
+  SampleStatistics s;
+  const size_t n = x.size();
+  if (n == 0) return s;
+  double sum = 0;
+  for (double a : x) sum += a;
+  s.mean = sum / n;
+  double ss = 0;
+  for (double a : x) ss += (a - s.mean) * (a - s.mean);
+  s.std = n > 1 ? std::sqrt(ss / (n - 1)) : 0.0;
+  s.stderr_ = n > 1 ? s.std / std::sqrt(static_cast<double>(n)) : 0.0;
+  return s;
+}
+
 AvalancheStatistics statistics(const std::vector<Avalanche>& all) {
   AvalancheStatistics s;
-  double sum = 0, sizes = 0, durations = 0;
+  std::vector<double> counted;
+  double sizes = 0, durations = 0;
   for (const Avalanche& a : all) {
     if (!a.counted) continue;
-    ++s.n;
-    sum += a.size;
+    counted.push_back(static_cast<double>(a.size));
     if (a.duration > 0) {
       sizes += a.size;
       durations += a.duration;
     }
   }
-  if (s.n == 0) return s;
-  s.mean = sum / s.n;
-  double ss = 0;
-  for (const Avalanche& a : all)
-    if (a.counted) ss += (a.size - s.mean) * (a.size - s.mean);
-  s.std = s.n > 1 ? std::sqrt(ss / (s.n - 1)) : 0.0;
-  s.stderr_ = s.n > 1 ? s.std / std::sqrt(static_cast<double>(s.n)) : 0.0;
+  s.n = static_cast<long>(counted.size());
+  const SampleStatistics x = sample_statistics(counted);
+  s.mean = x.mean;
+  s.std = x.std;
+  s.stderr_ = x.stderr_;
   s.mean_flow_rate = durations > 0 ? sizes / durations : 0.0;
   return s;
 }

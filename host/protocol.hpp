@@ -122,4 +122,11 @@ struct AvalancheStatistics {
 };
 AvalancheStatistics statistics(const std::vector<Avalanche>& all);
 
+// Mean, sample standard deviation (n - 1) and standard error of the mean of `x`; std and
+// stderr are 0 for fewer than two values.
+struct SampleStatistics {
+  double mean = 0, std = 0, stderr_ = 0;
+};
+SampleStatistics sample_statistics(const std::vector<double>& x);
+
 }  // namespace silodem

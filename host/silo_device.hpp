@@ -152,4 +152,20 @@ struct PreparedSilo {
 };
 PreparedSilo prepare_silo(const Scene& scene);
 
+// A fresh silo scene on the engine with its protocol at the start: what every driver of a
+// silo builds (silodem run, the accuracy harness's silo cases). `scene` must outlive it.
+struct SiloSession {
+  explicit SiloSession(const Scene& scene)
+      : prep(prepare_silo(scene)),
+        sim(prep.system),
+        dev(sim, scene.silo),
+        proto(scene.silo.protocol, dev) {
+    sim.enable_silo(silo_planes(scene.silo.geometry));
+  }
+  PreparedSilo prep;
+  Simulation sim;
+  SiloDevice dev;
+  Protocol proto;
+};
+
 }  // namespace silodem

@@ -254,13 +254,9 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
 }  // namespace
 
 int run_silo(const Scene& scene, const SiloRunOptions& options) {
-  const PreparedSilo prep = prepare_silo(scene);
-  Simulation sim(prep.system);
-  sim.enable_silo(silo_planes(scene.silo.geometry));
-  SiloDevice dev(sim, scene.silo);
-  Protocol proto(scene.silo.protocol, dev);
+  SiloSession run(scene);
   DriverClock clock;
-  return drive(scene, prep, sim, dev, proto, options, clock, false);
+  return drive(scene, run.prep, run.sim, run.dev, run.proto, options, clock, false);
 }
 
 int resume_silo(const std::string& dir, const SiloRunOptions& options) {

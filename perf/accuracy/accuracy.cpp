@@ -219,13 +219,11 @@ struct Estimate {
 Estimate discharge_rate(const AccuracyScene& sc, const AccuracySetting& st, double tr,
                         unsigned seed, int windows) {
   const Scene scene = small_silo(sc, 8 * sc.grain_diameter, st, tr, seed, 1);
-  const PreparedSilo prep = prepare_silo(scene);
-  Simulation sim(prep.system);
-  sim.enable_silo(silo_planes(scene.silo.geometry));
-  SiloDevice dev(sim, scene.silo);
-  Protocol proto(scene.silo.protocol, dev);
-  while (proto.state() != ProtocolState::flow) proto.advance();
-  const long window = std::lround(0.1 / sim.timestep());
+  SiloSession run(scene);
+  SiloDevice& dev = run.dev;
+  while (run.proto.state() != ProtocolState::flow) run.proto.advance();
+  const double dt = run.sim.timestep();
+  const long window = std::lround(0.1 / dt);
   auto run_window = [&] {
     const SiloCounters a = dev.counters();
     for (long done = 0; done < window;) {
@@ -237,16 +235,14 @@ Estimate discharge_rate(const AccuracyScene& sc, const AccuracySetting& st, doub
     const SiloCounters b = dev.counters();
     return static_cast<double>((b.crossings_down - b.crossings_up) -
                                (a.crossings_down - a.crossings_up)) /
-           (window * sim.timestep());
+           (window * dt);
   };
   run_window();
   run_window();
   std::vector<double> rates;
   for (int k = 0; k < windows; ++k) rates.push_back(run_window());
-  double m = 0, v = 0;
-  for (double r : rates) m += r / rates.size();
-  for (double r : rates) v += (r - m) * (r - m) / (rates.size() - 1);
-  return {m, std::sqrt(v / rates.size())};
+  const SampleStatistics r = sample_statistics(rates);
+  return {r.mean, r.stderr_};
 }
 
 // Mean avalanche size <s> of the small silo with the scene's slot, from the full protocol
@@ -259,16 +255,13 @@ AvalancheCase mean_avalanche(const AccuracyScene& sc, const AccuracySetting& st,
                              long avalanches) {
   const double orifice = sc.orifice_diameter > 0 ? sc.orifice_diameter : 3 * sc.grain_diameter;
   const Scene scene = small_silo(sc, orifice, st, tr, 1, avalanches);
-  const PreparedSilo prep = prepare_silo(scene);
-  Simulation sim(prep.system);
-  sim.enable_silo(silo_planes(scene.silo.geometry));
-  SiloDevice dev(sim, scene.silo);
-  Protocol proto(scene.silo.protocol, dev);
-  while (proto.advance()) {
+  SiloSession run(scene);
+  while (run.proto.advance()) {
   }
-  if (!proto.stop_reason().empty() && proto.counted() < avalanches)
-    throw std::runtime_error("accuracy: the <s> case stopped early: " + proto.stop_reason());
-  const AvalancheStatistics s = statistics(proto.avalanches());
+  // A flow that never clogs ends the protocol without a throw: a failed case like the others.
+  if (run.proto.counted() < avalanches)
+    throw ProtocolError("the <s> case stopped early: " + run.proto.stop_reason());
+  const AvalancheStatistics s = statistics(run.proto.avalanches());
   return {{s.mean, s.stderr_}, s.std};
 }
 
@@ -509,12 +502,7 @@ AccuracyReport run_accuracy(const AccuracyScene& sc, const AccuracyOptions& o) {
       load.push_back(c.floor_load / ref["floor_load"]);  // relative, as its error is
     }
     load[0] = 1.0;
-    auto spread = [](const std::vector<double>& x) {
-      double m = 0, v = 0;
-      for (double a : x) m += a / x.size();
-      for (double a : x) v += (a - m) * (a - m) / (x.size() - 1);
-      return std::sqrt(v);
-    };
+    auto spread = [](const std::vector<double>& x) { return sample_statistics(x).std; };
     rep.seed_spread["packing_fraction"] = spread(phi);
     rep.seed_spread["floor_load"] = spread(load);
     std::vector<double> rate{1.0};
