@@ -102,11 +102,10 @@ TEST(SiloGeometry, InsertionSpotsDoNotOverlap) {
 // no grain is lost and that no re-injected grain lands on another.
 TEST(SiloRun, ReinjectionConservesGrainsWithoutOverlap) {
   const Scene sc = parse_scene(kTiny, "tiny.toml", ".");
-  const PreparedSilo prep = prepare_silo(sc);
-  Simulation sim(prep.system);
-  sim.enable_silo(silo_planes(sc.silo.geometry));
-  SiloDevice dev(sim, sc.silo);
-  Protocol proto(sc.silo.protocol, dev);
+  SiloSession run(sc);
+  Simulation& sim = run.sim;
+  SiloDevice& dev = run.dev;
+  Protocol& proto = run.proto;
   const double d = sc.silo.geometry.grain_diameter;
   long last_reinjected = 0;
   int chunks = 0;
