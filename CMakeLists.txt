@@ -78,6 +78,7 @@ add_library(silodem_host STATIC
   host/protocol.cpp
   host/checkpoint.cpp
   host/silo_run.cpp
+  host/ensemble.cpp
   host/csv_table.cpp
   host/analysis.cpp
   host/analysis_cli.cpp

@@ -4,10 +4,13 @@
 #include <cstdio>
 #include <exception>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
+#include <sstream>
 #include <stdexcept>
 
 #include "host/analysis_cli.hpp"
+#include "host/ensemble.hpp"
 #include "host/run.hpp"
 #include "host/scene.hpp"
 #include "host/silo_run.hpp"
@@ -53,7 +56,14 @@ int main(int argc, char** argv) {
   std::vector<std::string> overrides;
   run->add_option("scene", scene_path, "Scene file (TOML)");
   run->add_option("--out", options.base.out_dir, "Output directory (default: silodem-out)");
-  run->add_option("--set", overrides, "Override a scene key: table.key=value (repeatable)");
+  run->add_option("--set", overrides,
+                  "Override a scene key: table.key=value (repeatable); with --replicas, a list "
+                  "[v1, v2, ...] gives each replica its value");
+  int replicas = 0;
+  run->add_option("--replicas", replicas,
+                  "Silo scenes: run N independent silos as one ensemble on the device, each with "
+                  "seed + k (unless protocol.seed is a list) and its outputs in DIR/replica_KKK")
+      ->check(CLI::Range(1, 1 << 20));
   common(run);
 
   auto* accuracy = app.add_subcommand(
@@ -197,16 +207,28 @@ int main(int argc, char** argv) {
                                            options.base.quiet);
     if (*resume) return silodem::resume_silo(resume_dir, options);
     if (options.base.out_dir.empty()) options.base.out_dir = "silodem-out";
-    silodem::Scene scene;
-    if (scene_path.empty()) {
+    auto scene_with = [&](const std::vector<std::string>& sets_given) {
+      if (!scene_path.empty()) return silodem::load_scene(scene_path, sets_given);
       // The README's first command: the quasi-2D reference silo, a few avalanches.
       std::vector<std::string> sets = {"protocol.avalanches=5"};
-      sets.insert(sets.end(), overrides.begin(), overrides.end());
-      scene = silodem::parse_scene(silodem::kDefaultSceneToml,
-                                   "silo/scenes/quasi2d.toml (built in)", ".", sets);
-    } else {
-      scene = silodem::load_scene(scene_path, overrides);
+      sets.insert(sets.end(), sets_given.begin(), sets_given.end());
+      return silodem::parse_scene(silodem::kDefaultSceneToml, "silo/scenes/quasi2d.toml (built in)",
+                                  ".", sets);
+    };
+    if (replicas > 0) {
+      std::string base_toml = silodem::kDefaultSceneToml;
+      if (!scene_path.empty()) {
+        std::ifstream in(scene_path);
+        std::stringstream ss;
+        ss << in.rdbuf();
+        base_toml = ss.str();
+      }
+      const auto sets = silodem::replica_overrides(base_toml, overrides, replicas);
+      std::vector<silodem::Scene> scenes;
+      for (const auto& s : sets) scenes.push_back(scene_with(s));
+      return silodem::run_silo_ensemble(scenes, sets, options);
     }
+    silodem::Scene scene = scene_with(overrides);
     if (scene.is_silo) return silodem::run_silo(scene, options);
     const silodem::PreparedRun prepared = silodem::prepare_run(scene);
     return silodem::run_particles(prepared, options.base);

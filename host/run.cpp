@@ -33,7 +33,8 @@ PreparedRun prepare_run(const Scene& scene) {
 }
 
 nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const TimestepReport& ts,
-                              double wall_seconds, double compute_seconds, double particle_steps) {
+                              double wall_seconds, double compute_seconds, double particle_steps,
+                              int replica) {
   nlohmann::json j;
   j["silodem_version"] = SILODEM_VERSION;
   j["scene"] = scene.source;
@@ -41,9 +42,9 @@ nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const T
   j["backend"] = Runtime::backend();
   j["precision"] = Runtime::precision();
   j["concurrency"] = Runtime::concurrency();
-  j["grains"] = sim.grain_count();
+  j["grains"] = sim.grain_count(replica);
   j["steps"] = sim.step_count();
-  j["simulated_time"] = sim.time();
+  j["simulated_time"] = sim.time(replica);
   j["wall_seconds"] = wall_seconds;
   j["compute_seconds"] = compute_seconds;
   j["particle_steps_per_second"] = particle_steps / std::max(compute_seconds, 1e-12);
@@ -54,7 +55,11 @@ nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const T
   j["rayleigh_time"] = ts.rayleigh_time;
   j["timestep_over_rayleigh"] = ts.timestep / ts.rayleigh_time;
   j["hertz_time"] = ts.hertz_time;
-  j["neighbour_rebuilds"] = sim.rebuild_count();
+  j["neighbour_rebuilds"] = sim.rebuild_count(replica);
+  if (sim.replica_count() > 1) {
+    j["replica"] = replica;
+    j["replicas"] = sim.replica_count();
+  }
   return j;
 }
 

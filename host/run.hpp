@@ -30,9 +30,10 @@ PreparedRun prepare_run(const Scene& scene);
 
 class Simulation;
 // The summary.json keys every run has: what ran, where, how long, at what rate and step.
-// particle_steps: sum over advance calls of grains x steps.
+// particle_steps: sum over advance calls of grains x steps. Of one replica of an ensemble.
 nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const TimestepReport& ts,
-                              double wall_seconds, double compute_seconds, double particle_steps);
+                              double wall_seconds, double compute_seconds, double particle_steps,
+                              int replica = 0);
 
 // Exit status of a run stopped by the blow-up watch.
 constexpr int kExitBlowUp = 4;

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <chrono>
+#include <functional>
 #include <random>
 #include <sstream>
 #include <unordered_map>
@@ -19,26 +20,35 @@
 
 namespace silodem {
 
-// The protocol's view of the engine: counters, insertion, re-injection, perturbation.
+// The protocol's view of the engine: counters, insertion, re-injection, perturbation. One
+// replica of the engine (replica 0 of a single silo); in an ensemble, `stepper` advances the
+// whole ensemble in step with the others (host/ensemble.hpp) instead of advancing it here.
 class SiloDevice : public ProtocolDevice {
  public:
-  SiloDevice(Simulation& sim, const SiloSpec& spec) : sim_(sim), spec_(spec), rng_(spec.seed) {}
+  using Stepper = std::function<void(long)>;
+  SiloDevice(Simulation& sim, const SiloSpec& spec, int replica = 0, Stepper stepper = {})
+      : sim_(sim), spec_(spec), rng_(spec.seed), replica_(replica), stepper_(std::move(stepper)) {}
 
   long step() const override { return sim_.step_count(); }
-  double timestep() const override { return sim_.timestep(); }
+  double timestep() const override { return sim_.timestep(replica_); }
   void advance(long n) override {
+    if (stepper_) {
+      stepper_(n);  // the ensemble counts its own compute time and particle steps
+      return;
+    }
     const auto t0 = std::chrono::steady_clock::now();
     sim_.advance(n);
     compute_seconds_ +=
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     particle_steps_ += static_cast<double>(n) * sim_.grain_count();
   }
-  SiloCounters counters() const override { return sim_.silo_counters(); }
-  double kinetic_energy() const override { return sim_.kinetic_energy(); }
-  long grain_count() const override { return sim_.grain_count(); }
+  SiloCounters counters() const override { return sim_.silo_counters(replica_); }
+  double kinetic_energy() const override { return sim_.kinetic_energy(replica_); }
+  long grain_count() const override { return sim_.grain_count(replica_); }
+  int replica() const { return replica_; }
 
   long insert(long count) override {
-    const GrainSnapshot s = sim_.snapshot();
+    const GrainSnapshot s = sim_.snapshot(replica_);
     const std::vector<Vec3d> spots =
         insertion_spots(spec_.geometry, s.position, static_cast<int>(count), rng_);
     std::vector<GrainSpec> grains;
@@ -50,22 +60,24 @@ class SiloDevice : public ProtocolDevice {
       g.velocity = {0, 0, -spec_.fill_velocity};
       grains.push_back(g);
     }
-    sim_.add_grains(grains);
+    sim_.add_grains(grains, replica_);
     return static_cast<long>(grains.size());
   }
 
-  void set_orifice_open(bool open) override { sim_.set_orifice_open(open); }
+  void set_orifice_open(bool open) override { sim_.set_orifice_open(open, replica_); }
 
   std::string describe_kinetic_energy() const override {
-    return silodem::describe_kinetic_energy(sim_.snapshot(), sim_.contacts());
+    return silodem::describe_kinetic_energy(sim_.snapshot(replica_), sim_.contacts(replica_));
   }
 
-  double orifice_kinetic_energy() const override { return sim_.kinetic_energy_in(region()); }
+  double orifice_kinetic_energy() const override {
+    return sim_.kinetic_energy_in(region(), replica_);
+  }
 
   void set_perturbation(bool active) override {
     PerturbationSpec p = region();
     p.active = active;
-    sim_.set_perturbation(p);
+    sim_.set_perturbation(p, replica_);
   }
 
   // The region over the orifice that the perturbation drives and early clog confirmation
@@ -85,9 +97,9 @@ class SiloDevice : public ProtocolDevice {
   }
 
   void reinject() override {
-    const std::vector<std::int64_t> ids = sim_.take_reinjected();
+    const std::vector<std::int64_t> ids = sim_.take_reinjected(replica_);
     if (ids.empty()) return;
-    const GrainSnapshot s = sim_.snapshot();
+    const GrainSnapshot s = sim_.snapshot(replica_);
     const SiloGeometry& g = spec_.geometry;
     std::unordered_map<std::int64_t, size_t> where;
     for (size_t i = 0; i < s.id.size(); ++i) where[s.id[i]] = i;
@@ -106,15 +118,15 @@ class SiloDevice : public ProtocolDevice {
       // The grain keeps its velocity, as in the reference decks.
       moves.push_back({id, spot, s.velocity[i]});
     }
-    sim_.relocate(moves);
+    sim_.relocate(moves, replica_);
     reinjected_ += static_cast<long>(moves.size());
     last_moves_ = moves;
   }
 
   void on_clog(const Avalanche&) override {
     if (spec_.snapshot_at_clog && writer_) {
-      const std::vector<ContactRecord> c = sim_.contacts();
-      writer_->write(sim_.snapshot(), &c);
+      const std::vector<ContactRecord> c = sim_.contacts(replica_);
+      writer_->write(sim_.snapshot(replica_), &c);
     }
   }
 
@@ -152,6 +164,8 @@ class SiloDevice : public ProtocolDevice {
   double compute_seconds_ = 0, particle_steps_ = 0;
   SnapshotWriter* writer_ = nullptr;
   std::vector<GrainMove> last_moves_;
+  int replica_ = 0;
+  Stepper stepper_;
 };
 
 // A silo scene made ready to run: the system with its step and skin resolved.

@@ -91,6 +91,61 @@ std::string format_eta(double s) {
   return fmt::format("{:.1f} h", s / 3600);
 }
 
+}  // namespace
+
+nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
+                                  const PreparedSilo& prep, const Simulation& sim,
+                                  const SiloDevice& dev, const Protocol& proto,
+                                  SnapshotWriter& writer, const std::string& error, double wall,
+                                  double compute_seconds, double particle_steps) {
+  const SiloGeometry& g = scene.silo.geometry;
+  const Material& m = scene.system.grain_material;
+  const double pi2 = g.orifice_diameter / g.grain_diameter;
+  const double pi3 = m.density * g.gravity * g.grain_diameter / m.youngs_modulus;
+  const int r = dev.replica();
+  writer.write(sim.snapshot(r));
+  write_text_atomically((fs::path(dir) / "avalanches.csv").string(),
+                        avalanches_csv(proto.avalanches()));
+  const AvalancheStatistics st = statistics(proto.avalanches());
+  const auto times = proto.state_time();
+  nlohmann::json state_time;
+  for (int k = 0; k < kProtocolStates; ++k)
+    if (static_cast<ProtocolState>(k) != ProtocolState::done)
+      state_time[state_name(static_cast<ProtocolState>(k))] = times[k];
+  nlohmann::json j =
+      engine_summary(scene, sim, prep.timestep, wall, compute_seconds, particle_steps, r);
+  j["complete"] = error.empty();
+  if (!error.empty()) j["stop_reason"] = error;
+  j["host_fraction"] = wall > 0 ? std::max(0.0, 1.0 - compute_seconds / wall) : 0.0;
+  j["simulated_seconds_per_wall_second"] = sim.time(r) / std::max(wall, 1e-12);
+  j["pi2"] = pi2;
+  j["pi3"] = pi3;
+  j["orifice_diameter"] = g.orifice_diameter;
+  j["grain_diameter"] = g.grain_diameter;
+  j["gravity"] = g.gravity;
+  j["mean_avalanche"] = st.mean;
+  j["std_avalanche"] = st.std;
+  j["stderr_avalanche"] = st.stderr_;
+  j["n_avalanches"] = st.n;
+  j["avalanches_recorded"] = proto.avalanches().size();
+  j["first_avalanche_counted"] = scene.silo.protocol.count_first;
+  j["mean_flow_rate"] = st.mean_flow_rate;
+  j["state_time"] = state_time;
+  j["t_wait"] = scene.silo.protocol.t_wait;
+  j["t_pert"] = scene.silo.protocol.t_pert;
+  j["t_relax"] = scene.silo.protocol.t_relax;
+  j["early_clog_kinetic_energy"] = scene.silo.protocol.early_clog_kinetic_energy;
+  j["early_clogs"] = proto.early_clogs();
+  j["reinjected"] = dev.reinjected();
+  j["seed"] = scene.silo.seed;
+  j["outputs"] = {
+      {"avalanches", "avalanches.csv"}, {"particles", "particles.h5"}, {"xdmf", "particles.xdmf"}};
+  write_json_atomically((fs::path(dir) / "summary.json").string(), j);
+  return j;
+}
+
+namespace {
+
 int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDevice& dev,
           Protocol& proto, const SiloRunOptions& options, DriverClock& clock, bool resumed) {
   const std::string& dir = options.base.out_dir;
@@ -201,45 +256,10 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
   if (error.empty() && !proto.stop_reason().empty()) error = proto.stop_reason();
   if (!error.empty()) exit_code = 3;
 
-  writer.write(sim.snapshot());
-  write_text_atomically((fs::path(dir) / "avalanches.csv").string(),
-                        avalanches_csv(proto.avalanches()));
-  const AvalancheStatistics st = statistics(proto.avalanches());
-  const auto times = proto.state_time();
-  nlohmann::json state_time;
-  for (int k = 0; k < kProtocolStates; ++k)
-    if (static_cast<ProtocolState>(k) != ProtocolState::done)
-      state_time[state_name(static_cast<ProtocolState>(k))] = times[k];
   const double wall = clock.wall();
-  nlohmann::json j =
-      engine_summary(scene, sim, prep.timestep, wall, dev.compute_seconds(), dev.particle_steps());
-  j["complete"] = error.empty();
-  if (!error.empty()) j["stop_reason"] = error;
-  j["host_fraction"] = wall > 0 ? std::max(0.0, 1.0 - dev.compute_seconds() / wall) : 0.0;
-  j["simulated_seconds_per_wall_second"] = sim.time() / std::max(wall, 1e-12);
-  j["pi2"] = pi2;
-  j["pi3"] = pi3;
-  j["orifice_diameter"] = g.orifice_diameter;
-  j["grain_diameter"] = g.grain_diameter;
-  j["gravity"] = g.gravity;
-  j["mean_avalanche"] = st.mean;
-  j["std_avalanche"] = st.std;
-  j["stderr_avalanche"] = st.stderr_;
-  j["n_avalanches"] = st.n;
-  j["avalanches_recorded"] = proto.avalanches().size();
-  j["first_avalanche_counted"] = scene.silo.protocol.count_first;
-  j["mean_flow_rate"] = st.mean_flow_rate;
-  j["state_time"] = state_time;
-  j["t_wait"] = scene.silo.protocol.t_wait;
-  j["t_pert"] = scene.silo.protocol.t_pert;
-  j["t_relax"] = scene.silo.protocol.t_relax;
-  j["early_clog_kinetic_energy"] = scene.silo.protocol.early_clog_kinetic_energy;
-  j["early_clogs"] = proto.early_clogs();
-  j["reinjected"] = dev.reinjected();
-  j["seed"] = scene.silo.seed;
-  j["outputs"] = {
-      {"avalanches", "avalanches.csv"}, {"particles", "particles.h5"}, {"xdmf", "particles.xdmf"}};
-  write_json_atomically(summary_path.string(), j);
+  const nlohmann::json j = write_silo_outputs(dir, scene, prep, sim, dev, proto, writer, error,
+                                              wall, dev.compute_seconds(), dev.particle_steps());
+  const AvalancheStatistics st = statistics(proto.avalanches());
   if (!quiet) {
     std::fprintf(stderr,
                  "silodem: %ld avalanches (first %s): <s> = %.4g +- %.2g (std %.3g), flow rate "

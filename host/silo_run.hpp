@@ -19,6 +19,19 @@ struct SiloRunOptions {
 // clogs; outputs written, summary marked incomplete); 130/143 interrupted by SIGINT/SIGTERM
 // (checkpoint written).
 int run_silo(const Scene& scene, const SiloRunOptions& options);
+
+class Simulation;
+class SiloDevice;
+class Protocol;
+class SnapshotWriter;
+struct PreparedSilo;
+// The outputs of a silo run that has ended (or stopped early, `error`): the final snapshot,
+// DIR/avalanches.csv and DIR/summary.json (returned). Of the device's replica.
+nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
+                                  const PreparedSilo& prep, const Simulation& sim,
+                                  const SiloDevice& dev, const Protocol& proto,
+                                  SnapshotWriter& writer, const std::string& error, double wall,
+                                  double compute_seconds, double particle_steps);
 int resume_silo(const std::string& dir, const SiloRunOptions& options);
 
 }  // namespace silodem

@@ -36,6 +36,14 @@ struct HertzMindlin {
         normal_damping(-2.0 * Kokkos::sqrt(5.0 / 6.0) * c.beta * Kokkos::sqrt(2.0 * c.e_star)),
         tangential_damping(-2.0 * Kokkos::sqrt(5.0 / 6.0) * c.beta * Kokkos::sqrt(8.0 * c.g_star)),
         friction(c.friction) {}
+  // The same coefficients; the friction terms are simply not evaluated without Friction.
+  template <bool Other>
+  KOKKOS_FORCEINLINE_FUNCTION explicit HertzMindlin(const HertzMindlin<Other>& o)
+      : e_star(o.e_star),
+        g_star(o.g_star),
+        normal_damping(o.normal_damping),
+        tangential_damping(o.tangential_damping),
+        friction(o.friction) {}
 
   // overlap > 0, n the unit normal from the partner (or wall) towards grain i, v_rel the
   // velocity of i's contact point relative to the partner's. The tangential spring is

@@ -9,22 +9,20 @@ namespace silodem {
 
 struct DeepContactWatch {
   static constexpr unsigned long long none = ~0ull;
-  // The pair seen, as (id_a << 32 | id_b), id_b all ones for a wall; the smallest key wins, so
-  // what is reported does not depend on the thread order.
+  // The pair seen, as grain indices (i << 32 | j), j all ones for a wall; the smallest key
+  // wins, so what is reported does not depend on the thread order. Indices, not ids: ids
+  // repeat across the replicas of an ensemble, and no re-sort happens before the report.
   Kokkos::View<unsigned long long, MemSpace> seen;
   real max_overlap = Kokkos::Experimental::infinity_v<real>;  // of the smaller radius
 
-  KOKKOS_INLINE_FUNCTION static unsigned long long key(ParticleId a, ParticleId b) {
-    const unsigned long long lo = b < 0 ? 0xffffffffull : static_cast<unsigned long long>(b) & 0x7fffffffull;
-    return ((static_cast<unsigned long long>(a) & 0x7fffffffull) << 32) | lo;
+  KOKKOS_INLINE_FUNCTION static unsigned long long key(int i, int j) {
+    const unsigned long long lo = j < 0 ? 0xffffffffull : static_cast<unsigned long long>(j);
+    return (static_cast<unsigned long long>(i) << 32) | lo;
   }
-  // ids(): the pair's ids, read only for a contact that is too deep (off the hot path).
-  template <class Ids>
-  KOKKOS_INLINE_FUNCTION void check(real overlap, real r_small, const Ids& ids) const {
-    if (overlap > max_overlap * r_small && seen.data() != nullptr) {
-      const auto [a, b] = ids();
-      Kokkos::atomic_min(&seen(), key(a, b));
-    }
+  // j = -1 for a wall.
+  KOKKOS_INLINE_FUNCTION void check(real overlap, real r_small, int i, int j) const {
+    if (overlap > max_overlap * r_small && seen.data() != nullptr)
+      Kokkos::atomic_min(&seen(), key(i, j));
   }
 };
 

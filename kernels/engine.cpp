@@ -43,7 +43,7 @@ const char* axis_name(int a) {
 // Writes the staged grains into p from slot `offset` on. Their force and torque: gravity and
 // nothing else until the next evaluation; no wall history.
 void place_new_grains(const ExecSpace& exec, const Particles& staged, const Particles& p,
-                      int offset, Vec3 g) {
+                      int offset, Vec3 g, int replica) {
   Kokkos::parallel_for(
       "silodem::place_new_grains", Kokkos::RangePolicy<ExecSpace>(exec, 0, staged.count),
       KOKKOS_LAMBDA(const int k) {
@@ -55,6 +55,7 @@ void place_new_grains(const ExecSpace& exec, const Particles& staged, const Part
         p.inv_mass(i) = staged.inv_mass(k);
         p.inv_inertia(i) = staged.inv_inertia(k);
         p.id(i) = staged.id(k);
+        p.replica(i) = replica;
         store(p.force, i, (1.0 / p.inv_mass(i)) * g);
         store(p.torque, i, Vec3{0, 0, 0});
         for (int f = 0; f < static_cast<int>(p.wall_spring.extent(1)); ++f)
@@ -67,6 +68,24 @@ void copy_grains(const ExecSpace& exec, const Particles& src, const Particles& d
   Kokkos::parallel_for(
       "silodem::copy_grains", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
       KOKKOS_LAMBDA(const int i) { copy_grain(src, i, dst, i); });
+}
+
+// The grains of the replicas due for a rebuild: periodic coordinates wrapped, and the build
+// position set to where they are. The others keep the build position of their last build,
+// so that they bin and list exactly as they did then.
+void prepare_build(const ExecSpace& exec, const Particles& p, const RebuildFlags& due, Vec3 lo,
+                   const PeriodicBox& box) {
+  Kokkos::parallel_for(
+      "silodem::prepare_build", Kokkos::RangePolicy<ExecSpace>(exec, 0, p.count),
+      KOKKOS_LAMBDA(const int i) {
+        if (!due(p.replica(i))) return;
+        Vec3 x = load(p.position, i);
+        if (box.length.x > 0) x.x -= box.length.x * Kokkos::floor((x.x - lo.x) / box.length.x);
+        if (box.length.y > 0) x.y -= box.length.y * Kokkos::floor((x.y - lo.y) / box.length.y);
+        if (box.length.z > 0) x.z -= box.length.z * Kokkos::floor((x.z - lo.z) / box.length.z);
+        store(p.position, i, x);
+        for (int a = 0; a < 3; ++a) p.position_at_build(i, a) = p.position(i, a);
+      });
 }
 
 // Grains outside the non-periodic bounds, or with a NaN coordinate.
@@ -114,8 +133,7 @@ struct Health {
 };
 
 Health measure_health(const ExecSpace& exec, const Particles& p, const NeighborList& l,
-                      const PeriodicBox& box, const WallSet& walls, const HertzMindlin<false>& pair,
-                      const HertzMindlin<false>& wall_law) {
+                      const PeriodicBox& box, const WallSet& walls, const ReplicaTable& replicas) {
   Health h;
   using Worst = Kokkos::MaxLoc<real, int>;
   Kokkos::parallel_reduce(
@@ -124,6 +142,8 @@ Health measure_health(const ExecSpace& exec, const Particles& p, const NeighborL
                     typename Worst::value_type& wall, real& ke, real& elastic, real& mass) {
         const Vec3 x = load(p.position, i), v = load(p.velocity, i),
                    w = load(p.angular_velocity, i);
+        const int rep = p.replica(i);
+        const HertzMindlin<false> pair(replicas(rep).pair_law), wall_law(replicas(rep).wall_law);
         const real all = x.x + x.y + x.z + v.x + v.y + v.z + w.x + w.y + w.z;
         if (!Kokkos::isfinite(all) && i < bad) bad = i;
         for (int s = l.offsets(i); s < l.offsets(i + 1); ++s) {
@@ -139,7 +159,7 @@ Health measure_health(const ExecSpace& exec, const Particles& p, const NeighborL
           if (overlap > 0) elastic += pair.normal_energy(overlap, ri * rj / (ri + rj));
         }
         const real r = p.radius(i);
-        walls.for_each_distance(x, [&](real distance) {
+        walls.for_each_distance(x, rep, [&](real distance) {
           const real overlap = r - distance;
           if (overlap / r > wall.val) {
             wall.val = overlap / r;
@@ -153,6 +173,50 @@ Health measure_health(const ExecSpace& exec, const Particles& p, const NeighborL
       Kokkos::Min<int>(h.first_non_finite), Worst(h.worst_overlap), Worst(h.worst_wall),
       Kokkos::Sum<real>(h.kinetic), Kokkos::Sum<real>(h.elastic), Kokkos::Sum<real>(h.mass));
   return h;
+}
+
+KOKKOS_INLINE_FUNCTION real grain_kinetic_energy(const Particles& p, int i) {
+  return 0.5 * norm2(load(p.velocity, i)) / p.inv_mass(i) +
+         0.5 * norm2(load(p.angular_velocity, i)) / p.inv_inertia(i);
+}
+
+// Grains [b, e) of p inside region r (every grain of the range without a region).
+double kinetic_energy_of(const ExecSpace& exec, const Particles& p, int b, int e,
+                         const PerturbationRegion* region) {
+  real sum = 0;
+  const bool all = region == nullptr;
+  const PerturbationRegion r = all ? PerturbationRegion{} : *region;
+  Kokkos::parallel_reduce(
+      all ? "silodem::kinetic_energy" : "silodem::kinetic_energy_in_region",
+      Kokkos::RangePolicy<ExecSpace>(exec, b, e),
+      KOKKOS_LAMBDA(const int i, real& acc) {
+        if (all || r.contains(load(p.position, i))) acc += grain_kinetic_energy(p, i);
+      },
+      sum);
+  return sum;
+}
+
+// Moves the grains of [b, e) whose id is listed.
+void move_grains(const ExecSpace& exec, const Particles& p, int b, int e,
+                 const Kokkos::View<ParticleId*, MemSpace>& ids, const StateView& x,
+                 const StateView& v) {
+  const int k = static_cast<int>(ids.extent(0));
+  Kokkos::parallel_for(
+      "silodem::relocate", Kokkos::RangePolicy<ExecSpace>(exec, b, e), KOKKOS_LAMBDA(const int i) {
+        for (int q = 0; q < k; ++q) {
+          if (p.id(i) != ids(q)) continue;
+          for (int a = 0; a < 3; ++a) {
+            p.position(i, a) = x(q, a);
+            p.velocity(i, a) = v(q, a);
+          }
+          for (int f = 0; f < static_cast<int>(p.wall_spring.extent(1)); ++f)
+            for (int a = 0; a < 3; ++a) p.wall_spring(i, f, a) = 0;
+        }
+      });
+}
+
+bool same_vec(const Vec3d& a, const Vec3d& b) {
+  return a[0] == b[0] && a[1] == b[1] && a[2] == b[2];
 }
 
 }  // namespace
@@ -175,35 +239,78 @@ ContactConstants grain_wall_constants(const Material& g, const Material& w) {
   return c;
 }
 
-Engine::Engine(const SystemSpec& spec, const ExecSpace& exec) : exec_(exec) {
-  init_common(spec);
-  allocate(static_cast<int>(spec.grains.size()));
-  upload_grains(spec.grains, 0);
+Engine::Engine(const SystemSpec& spec, const ExecSpace& exec)
+    : Engine(std::vector<SystemSpec>{spec}, exec) {}
+
+Engine::Engine(const std::vector<SystemSpec>& specs, const ExecSpace& exec) : exec_(exec) {
+  init_common(specs);
+  int n = 0;
+  for (const SystemSpec& s : specs) n += static_cast<int>(s.grains.size());
+  allocate(n);
+  int offset = 0;
+  for (size_t r = 0; r < specs.size(); ++r) {
+    upload_grains(specs[r].grains, offset, static_cast<int>(r));
+    rep_[r].count = static_cast<int>(specs[r].grains.size());
+    offset += rep_[r].count;
+  }
   rebuild();
   rebuilds_ = 0;
-  check_initial_overlaps(spec.overlap_tolerance);
+  for (Replica& r : rep_) r.rebuilds = 0;
+  check_initial_overlaps(specs[0].overlap_tolerance);
   // Forces at t = 0, without advancing the springs.
-  compute_forces(0.0, 0.0);
+  compute_forces(false);
   reset_energy_reference();
   exec_.fence("silodem::Engine::Engine");
 }
 
 Engine::Engine(const SystemSpec& spec, const EngineState& state, const ExecSpace& exec)
+    : Engine(std::vector<SystemSpec>{spec}, std::vector<EngineState>{state}, exec) {}
+
+Engine::Engine(const std::vector<SystemSpec>& specs, const std::vector<EngineState>& states,
+               const ExecSpace& exec)
     : exec_(exec) {
-  init_common(spec);
-  restore(state);
+  init_common(specs);
+  restore(states);
   reset_energy_reference();
   exec_.fence("silodem::Engine::Engine(state)");
 }
 
+Kokkos::pair<int, int> Engine::block(int r) const {
+  if (r < 0) return {0, p_.count};
+  if (r >= replica_count())
+    throw std::out_of_range("replica " + std::to_string(r) + " of an ensemble of " +
+                            std::to_string(replica_count()));
+  return {rep_[r].begin, rep_[r].begin + rep_[r].count};
+}
+
+std::string Engine::replica_label(int r) const {
+  return replica_count() > 1 ? " (replica " + std::to_string(r) + ")" : "";
+}
+
+void Engine::update_blocks() {
+  int begin = 0;
+  for (Replica& r : rep_) {
+    r.begin = begin;
+    begin += r.count;
+  }
+}
+
 EngineState Engine::save_state() const {
+  if (replica_count() != 1)
+    throw std::logic_error("Engine::save_state(): an ensemble saves one state per replica");
+  return save_state(0);
+}
+
+EngineState Engine::save_state(int r) const {
   exec_.fence("silodem::Engine::save_state");
+  const auto [b, e] = block(r);
+  const Replica& R = rep_[r];
   EngineState st;
   st.steps = steps_;
-  st.rebuilds = rebuilds_;
-  st.time = time_;
+  st.rebuilds = R.rebuilds;
+  st.time = time(r);
   st.grid_origin = to_array(grid_.origin);
-  const GrainSnapshot g = snapshot();
+  const GrainSnapshot g = snapshot(r);
   st.id = g.id;
   st.radius = g.radius;
   st.position = g.position;
@@ -213,64 +320,85 @@ EngineState Engine::save_state() const {
   st.torque = g.torque;
   auto hb = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.position_at_build);
   auto hs = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.wall_spring);
-  const int n = p_.count, nf = static_cast<int>(p_.wall_spring.extent(1));
+  const int n = e - b, nf = static_cast<int>(p_.wall_spring.extent(1));
   st.position_at_build.resize(n);
   st.wall_features = nf;
   st.wall_spring.resize(static_cast<size_t>(n) * nf * 3);
   for (int i = 0; i < n; ++i)
     for (int a = 0; a < 3; ++a) {
-      st.position_at_build[i][a] = hb(i, a);
+      st.position_at_build[i][a] = hb(b + i, a);
       for (int f = 0; f < nf; ++f)
-        st.wall_spring[(static_cast<size_t>(i) * nf + f) * 3 + a] = hs(i, f, a);
+        st.wall_spring[(static_cast<size_t>(i) * nf + f) * 3 + a] = hs(b + i, f, a);
     }
-  const int pairs = list_.pairs;
-  if (pairs > 0) {
-    auto hp = Kokkos::create_mirror_view_and_copy(
-        Kokkos::HostSpace(), Kokkos::subview(list_.partners, Kokkos::make_pair(0, pairs)));
-    st.list_partners.assign(hp.data(), hp.data() + pairs);
+  if (list_.pairs > 0) {
+    auto off = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.offsets);
+    auto hp = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.partners);
+    // A replica owns the slots of its grains, a contiguous range: its partners are its own.
+    const int s0 = off(b), s1 = off(e);
+    for (int s = s0; s < s1; ++s) st.list_partners.push_back(hp(s) - b);
     if (pair_friction_) {
       auto hsp = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.tangential_spring);
-      st.list_springs.resize(static_cast<size_t>(pairs) * 3);
-      for (int k = 0; k < pairs; ++k)
-        for (int a = 0; a < 3; ++a) st.list_springs[static_cast<size_t>(k) * 3 + a] = hsp(k, a);
+      st.list_springs.resize(static_cast<size_t>(s1 - s0) * 3);
+      for (int s = s0; s < s1; ++s)
+        for (int a = 0; a < 3; ++a)
+          st.list_springs[static_cast<size_t>(s - s0) * 3 + a] = hsp(s, a);
     }
   }
   st.silo = silo_;
   if (silo_) {
-    st.counters = silo_counters();
-    st.planes = {hooks_.detector_z, hooks_.reinject_z};
+    st.counters = silo_counters(r);
+    st.planes = R.planes;
     auto hid = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), hooks_.reinject_ids);
-    for (long long k = 0; k < st.counters.reinjected; ++k) st.reinject_ids.push_back(hid(k));
+    for (long long k = 0; k < st.counters.reinjected; ++k) st.reinject_ids.push_back(hid(r, k));
   }
-  st.perturbation = perturbation_;
-  for (const FloorWithHoleWall& f : floors_host_)
-    st.floor_open.push_back(static_cast<char>(f.open));
+  st.perturbation = R.perturbation;
+  for (const FloorWithHoleWall& f : R.floors) st.floor_open.push_back(static_cast<char>(f.open));
   return st;
 }
 
-void Engine::restore(const EngineState& st) {
-  const int n = static_cast<int>(st.id.size());
-  if (st.wall_features != std::max(walls_.feature_count(), 1))
-    throw std::invalid_argument("checkpoint has " + std::to_string(st.wall_features) +
-                                " wall features, the scene " +
-                                std::to_string(walls_.feature_count()));
-  allocate(n);
-  std::vector<GrainSpec> grains(n);
-  for (int i = 0; i < n; ++i) {
-    grains[i].id = st.id[i];
-    grains[i].diameter = 2.0 * st.radius[i];
-    grains[i].position = st.position_at_build[i];  // the list is rebuilt where it was built
-    grains[i].velocity = st.velocity[i];
-    grains[i].angular_velocity = st.angular_velocity[i];
+void Engine::restore(const std::vector<EngineState>& states) {
+  const int nr = replica_count();
+  if (static_cast<int>(states.size()) != nr)
+    throw std::invalid_argument(std::to_string(states.size()) + " saved states for " +
+                                std::to_string(nr) + " replicas");
+  int n = 0;
+  for (int r = 0; r < nr; ++r) {
+    const EngineState& st = states[r];
+    if (st.wall_features != std::max(walls_.feature_count(), 1))
+      throw std::invalid_argument("checkpoint has " + std::to_string(st.wall_features) +
+                                  " wall features, the scene " +
+                                  std::to_string(walls_.feature_count()));
+    if (st.steps != states[0].steps || !same_vec(st.grid_origin, states[0].grid_origin))
+      throw std::invalid_argument("the saved replicas are not at the same step (replica " +
+                                  std::to_string(r) + ")");
+    n += static_cast<int>(st.id.size());
   }
-  upload_grains(grains, 0);
-  for (size_t k = 0; k < floors_host_.size() && k < st.floor_open.size(); ++k)
-    floors_host_[k].open = st.floor_open[k];
+  allocate(n);
+  int offset = 0;
+  for (int r = 0; r < nr; ++r) {
+    const EngineState& st = states[r];
+    const int k = static_cast<int>(st.id.size());
+    std::vector<GrainSpec> grains(k);
+    for (int i = 0; i < k; ++i) {
+      grains[i].id = st.id[i];
+      grains[i].diameter = 2.0 * st.radius[i];
+      grains[i].position = st.position_at_build[i];  // the list is rebuilt where it was built
+      grains[i].velocity = st.velocity[i];
+      grains[i].angular_velocity = st.angular_velocity[i];
+    }
+    upload_grains(grains, offset, r);
+    rep_[r].count = k;
+    offset += k;
+    for (size_t q = 0; q < rep_[r].floors.size() && q < st.floor_open.size(); ++q)
+      rep_[r].floors[q].open = st.floor_open[q];
+  }
+  update_blocks();
   upload_floors();
-  grid_.origin = to_vec(st.grid_origin);
+  grid_.origin = to_vec(states[0].grid_origin);
+  Kokkos::deep_copy(exec_, p_.position_at_build, p_.position);
   // Binning at the build positions must give back the saved order: the saved grains are
   // sorted by the cells of those positions, ties by id.
-  bins_.bin(exec_, grid_, p_);
+  bins_.bin(exec_, grid_, nr, p_);
   {
     auto perm = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), bins_.perm);
     for (int i = 0; i < n; ++i)
@@ -281,25 +409,30 @@ void Engine::restore(const EngineState& st) {
   }
   list_.build(exec_, grid_, box_, p_, bins_.cell_start, skin_);
   pair_buffers_.reserve(list_.capacity(), pair_friction_);
-  if (list_.pairs != static_cast<int>(st.list_partners.size()))
-    throw std::invalid_argument("rebuilt neighbour list differs from the checkpoint's (" +
-                                std::to_string(list_.pairs) + " vs " +
-                                std::to_string(st.list_partners.size()) + " pairs)");
-  if (list_.pairs > 0) {
+  {
+    auto off = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.offsets);
     auto hp = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.partners);
-    for (int k = 0; k < list_.pairs; ++k)
-      if (hp(k) != st.list_partners[k])
-        throw std::invalid_argument("rebuilt neighbour list differs from the checkpoint's");
-    if (pair_friction_) {
-      auto hsp = Kokkos::create_mirror_view(list_.tangential_spring);
-      for (int k = 0; k < list_.pairs; ++k)
-        for (int a = 0; a < 3; ++a) hsp(k, a) = st.list_springs[static_cast<size_t>(k) * 3 + a];
-      Kokkos::deep_copy(exec_, list_.tangential_spring, hsp);
+    decltype(Kokkos::create_mirror_view(list_.tangential_spring)) hsp;
+    if (pair_friction_) hsp = Kokkos::create_mirror_view(list_.tangential_spring);
+    for (int r = 0; r < nr; ++r) {
+      const EngineState& st = states[r];
+      const auto [b, e] = block(r);
+      const int s0 = off(b), s1 = off(e);
+      if (s1 - s0 != static_cast<int>(st.list_partners.size()))
+        throw std::invalid_argument(
+            "rebuilt neighbour list differs from the checkpoint's (" + std::to_string(s1 - s0) +
+            " vs " + std::to_string(st.list_partners.size()) + " pairs)" + replica_label(r));
+      for (int s = s0; s < s1; ++s) {
+        if (hp(s) - b != st.list_partners[s - s0])
+          throw std::invalid_argument("rebuilt neighbour list differs from the checkpoint's" +
+                                      replica_label(r));
+        if (pair_friction_)
+          for (int a = 0; a < 3; ++a)
+            hsp(s, a) = st.list_springs[static_cast<size_t>(s - s0) * 3 + a];
+      }
     }
+    if (pair_friction_ && list_.pairs > 0) Kokkos::deep_copy(exec_, list_.tangential_spring, hsp);
   }
-  // The list was built here. (Before filling the mirrors below: on a host backend a mirror
-  // is the view itself.)
-  Kokkos::deep_copy(exec_, p_.position_at_build, p_.position);
   exec_.fence("silodem::Engine::restore");
   // Now the state of the moment: positions, forces, wall springs.
   auto hx = Kokkos::create_mirror_view(p_.position);
@@ -307,38 +440,52 @@ void Engine::restore(const EngineState& st) {
   auto ht = Kokkos::create_mirror_view(p_.torque);
   auto hs = Kokkos::create_mirror_view(p_.wall_spring);
   const int nf = static_cast<int>(p_.wall_spring.extent(1));
-  for (int i = 0; i < n; ++i)
-    for (int a = 0; a < 3; ++a) {
-      hx(i, a) = st.position[i][a];
-      hf(i, a) = st.force[i][a];
-      ht(i, a) = st.torque[i][a];
-      for (int f = 0; f < nf; ++f)
-        hs(i, f, a) = st.wall_spring[(static_cast<size_t>(i) * nf + f) * 3 + a];
-    }
+  for (int r = 0; r < nr; ++r) {
+    const EngineState& st = states[r];
+    const int b = rep_[r].begin;
+    for (int i = 0; i < rep_[r].count; ++i)
+      for (int a = 0; a < 3; ++a) {
+        hx(b + i, a) = st.position[i][a];
+        hf(b + i, a) = st.force[i][a];
+        ht(b + i, a) = st.torque[i][a];
+        for (int f = 0; f < nf; ++f)
+          hs(b + i, f, a) = st.wall_spring[(static_cast<size_t>(i) * nf + f) * 3 + a];
+      }
+  }
   Kokkos::deep_copy(exec_, p_.position, hx);
   Kokkos::deep_copy(exec_, p_.force, hf);
   Kokkos::deep_copy(exec_, p_.torque, ht);
   Kokkos::deep_copy(exec_, p_.wall_spring, hs);
-  steps_ = st.steps;
-  rebuilds_ = st.rebuilds;
-  time_ = st.time;
-  if (st.silo) {
-    enable_silo(st.planes);
-    auto h = Kokkos::create_mirror_view(hooks_.counters);
-    h(crossings_down) = st.counters.crossings_down;
-    h(crossings_up) = st.counters.crossings_up;
-    h(last_crossing_step) = st.counters.last_crossing_step;
-    h(reinject_count) = static_cast<long long>(st.reinject_ids.size());
-    Kokkos::deep_copy(exec_, hooks_.counters, h);
-    auto hid = Kokkos::create_mirror_view(hooks_.reinject_ids);
-    for (size_t k = 0; k < st.reinject_ids.size(); ++k) hid(k) = st.reinject_ids[k];
-    Kokkos::deep_copy(exec_, hooks_.reinject_ids, hid);
+  steps_ = states[0].steps;
+  rebuilds_ = 0;
+  for (int r = 0; r < nr; ++r) {
+    rep_[r].rebuilds = states[r].rebuilds;
+    rebuilds_ = std::max(rebuilds_, states[r].rebuilds);
   }
-  set_perturbation(st.perturbation);
+  for (int r = 0; r < nr; ++r) {
+    const EngineState& st = states[r];
+    if (st.silo) {
+      enable_silo(r, st.planes);
+      auto c = Kokkos::create_mirror_view(hooks_.counters);
+      Kokkos::deep_copy(c, hooks_.counters);
+      c(r, crossings_down) = st.counters.crossings_down;
+      c(r, crossings_up) = st.counters.crossings_up;
+      c(r, last_crossing_step) = st.counters.last_crossing_step;
+      c(r, reinject_count) = static_cast<long long>(st.reinject_ids.size());
+      Kokkos::deep_copy(exec_, hooks_.counters, c);
+      auto hid = Kokkos::create_mirror_view(hooks_.reinject_ids);
+      Kokkos::deep_copy(hid, hooks_.reinject_ids);
+      for (size_t k = 0; k < st.reinject_ids.size(); ++k) hid(r, k) = st.reinject_ids[k];
+      Kokkos::deep_copy(exec_, hooks_.reinject_ids, hid);
+    }
+    set_perturbation(r, st.perturbation);
+  }
 }
 
-void Engine::init_common(const SystemSpec& spec) {
-  if (!(spec.timestep > 0)) throw std::invalid_argument("timestep must be > 0");
+void Engine::init_common(const std::vector<SystemSpec>& specs) {
+  if (specs.empty()) throw std::invalid_argument("an ensemble needs at least one replica");
+  const SystemSpec& spec = specs[0];
+  const int nr = static_cast<int>(specs.size());
   if (spec.stability.check_every < 1)
     throw std::invalid_argument("stability.check_every must be >= 1");
   stability_ = spec.stability;
@@ -346,23 +493,85 @@ void Engine::init_common(const SystemSpec& spec) {
   Kokkos::deep_copy(deep_.seen, DeepContactWatch::none);
   deep_.max_overlap = stability_.max_overlap;
   if (!(spec.skin >= 0)) throw std::invalid_argument("skin must be >= 0");
-  dt_ = spec.timestep;
   skin_ = spec.skin;
   rebuild_every_ = spec.rebuild_every;
   if (rebuild_every_ < 0)
     throw std::invalid_argument("rebuild_every = " + std::to_string(rebuild_every_) +
                                 ": must be 0 (on displacement) or a number of steps");
-  gravity_ = to_vec(spec.gravity);
   domain_min_ = to_vec(spec.domain.min);
   domain_max_ = to_vec(spec.domain.max);
-  grain_material_ = spec.grain_material;
-  pair_constants_ = grain_grain_constants(spec.grain_material);
-  wall_constants_ = grain_wall_constants(spec.grain_material, spec.wall_material);
   pair_friction_ = spec.grain_material.friction > 0;
   wall_friction_ = spec.wall_material.friction > 0;
+  // What the replicas share: one grid, one list, one set of wall types, one kernel variant.
+  for (int r = 1; r < nr; ++r) {
+    const SystemSpec& s = specs[r];
+    auto differs = [&](const std::string& what) {
+      throw std::invalid_argument(
+          "replica " + std::to_string(r) + ": " + what +
+          " differs from replica 0's; the replicas of an ensemble share the domain, the skin, "
+          "the rebuild policy, the stability watch, the wall types and whether grains and "
+          "walls have friction");
+    };
+    if (!same_vec(s.domain.min, spec.domain.min) || !same_vec(s.domain.max, spec.domain.max) ||
+        s.domain.periodic != spec.domain.periodic)
+      differs("the domain");
+    if (s.skin != spec.skin) differs("the skin");
+    if (s.rebuild_every != spec.rebuild_every) differs("run.rebuild_every");
+    if (s.stability.check_every != spec.stability.check_every ||
+        s.stability.max_overlap != spec.stability.max_overlap ||
+        s.stability.energy_jump != spec.stability.energy_jump)
+      differs("the stability watch");
+    if ((s.grain_material.friction > 0) != pair_friction_ ||
+        (s.wall_material.friction > 0) != wall_friction_)
+      differs("whether there is friction");
+    if (s.overlap_tolerance != spec.overlap_tolerance) differs("run.initial_overlap_tolerance");
+    if (s.walls.size() != spec.walls.size()) differs("the number of walls");
+    for (size_t w = 0; w < s.walls.size(); ++w)
+      if (s.walls[w].type != spec.walls[w].type ||
+          (s.walls[w].type == WallType::floor_with_hole && s.walls[w].hole != spec.walls[w].hole))
+        differs("the type of " + s.walls[w].name);
+  }
+  rep_.assign(nr, Replica{});
+  for (int r = 0; r < nr; ++r) {
+    const SystemSpec& s = specs[r];
+    if (!(s.timestep > 0)) throw std::invalid_argument("timestep must be > 0");
+    Replica& R = rep_[r];
+    R.grain_material = s.grain_material;
+    R.pair_constants = grain_grain_constants(s.grain_material);
+    R.wall_constants = grain_wall_constants(s.grain_material, s.wall_material);
+    R.physics.dt = s.timestep;
+    R.physics.gravity = to_vec(s.gravity);
+    R.physics.pair_law = HertzMindlin<true>(R.pair_constants);
+    R.physics.wall_law = HertzMindlin<true>(R.wall_constants);
+    R.physics.active = 1;
+  }
   list_.with_springs = old_list_.with_springs = pair_friction_;
-  build_walls(spec);
+  build_walls(specs);
   setup_grid(spec);
+  for (int r = 1; r < nr; ++r) {
+    double r_max = 0.5 * specs[r].max_grain_diameter;
+    for (const GrainSpec& g : specs[r].grains) r_max = std::max(r_max, 0.5 * g.diameter);
+    if (static_cast<real>(r_max) != max_radius_)
+      throw std::invalid_argument("replica " + std::to_string(r) +
+                                  ": the largest grain differs from replica 0's; the replicas of "
+                                  "an ensemble share the cell grid");
+  }
+  physics_ = ReplicaTable("silodem::replica_physics", nr);
+  rebuild_due_ = RebuildFlags("silodem::rebuild_due", nr);
+  upload_physics();
+}
+
+void Engine::upload_physics() {
+  auto h = Kokkos::create_mirror_view(physics_);
+  for (int r = 0; r < replica_count(); ++r) h(r) = rep_[r].physics;
+  Kokkos::deep_copy(exec_, physics_, h);
+}
+
+void Engine::set_active(int r, bool active) {
+  block(r);
+  if ((rep_[r].physics.active != 0) == active) return;
+  rep_[r].physics.active = active ? 1 : 0;
+  upload_physics();
 }
 
 void Engine::allocate(int n) {
@@ -371,8 +580,8 @@ void Engine::allocate(int n) {
   scratch_ = Particles("silodem::grains_sorted::", n, nf);
 }
 
-// Writes grains[k] into slot offset + k; masses and inertias from the grain material.
-void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset) {
+// Writes grains[k] into slot offset + k, in replica r; masses and inertias from its material.
+void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset, int r) {
   const int n = static_cast<int>(grains.size());
   if (n == 0) return;
   // Staged through contiguous views of their own: a strided subview of a device array cannot
@@ -385,7 +594,7 @@ void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset) {
   auto him = Kokkos::create_mirror_view(staged.inv_mass);
   auto hii = Kokkos::create_mirror_view(staged.inv_inertia);
   auto hid = Kokkos::create_mirror_view(staged.id);
-  const double rho = grain_material_.density;
+  const double rho = rep_[r].grain_material.density;
   const double max_d = 2.0 * max_radius_;
   for (int i = 0; i < n; ++i) {
     const GrainSpec& g = grains[i];
@@ -394,16 +603,16 @@ void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset) {
       throw std::invalid_argument(
           "grain " + std::to_string(g.id) + " of diameter " + std::to_string(g.diameter) +
           " m is larger than the cell grid was made for (" + std::to_string(max_d) + " m)");
-    const double r = 0.5 * g.diameter;
-    const double m = rho * 4.0 / 3.0 * kPi * r * r * r;
+    const double rad = 0.5 * g.diameter;
+    const double m = rho * 4.0 / 3.0 * kPi * rad * rad * rad;
     for (int a = 0; a < 3; ++a) {
       hx(i, a) = g.position[a];
       hv(i, a) = g.velocity[a];
       hw(i, a) = g.angular_velocity[a];
     }
-    hr(i) = r;
+    hr(i) = rad;
     him(i) = 1.0 / m;
-    hii(i) = 1.0 / (0.4 * m * r * r);
+    hii(i) = 1.0 / (0.4 * m * rad * rad);
     hid(i) = g.id;
   }
   Kokkos::deep_copy(exec_, staged.position, hx);
@@ -413,51 +622,60 @@ void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset) {
   Kokkos::deep_copy(exec_, staged.inv_mass, him);
   Kokkos::deep_copy(exec_, staged.inv_inertia, hii);
   Kokkos::deep_copy(exec_, staged.id, hid);
-  place_new_grains(exec_, staged, p_, offset, gravity_);
+  place_new_grains(exec_, staged, p_, offset, rep_[r].physics.gravity, r);
 }
 
-void Engine::build_walls(const SystemSpec& spec) {
+void Engine::build_walls(const std::vector<SystemSpec>& specs) {
   std::vector<PlaneWall> planes;
   std::vector<RectangleWall> rects;
   std::vector<CylinderWall> cyls;
   std::vector<FloorWithHoleWall> floors;
-  std::vector<int> order[4];
-  for (size_t idx = 0; idx < spec.walls.size(); ++idx) {
-    const WallSpec& w = spec.walls[idx];
-    order[static_cast<int>(w.type)].push_back(static_cast<int>(idx));
-    switch (w.type) {
-      case WallType::plane:
-        planes.push_back({to_vec(w.point), unit(w.normal, w.name + ".normal")});
-        break;
-      case WallType::rectangle: {
-        const Vec3 n = unit(w.normal, w.name + ".normal");
-        Vec3 u = to_vec(w.axis_u);
-        u -= dot(u, n) * n;
-        if (!(norm(u) > 1e-12))
-          throw std::invalid_argument(w.name + ".axis_u must not be parallel to the normal");
-        u = (1.0 / norm(u)) * u;
-        rects.push_back({to_vec(w.point), u, cross(n, u), w.half_u, w.half_v});
-        break;
+  for (size_t r = 0; r < specs.size(); ++r) {
+    std::vector<int> order[4];
+    for (size_t idx = 0; idx < specs[r].walls.size(); ++idx) {
+      const WallSpec& w = specs[r].walls[idx];
+      order[static_cast<int>(w.type)].push_back(static_cast<int>(idx));
+      switch (w.type) {
+        case WallType::plane:
+          planes.push_back({to_vec(w.point), unit(w.normal, w.name + ".normal")});
+          break;
+        case WallType::rectangle: {
+          const Vec3 n = unit(w.normal, w.name + ".normal");
+          Vec3 u = to_vec(w.axis_u);
+          u -= dot(u, n) * n;
+          if (!(norm(u) > 1e-12))
+            throw std::invalid_argument(w.name + ".axis_u must not be parallel to the normal");
+          u = (1.0 / norm(u)) * u;
+          rects.push_back({to_vec(w.point), u, cross(n, u), w.half_u, w.half_v});
+          break;
+        }
+        case WallType::cylinder:
+          cyls.push_back({to_vec(w.point), unit(w.axis, w.name + ".axis"), w.radius});
+          break;
+        case WallType::floor_with_hole: {
+          FloorWithHoleWall f{};
+          f.point = to_vec(w.point);
+          f.normal = unit(w.normal, w.name + ".normal");
+          Vec3 u = to_vec(w.axis_u);
+          u -= dot(u, f.normal) * f.normal;
+          if (w.hole == HoleShape::slot && !(norm(u) > 1e-12))
+            throw std::invalid_argument(w.name + ".slot_axis must not be parallel to the normal");
+          f.slot_axis = norm(u) > 1e-12 ? (1.0 / norm(u)) * u : Vec3{0, 0, 0};
+          f.across = cross(f.normal, f.slot_axis);
+          f.half_width = 0.5 * w.hole_diameter;
+          f.kind =
+              w.hole == HoleShape::circle ? FloorWithHoleWall::circle : FloorWithHoleWall::slot;
+          f.open = w.open ? 1 : 0;
+          floors.push_back(f);
+          rep_[r].floors.push_back(f);
+          break;
+        }
       }
-      case WallType::cylinder:
-        cyls.push_back({to_vec(w.point), unit(w.axis, w.name + ".axis"), w.radius});
-        break;
-      case WallType::floor_with_hole: {
-        FloorWithHoleWall f{};
-        f.point = to_vec(w.point);
-        f.normal = unit(w.normal, w.name + ".normal");
-        Vec3 u = to_vec(w.axis_u);
-        u -= dot(u, f.normal) * f.normal;
-        if (w.hole == HoleShape::slot && !(norm(u) > 1e-12))
-          throw std::invalid_argument(w.name + ".slot_axis must not be parallel to the normal");
-        f.slot_axis = norm(u) > 1e-12 ? (1.0 / norm(u)) * u : Vec3{0, 0, 0};
-        f.across = cross(f.normal, f.slot_axis);
-        f.half_width = 0.5 * w.hole_diameter;
-        f.kind = w.hole == HoleShape::circle ? FloorWithHoleWall::circle : FloorWithHoleWall::slot;
-        f.open = w.open ? 1 : 0;
-        floors.push_back(f);
-        break;
-      }
+    }
+    if (r == 0) {
+      wall_scene_index_.clear();
+      for (const auto& o : order)
+        wall_scene_index_.insert(wall_scene_index_.end(), o.begin(), o.end());
     }
   }
   auto upload = [&](auto& view, const auto& vec, const char* label) {
@@ -471,13 +689,11 @@ void Engine::build_walls(const SystemSpec& spec) {
   upload(walls_.rectangles, rects, "silodem::walls::rectangles");
   upload(walls_.cylinders, cyls, "silodem::walls::cylinders");
   upload(walls_.floors, floors, "silodem::walls::floors");
-  walls_.n_planes = static_cast<int>(planes.size());
-  walls_.n_rectangles = static_cast<int>(rects.size());
-  walls_.n_cylinders = static_cast<int>(cyls.size());
-  walls_.n_floors = static_cast<int>(floors.size());
-  floors_host_ = floors;
-  wall_scene_index_.clear();
-  for (const auto& o : order) wall_scene_index_.insert(wall_scene_index_.end(), o.begin(), o.end());
+  const int nr = static_cast<int>(specs.size());
+  walls_.n_planes = static_cast<int>(planes.size()) / nr;
+  walls_.n_rectangles = static_cast<int>(rects.size()) / nr;
+  walls_.n_cylinders = static_cast<int>(cyls.size()) / nr;
+  walls_.n_floors = static_cast<int>(floors.size()) / nr;
 }
 
 void Engine::setup_grid(const SystemSpec& spec) {
@@ -517,6 +733,10 @@ void Engine::setup_grid(const SystemSpec& spec) {
   grid_.dims[1] = static_cast<int>(dims[1]);
   grid_.dims[2] = static_cast<int>(dims[2]);
   grid_.inv_cell = {dims[0] / len[0], dims[1] / len[1], dims[2] / len[2]};
+  if (static_cast<long>(grid_.ncells()) * replica_count() > 2147483647L)
+    throw std::invalid_argument("an ensemble of " + std::to_string(replica_count()) +
+                                " replicas of " + std::to_string(grid_.ncells()) +
+                                " cells each is over the 2^31 cell index limit");
   periodic_ = false;
   for (int a = 0; a < 3; ++a) {
     const double l = grid_.periodic[a] ? len[a] : 0.0;
@@ -543,9 +763,10 @@ void Engine::check_domain() {
       const double h = a == 0 ? hi.x : (a == 1 ? hi.y : hi.z);
       if (std::isnan(x) || (!g.periodic[a] && (x < l || x > h))) {
         std::ostringstream m;
-        m << outside << " grain(s) outside the domain at t = " << time_ << " s (step " << steps_
-          << "); first: grain id " << s.id[i] << " at " << axis_name(a) << " = " << x
-          << " m, domain " << axis_name(a) << " in [" << l << ", " << h
+        m << outside << " grain(s) outside the domain at t = " << time(s.replica[i]) << " s (step "
+          << steps_ << "); first: grain id " << s.id[i] << replica_label(s.replica[i]) << " at "
+          << axis_name(a) << " = " << x << " m, domain " << axis_name(a) << " in [" << l << ", "
+          << h
           << "] m. Enlarge domain.min/domain.max, make the axis periodic, or close the "
              "domain with walls";
         throw SimulationError(m.str());
@@ -557,18 +778,20 @@ void Engine::check_domain() {
 void Engine::check_initial_overlaps(double tolerance) const {
   const real worst = max_relative_overlap(exec_, p_, list_, box_);
   if (worst <= tolerance) return;
-  const GrainSnapshot s = snapshot();
-  std::unordered_map<std::int64_t, double> radius_of;
-  for (size_t i = 0; i < s.id.size(); ++i) radius_of[s.id[i]] = s.radius[i];
-  for (const ContactRecord& c : contacts()) {
-    if (c.id_b < 0) continue;
-    const double d_min = 2 * std::min(radius_of[c.id_a], radius_of[c.id_b]);
-    if (c.overlap / d_min > tolerance * (1 - 1e-12)) {
-      std::ostringstream m;
-      m << "initial grains " << c.id_a << " and " << c.id_b << " overlap by " << c.overlap
-        << " m = " << c.overlap / d_min << " of the smaller diameter; at most " << tolerance
-        << " is accepted (run.initial_overlap_tolerance)";
-      throw std::invalid_argument(m.str());
+  for (int r = 0; r < replica_count(); ++r) {
+    const GrainSnapshot s = snapshot(r);
+    std::unordered_map<std::int64_t, double> radius_of;
+    for (size_t i = 0; i < s.id.size(); ++i) radius_of[s.id[i]] = s.radius[i];
+    for (const ContactRecord& c : contacts(r)) {
+      if (c.id_b < 0) continue;
+      const double d_min = 2 * std::min(radius_of[c.id_a], radius_of[c.id_b]);
+      if (c.overlap / d_min > tolerance * (1 - 1e-12)) {
+        std::ostringstream m;
+        m << "initial grains " << c.id_a << " and " << c.id_b << replica_label(r) << " overlap by "
+          << c.overlap << " m = " << c.overlap / d_min << " of the smaller diameter; at most "
+          << tolerance << " is accepted (run.initial_overlap_tolerance)";
+        throw std::invalid_argument(m.str());
+      }
     }
   }
   throw std::invalid_argument("initial grains overlap by " + std::to_string(worst) +
@@ -576,23 +799,14 @@ void Engine::check_initial_overlaps(double tolerance) const {
 }
 
 void Engine::rebuild() {
-  // Wrap periodic coordinates; lists and the skin criterion restart from here.
-  {
-    const Particles p = p_;
-    const Vec3 lo = domain_min_;
-    const PeriodicBox box = box_;
-    Kokkos::parallel_for(
-        "silodem::wrap_periodic", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p.count),
-        KOKKOS_LAMBDA(const int i) {
-          Vec3 x = load(p.position, i);
-          if (box.length.x > 0) x.x -= box.length.x * Kokkos::floor((x.x - lo.x) / box.length.x);
-          if (box.length.y > 0) x.y -= box.length.y * Kokkos::floor((x.y - lo.y) / box.length.y);
-          if (box.length.z > 0) x.z -= box.length.z * Kokkos::floor((x.z - lo.z) / box.length.z);
-          store(p.position, i, x);
-        });
-  }
+  Kokkos::deep_copy(exec_, rebuild_due_, 1);
+  rebuild_flagged();
+}
+
+void Engine::rebuild_flagged() {
+  prepare_build(exec_, p_, rebuild_due_, domain_min_, box_);
   check_domain();
-  bins_.bin(exec_, grid_, p_);
+  bins_.bin(exec_, grid_, replica_count(), p_);
   permute_into(exec_, p_, scratch_, bins_.perm);
   std::swap(p_, scratch_);
   std::swap(list_, old_list_);
@@ -600,7 +814,15 @@ void Engine::rebuild() {
   pair_buffers_.reserve(list_.capacity(), pair_friction_);
   // old_list_ indexes the grains as they were before the sort, i.e. scratch_.
   list_.transfer_springs(exec_, old_list_, scratch_, p_, bins_.perm);
-  Kokkos::deep_copy(exec_, p_.position_at_build, p_.position);
+  if (replica_count() == 1) {
+    ++rep_[0].rebuilds;
+  } else {
+    auto h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), rebuild_due_);
+    for (int r = 0; r < replica_count(); ++r)
+      if (h(r)) ++rep_[r].rebuilds;
+  }
+  Kokkos::deep_copy(exec_, rebuild_due_, 0);
+  update_blocks();
   ++rebuilds_;
 }
 
@@ -609,99 +831,137 @@ void Engine::shift_cell_grid(const Vec3d& offset) {
 }
 
 template <bool F, bool P>
-void Engine::launch_pairs(real spring_dt) {
-  PairForces<F, P> k{p_,   list_,     pair_buffers_, HertzMindlin<F>(pair_constants_),
-                     box_, spring_dt, deep_};
+void Engine::launch_pairs(bool advance) {
+  PairForces<F, P> k{p_, list_, pair_buffers_, physics_, box_, advance, deep_};
   Kokkos::parallel_for("silodem::pair_forces",
                        Kokkos::RangePolicy<ExecSpace>(exec_, 0, list_.pairs), k);
 }
 
 template <bool PF, bool WF>
-void Engine::launch_gather(real spring_dt, real half_dt) {
+void Engine::launch_gather(bool advance) {
   GatherAndKick<PF, WF> k{
-      p_,
-      list_,
-      pair_buffers_,
-      WallContacts<WF>{p_, walls_, HertzMindlin<WF>(wall_constants_), spring_dt, deep_},
-      gravity_,
-      half_dt};
+      p_,       list_,  pair_buffers_, WallContacts<WF>{p_, walls_, physics_, advance, deep_},
+      physics_, advance};
   Kokkos::parallel_for("silodem::gather_walls_kick",
                        Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count), k);
 }
 
-void Engine::compute_forces(real spring_dt, real half_dt) {
+void Engine::compute_forces(bool advance) {
   if (pair_friction_) {
     if (periodic_)
-      launch_pairs<true, true>(spring_dt);
+      launch_pairs<true, true>(advance);
     else
-      launch_pairs<true, false>(spring_dt);
+      launch_pairs<true, false>(advance);
   } else {
     if (periodic_)
-      launch_pairs<false, true>(spring_dt);
+      launch_pairs<false, true>(advance);
     else
-      launch_pairs<false, false>(spring_dt);
+      launch_pairs<false, false>(advance);
   }
   if (pair_friction_) {
     if (wall_friction_)
-      launch_gather<true, true>(spring_dt, half_dt);
+      launch_gather<true, true>(advance);
     else
-      launch_gather<true, false>(spring_dt, half_dt);
+      launch_gather<true, false>(advance);
   } else {
     if (wall_friction_)
-      launch_gather<false, true>(spring_dt, half_dt);
+      launch_gather<false, true>(advance);
     else
-      launch_gather<false, false>(spring_dt, half_dt);
+      launch_gather<false, false>(advance);
   }
 }
 
 void Engine::advance(long steps) {
   const real half_skin2 = 0.25 * skin_ * skin_;
+  const int nr = replica_count();
   for (long s = 0; s < steps; ++s) {
     real max_d2 = 0;
     const auto policy = Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count);
+    hooks_.step = steps_ + 1;
     if (silo_) {
-      hooks_.step = steps_ + 1;
-      hooks_.perturb.key =
-          mix64(perturbation_.seed ^ mix64(static_cast<std::uint64_t>(steps_ + 1)));
-      Kokkos::parallel_reduce("silodem::kick_drift", policy,
-                              KickDrift<true>{p_, dt_, hooks_, deep_}, Kokkos::Max<real>(max_d2));
+      Kokkos::parallel_reduce(
+          "silodem::kick_drift", policy,
+          KickDrift<true>{p_, physics_, rebuild_due_, half_skin2, hooks_, deep_},
+          Kokkos::Max<real>(max_d2));
     } else {
-      Kokkos::parallel_reduce("silodem::kick_drift", policy,
-                              KickDrift<false>{p_, dt_, hooks_, deep_}, Kokkos::Max<real>(max_d2));
+      Kokkos::parallel_reduce(
+          "silodem::kick_drift", policy,
+          KickDrift<false>{p_, physics_, rebuild_due_, half_skin2, hooks_, deep_},
+          Kokkos::Max<real>(max_d2));
     }
     if (max_d2 == Kokkos::Experimental::infinity_v<real>) report_deep_contact();
-    const bool due = rebuild_every_ > 0 ? (steps_ + 1) % rebuild_every_ == 0 : max_d2 > half_skin2;
-    if (due || rebuild_pending_) {
-      rebuild();
-      rebuild_pending_ = false;
+    bool due = false;
+    if (rebuild_every_ > 0) {
+      // A fixed interval: the displacement flags of the drift are overridden.
+      const bool all = (steps_ + 1) % rebuild_every_ == 0;
+      due = all;
+      for (const Replica& r : rep_) due = due || r.rebuild_pending;
+      if (due) {
+        auto h = Kokkos::create_mirror_view(rebuild_due_);
+        for (int r = 0; r < nr; ++r) {
+          h(r) = all || rep_[r].rebuild_pending ? 1 : 0;
+          rep_[r].rebuild_pending = false;
+        }
+        Kokkos::deep_copy(exec_, rebuild_due_, h);
+      }
+    } else {
+      due = max_d2 > half_skin2;
     }
-    compute_forces(dt_, 0.5 * dt_);
+    if (due) rebuild_flagged();
+    compute_forces(true);
     ++steps_;
-    time_ = steps_ * static_cast<double>(dt_);
     if (steps_ % stability_.check_every == 0) check_health();
   }
   exec_.fence("silodem::Engine::advance");
 }
 
-void Engine::enable_silo(const SiloPlanes& planes) {
+void Engine::enable_silo(int r, const SiloPlanes& planes) {
+  block(r);
   silo_ = true;
-  hooks_.detector_z = planes.detector_z;
-  hooks_.reinject_z = planes.reinject_z;
+  const int nr = replica_count();
   if (hooks_.counters.extent(0) == 0) {
-    hooks_.counters = CounterView("silodem::silo_counters", silo_counter_count);
+    hooks_.counters = CounterView("silodem::silo_counters", nr);
     auto h = Kokkos::create_mirror_view(hooks_.counters);
-    for (int k = 0; k < silo_counter_count; ++k) h(k) = 0;
-    h(last_crossing_step) = -1;
+    for (int q = 0; q < nr; ++q) {
+      for (int k = 0; k < silo_counter_count; ++k) h(q, k) = 0;
+      h(q, last_crossing_step) = -1;
+    }
     Kokkos::deep_copy(exec_, hooks_.counters, h);
   }
-  if (static_cast<int>(hooks_.reinject_ids.extent(0)) < std::max(p_.count, 1))
-    hooks_.reinject_ids = IdView("silodem::reinject_ids", std::max(p_.count, 1));
+  rep_[r].planes = planes;
+  upload_silo();
+  // Room for every grain of the largest replica; what is listed survives the growth.
+  int need = 1;
+  for (const Replica& q : rep_) need = std::max(need, q.count);
+  const int have = static_cast<int>(hooks_.reinject_ids.extent(1));
+  if (have < need) {
+    Kokkos::View<ParticleId**, MemSpace> grown("silodem::reinject_ids", nr, need);
+    if (have > 0)
+      Kokkos::deep_copy(exec_, Kokkos::subview(grown, Kokkos::ALL, Kokkos::make_pair(0, have)),
+                        hooks_.reinject_ids);
+    hooks_.reinject_ids = grown;
+  }
 }
 
-SiloCounters Engine::silo_counters() const {
+void Engine::upload_silo() {
+  const int nr = replica_count();
+  if (hooks_.planes.extent(0) == 0)
+    hooks_.planes = Kokkos::View<SiloPlaneSet*, MemSpace>("silodem::silo_planes", nr);
+  auto h = Kokkos::create_mirror_view(hooks_.planes);
+  for (int r = 0; r < nr; ++r) {
+    h(r).detector_z = rep_[r].planes.detector_z;
+    h(r).reinject_z = rep_[r].planes.reinject_z;
+    h(r).perturb = PerturbationRegion::from(rep_[r].perturbation);
+  }
+  Kokkos::deep_copy(exec_, hooks_.planes, h);
+}
+
+SiloCounters Engine::silo_counters(int r) const {
   SiloCounters c;
+  block(r);
   if (!silo_) return c;
-  auto h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), hooks_.counters);
+  auto h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(),
+                                               Kokkos::subview(hooks_.counters, r, Kokkos::ALL));
   c.crossings_down = h(crossings_down);
   c.crossings_up = h(crossings_up);
   c.last_crossing_step = h(last_crossing_step);
@@ -709,49 +969,50 @@ SiloCounters Engine::silo_counters() const {
   return c;
 }
 
-std::vector<ParticleId> Engine::take_reinjected() {
+std::vector<ParticleId> Engine::take_reinjected(int r) {
   std::vector<ParticleId> out;
   if (!silo_) return out;
-  auto h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), hooks_.counters);
-  const long long n = h(reinject_count);
+  const long long n = silo_counters(r).reinjected;
   if (n == 0) return out;
-  if (n > static_cast<long long>(hooks_.reinject_ids.extent(0)))
+  if (n > static_cast<long long>(hooks_.reinject_ids.extent(1)))
     throw SimulationError("more grains reached the re-injection plane (" + std::to_string(n) +
-                          ") than there are grains: counter corrupted");
+                          ") than there are grains: counter corrupted" + replica_label(r));
   auto ids = Kokkos::create_mirror_view_and_copy(
       Kokkos::HostSpace(),
-      Kokkos::subview(hooks_.reinject_ids, Kokkos::make_pair(0, static_cast<int>(n))));
-  out.assign(ids.data(), ids.data() + n);
+      Kokkos::subview(hooks_.reinject_ids, r, Kokkos::make_pair(0, static_cast<int>(n))));
+  for (int k = 0; k < static_cast<int>(n); ++k) out.push_back(ids(k));
   // Atomics filled the list in no set order: sort, so that what follows is deterministic.
   std::sort(out.begin(), out.end());
-  h(reinject_count) = 0;
-  Kokkos::deep_copy(exec_, Kokkos::subview(hooks_.counters, static_cast<int>(reinject_count)),
-                    Kokkos::subview(h, static_cast<int>(reinject_count)));
+  Kokkos::deep_copy(exec_, Kokkos::subview(hooks_.counters, r, static_cast<int>(reinject_count)),
+                    0LL);
   return out;
 }
 
-void Engine::set_perturbation(const PerturbationSpec& q) {
-  perturbation_ = q;
+void Engine::set_perturbation(int r, const PerturbationSpec& q) {
+  block(r);
+  rep_[r].perturbation = q;
   reset_energy_reference();
-  const std::uint64_t key = hooks_.perturb.key;
-  hooks_.perturb = PerturbationRegion::from(q);
-  hooks_.perturb.key = key;
+  upload_silo();
 }
 
-void Engine::set_orifice_open(bool open) {
-  if (floors_host_.empty()) return;
-  for (FloorWithHoleWall& f : floors_host_) f.open = open ? 1 : 0;
+void Engine::set_orifice_open(int r, bool open) {
+  block(r);
+  if (rep_[r].floors.empty()) return;
+  for (FloorWithHoleWall& f : rep_[r].floors) f.open = open ? 1 : 0;
   upload_floors();
   reset_energy_reference();
 }
 
 void Engine::upload_floors() {
   auto h = Kokkos::create_mirror_view(walls_.floors);
-  for (size_t k = 0; k < floors_host_.size(); ++k) h(k) = floors_host_[k];
+  const int nf = walls_.n_floors;
+  for (int r = 0; r < replica_count(); ++r)
+    for (int k = 0; k < nf; ++k) h(r * nf + k) = rep_[r].floors[k];
   Kokkos::deep_copy(exec_, walls_.floors, h);
 }
 
-void Engine::add_grains(const std::vector<GrainSpec>& grains) {
+void Engine::add_grains(int r, const std::vector<GrainSpec>& grains) {
+  block(r);
   if (grains.empty()) return;
   exec_.fence("silodem::Engine::add_grains");
   const int n0 = p_.count, n1 = n0 + static_cast<int>(grains.size());
@@ -760,38 +1021,54 @@ void Engine::add_grains(const std::vector<GrainSpec>& grains) {
   copy_grains(exec_, p_, grown, n0);
   p_ = grown;
   scratch_ = Particles("silodem::grains_sorted::", n1, nf);
-  upload_grains(grains, n0);
-  // The new grains sit far from where they were "built": any position_at_build triggers the
-  // rebuild below anyway.
-  rebuild();
-  if (silo_) enable_silo({hooks_.detector_z, hooks_.reinject_z});
-  // Forces on the new grains from their contacts, without advancing any spring.
-  compute_forces(0.0, 0.0);
+  upload_grains(grains, n0, r);
+  rep_[r].count += static_cast<int>(grains.size());
+  // Only this replica is rebuilt (its new grains have no build position yet); the others
+  // keep their order and lists, as if it had never happened.
+  Kokkos::deep_copy(exec_, rebuild_due_, 0);
+  Kokkos::deep_copy(exec_, Kokkos::subview(rebuild_due_, r), 1);
+  rebuild_flagged();
+  if (silo_) enable_silo(r, rep_[r].planes);
+  // Forces on the new grains from their contacts, without advancing any spring; in an
+  // ensemble, only in this replica.
+  if (replica_count() == 1) {
+    compute_forces(false);
+  } else {
+    std::vector<int> was(replica_count());
+    for (int q = 0; q < replica_count(); ++q) {
+      was[q] = rep_[q].physics.active;
+      rep_[q].physics.active = q == r ? 1 : 0;
+    }
+    upload_physics();
+    compute_forces(false);
+    for (int q = 0; q < replica_count(); ++q) rep_[q].physics.active = was[q];
+    upload_physics();
+  }
   reset_energy_reference();
 }
 
 void Engine::reset_energy_reference() {
-  const Health h =
-      measure_health(exec_, p_, list_, box_, walls_, HertzMindlin<false>(pair_constants_),
-                     HertzMindlin<false>(wall_constants_));
+  const Health h = measure_health(exec_, p_, list_, box_, walls_, physics_);
   energy_reference_ = h.kinetic + h.elastic;
 }
 
 void Engine::check_health() {
-  const Health h =
-      measure_health(exec_, p_, list_, box_, walls_, HertzMindlin<false>(pair_constants_),
-                     HertzMindlin<false>(wall_constants_));
+  const Health h = measure_health(exec_, p_, list_, box_, walls_, physics_);
   const double reference = energy_reference_;
   // Kinetic plus elastic: an arch that gives way turns stored energy into motion honestly.
   energy_reference_ = h.kinetic + h.elastic;
   // Energy the interval could have gained honestly besides the reference: gravity acting on
-  // grains at rest for the whole interval, and what the perturbation imparts.
-  const double g_dt = norm(gravity_) * dt_ * stability_.check_every;
-  double supply = 0.5 * h.mass * g_dt * g_dt;
-  if (perturbation_.active)
-    supply += 0.5 * h.mass *
-              (perturbation_.vz * perturbation_.vz +
-               2.0 * perturbation_.horizontal * perturbation_.horizontal);
+  // grains at rest for the whole interval, and what the perturbation imparts. An ensemble is
+  // watched as a whole, with the largest of its replicas' supplies.
+  double g_dt = 0, perturbation = 0;
+  for (const Replica& r : rep_) {
+    g_dt = std::max(g_dt, norm(r.physics.gravity) * r.physics.dt * stability_.check_every);
+    if (r.perturbation.active)
+      perturbation =
+          std::max(perturbation, r.perturbation.vz * r.perturbation.vz +
+                                     2.0 * r.perturbation.horizontal * r.perturbation.horizontal);
+  }
+  const double supply = 0.5 * h.mass * g_dt * g_dt + 0.5 * h.mass * perturbation;
   const bool non_finite = h.first_non_finite < p_.count;
   const bool deep_pair = h.worst_overlap.val > stability_.max_overlap;
   const bool deep_wall = h.worst_wall.val > stability_.max_overlap;
@@ -800,82 +1077,93 @@ void Engine::check_health() {
 
   const GrainSnapshot s = snapshot();
   std::ostringstream what;
-  std::vector<ParticleId> ids;
+  std::vector<int> grains;
+  auto name = [&](int i) { return std::to_string(s.id[i]) + replica_label(s.replica[i]); };
   if (non_finite) {
-    for (size_t i = 0; i < s.id.size() && ids.size() < 5; ++i) {
+    for (size_t i = 0; i < s.id.size() && grains.size() < 5; ++i) {
       bool bad = false;
       for (int a = 0; a < 3; ++a)
         bad = bad || !std::isfinite(s.position[i][a]) || !std::isfinite(s.velocity[i][a]) ||
               !std::isfinite(s.angular_velocity[i][a]);
-      if (bad) ids.push_back(s.id[i]);
+      if (bad) grains.push_back(static_cast<int>(i));
     }
-    what << "grain id " << ids.front() << " has a position, velocity or spin that is NaN or "
-         << "infinite";
-    throw_blow_up(BlowUpCause::non_finite, what.str(), ids, s);
+    what << "grain id " << name(grains.front())
+         << " has a position, velocity or spin that is NaN or infinite";
+    throw_blow_up(BlowUpCause::non_finite, what.str(), grains, s);
   }
   if (deep_pair) {
     const int slot = h.worst_overlap.loc;
     int owner = 0, partner = 0;
     Kokkos::deep_copy(owner, Kokkos::subview(list_.owners, slot));
     Kokkos::deep_copy(partner, Kokkos::subview(list_.partners, slot));
-    ids = {s.id[owner], s.id[partner]};
-    what << "grains " << ids[0] << " and " << ids[1] << " overlap by " << h.worst_overlap.val
+    grains = {owner, partner};
+    what << "grains " << s.id[owner] << " and " << name(partner) << " overlap by "
+         << h.worst_overlap.val
          << " of the smaller radius (stability.max_overlap = " << stability_.max_overlap << ")";
-    throw_blow_up(BlowUpCause::overlap, what.str(), ids, s);
+    throw_blow_up(BlowUpCause::overlap, what.str(), grains, s);
   }
   if (deep_wall) {
-    ids = {s.id[h.worst_wall.loc]};
-    what << "grain " << ids[0] << " is " << h.worst_wall.val
+    grains = {h.worst_wall.loc};
+    what << "grain " << name(grains[0]) << " is " << h.worst_wall.val
          << " of its radius into a wall (stability.max_overlap = " << stability_.max_overlap << ")";
-    throw_blow_up(BlowUpCause::overlap, what.str(), ids, s);
+    throw_blow_up(BlowUpCause::overlap, what.str(), grains, s);
   }
-  std::vector<std::pair<double, ParticleId>> speed;
+  std::vector<std::pair<double, int>> speed;
   for (size_t i = 0; i < s.id.size(); ++i)
     speed.push_back({-(s.velocity[i][0] * s.velocity[i][0] + s.velocity[i][1] * s.velocity[i][1] +
                        s.velocity[i][2] * s.velocity[i][2]),
-                     s.id[i]});
+                     static_cast<int>(i)});
   std::partial_sort(speed.begin(), speed.begin() + std::min<size_t>(5, speed.size()), speed.end());
-  for (size_t k = 0; k < std::min<size_t>(5, speed.size()); ++k) ids.push_back(speed[k].second);
+  for (size_t k = 0; k < std::min<size_t>(5, speed.size()); ++k) grains.push_back(speed[k].second);
   what << "the kinetic energy jumped to " << h.kinetic << " J from " << reference
        << " J (kinetic + elastic) at the last check " << stability_.check_every
        << " steps ago (stability.energy_jump = " << stability_.energy_jump << "); fastest grain id "
-       << ids.front();
-  throw_blow_up(BlowUpCause::energy_jump, what.str(), ids, s);
+       << name(grains.front());
+  throw_blow_up(BlowUpCause::energy_jump, what.str(), grains, s);
 }
 
 void Engine::report_deep_contact() {
   unsigned long long seen = 0;
   Kokkos::deep_copy(seen, deep_.seen);
-  const ParticleId a = static_cast<ParticleId>(seen >> 32);
-  const unsigned long long b = seen & 0xffffffffull;
-  std::vector<ParticleId> ids = {a};
+  const int i = static_cast<int>(seen >> 32);
+  const unsigned long long j = seen & 0xffffffffull;
+  const GrainSnapshot s = snapshot();
+  std::vector<int> grains = {i};
   std::ostringstream what;
-  if (b == 0xffffffffull) {
-    what << "grain " << a << " went deeper than " << stability_.max_overlap
-         << " of its radius into a wall";
+  if (j == 0xffffffffull) {
+    what << "grain " << s.id[i] << replica_label(s.replica[i]) << " went deeper than "
+         << stability_.max_overlap << " of its radius into a wall";
   } else {
-    ids.push_back(static_cast<ParticleId>(b));
-    what << "grains " << a << " and " << b << " overlapped by more than " << stability_.max_overlap
-         << " of the smaller radius";
+    grains.push_back(static_cast<int>(j));
+    what << "grains " << s.id[i] << " and " << s.id[j] << replica_label(s.replica[i])
+         << " overlapped by more than " << stability_.max_overlap << " of the smaller radius";
   }
   what << " since the last check (stability.max_overlap)";
-  throw_blow_up(BlowUpCause::overlap, what.str(), ids, snapshot());
+  throw_blow_up(BlowUpCause::overlap, what.str(), grains, s);
 }
 
 void Engine::throw_blow_up(BlowUpCause cause, const std::string& what,
-                           const std::vector<ParticleId>& ids, const GrainSnapshot& s) const {
+                           const std::vector<int>& grains, const GrainSnapshot& s) const {
+  const int r = grains.empty() ? 0 : s.replica[grains.front()];
   double r_min = std::numeric_limits<double>::infinity();
-  for (double r : s.radius) r_min = std::min(r_min, r);
-  const double rayleigh = rayleigh_time(r_min, grain_material_);
+  for (size_t i = 0; i < s.radius.size(); ++i)
+    if (s.replica[i] == r) r_min = std::min(r_min, s.radius[i]);
+  const double dt = rep_[r].physics.dt;
+  const double rayleigh = rayleigh_time(r_min, rep_[r].grain_material);
   std::ostringstream msg;
-  msg << std::setprecision(3) << "numerical blow-up at step " << steps_ << " (t = " << time_
-      << " s): " << what << ". Likely cause: the time step " << dt_ << " s (" << dt_ / rayleigh
+  msg << std::setprecision(3) << "numerical blow-up at step " << steps_ << " (t = " << time(r)
+      << " s): " << what << ". Likely cause: the time step " << dt << " s (" << dt / rayleigh
       << " x the Rayleigh time) is too large for these grains and impacts. Fix: a smaller "
          "[run] timestep (try half), or timestep = \"auto\"";
-  throw BlowUpError(msg.str(), cause, steps_, time_, ids);
+  std::vector<ParticleId> ids;
+  for (int g : grains) ids.push_back(s.id[g]);
+  BlowUpError e(msg.str(), cause, steps_, time(r), ids);
+  e.replica = r;
+  throw e;
 }
 
-void Engine::relocate(const std::vector<GrainMove>& moves) {
+void Engine::relocate(int r, const std::vector<GrainMove>& moves) {
+  const auto [b, e] = block(r);
   if (moves.empty()) return;
   const int k = static_cast<int>(moves.size());
   Kokkos::View<ParticleId*, MemSpace> ids("silodem::relocate_ids", k);
@@ -894,68 +1182,82 @@ void Engine::relocate(const std::vector<GrainMove>& moves) {
   Kokkos::deep_copy(exec_, ids, hid);
   Kokkos::deep_copy(exec_, x, hx);
   Kokkos::deep_copy(exec_, v, hv);
-  const Particles p = p_;
-  Kokkos::parallel_for(
-      "silodem::relocate", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p.count),
-      KOKKOS_LAMBDA(const int i) {
-        for (int q = 0; q < k; ++q) {
-          if (p.id(i) != ids(q)) continue;
-          for (int a = 0; a < 3; ++a) {
-            p.position(i, a) = x(q, a);
-            p.velocity(i, a) = v(q, a);
-          }
-          for (int f = 0; f < static_cast<int>(p.wall_spring.extent(1)); ++f)
-            for (int a = 0; a < 3; ++a) p.wall_spring(i, f, a) = 0;
-        }
-      });
+  move_grains(exec_, p_, b, e, ids, x, v);
   // A jump beyond the skin rebuilds the list at the next step before any force is computed:
   // through the displacement check, or, on a fixed interval, through this flag.
-  rebuild_pending_ = rebuild_every_ > 0;
+  rep_[r].rebuild_pending = rebuild_every_ > 0;
   reset_energy_reference();
 }
 
-namespace {
-KOKKOS_INLINE_FUNCTION real grain_kinetic_energy(const Particles& p, int i) {
-  return 0.5 * norm2(load(p.velocity, i)) / p.inv_mass(i) +
-         0.5 * norm2(load(p.angular_velocity, i)) / p.inv_inertia(i);
-}
-}  // namespace
-
 double Engine::kinetic_energy() const {
-  const Particles p = p_;
-  real e = 0;
-  Kokkos::parallel_reduce(
-      "silodem::kinetic_energy", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p.count),
-      KOKKOS_LAMBDA(const int i, real& acc) { acc += grain_kinetic_energy(p, i); }, e);
-  return e;
+  return kinetic_energy_of(exec_, p_, 0, p_.count, nullptr);
 }
 
-double Engine::kinetic_energy_in(const PerturbationSpec& region) const {
-  const Particles p = p_;
-  const PerturbationRegion r = PerturbationRegion::from(region);
-  real e = 0;
-  Kokkos::parallel_reduce(
-      "silodem::kinetic_energy_in_region", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p.count),
-      KOKKOS_LAMBDA(const int i, real& acc) {
-        if (r.contains(load(p.position, i))) acc += grain_kinetic_energy(p, i);
-      },
-      e);
-  return e;
+double Engine::kinetic_energy(int r) const {
+  const auto [b, e] = block(r);
+  return kinetic_energy_of(exec_, p_, b, e, nullptr);
+}
+
+double Engine::kinetic_energy_in(int r, const PerturbationSpec& region) const {
+  const auto [b, e] = block(r);
+  const PerturbationRegion q = PerturbationRegion::from(region);
+  return kinetic_energy_of(exec_, p_, b, e, &q);
 }
 
 GrainSnapshot Engine::snapshot() const {
+  if (replica_count() == 1) return snapshot(0);
+  GrainSnapshot all;
+  for (int r = 0; r < replica_count(); ++r) {
+    GrainSnapshot s = snapshot(r);
+    auto append = [](auto& to, const auto& from) { to.insert(to.end(), from.begin(), from.end()); };
+    append(all.id, s.id);
+    append(all.radius, s.radius);
+    append(all.position, s.position);
+    append(all.velocity, s.velocity);
+    append(all.angular_velocity, s.angular_velocity);
+    append(all.force, s.force);
+    append(all.torque, s.torque);
+    append(all.replica, s.replica);
+  }
+  all.time = time(0);
+  all.step = steps_;
+  return all;
+}
+
+GrainSnapshot Engine::snapshot(int r) const {
   exec_.fence("silodem::Engine::snapshot");
+  const int b = block(r).first, e = block(r).second;
   GrainSnapshot s;
-  s.time = time_;
+  s.time = time(r);
   s.step = steps_;
-  const int n = p_.count;
-  auto hx = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.position);
-  auto hv = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.velocity);
-  auto hw = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.angular_velocity);
-  auto hf = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.force);
-  auto ht = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.torque);
-  auto hr = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.radius);
-  auto hid = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.id);
+  const int n = e - b;
+  // One replica's block, staged contiguously on the device, so that a replica's snapshot
+  // moves its own grains only.
+  Particles src = p_;
+  if (replica_count() > 1) {
+    src = Particles("silodem::snapshot::", n, 1);
+    const Particles all = p_;
+    Kokkos::parallel_for(
+        "silodem::snapshot_block", Kokkos::RangePolicy<ExecSpace>(exec_, 0, n),
+        KOKKOS_LAMBDA(const int i) {
+          for (int a = 0; a < 3; ++a) {
+            src.position(i, a) = all.position(b + i, a);
+            src.velocity(i, a) = all.velocity(b + i, a);
+            src.angular_velocity(i, a) = all.angular_velocity(b + i, a);
+            src.force(i, a) = all.force(b + i, a);
+            src.torque(i, a) = all.torque(b + i, a);
+          }
+          src.radius(i) = all.radius(b + i);
+          src.id(i) = all.id(b + i);
+        });
+  }
+  auto hx = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), src.position);
+  auto hv = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), src.velocity);
+  auto hw = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), src.angular_velocity);
+  auto hf = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), src.force);
+  auto ht = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), src.torque);
+  auto hr = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), src.radius);
+  auto hid = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), src.id);
   s.id.resize(n);
   s.radius.resize(n);
   s.position.resize(n);
@@ -963,6 +1265,7 @@ GrainSnapshot Engine::snapshot() const {
   s.angular_velocity.resize(n);
   s.force.resize(n);
   s.torque.resize(n);
+  s.replica.assign(n, r);
   for (int i = 0; i < n; ++i) {
     s.id[i] = hid(i);
     s.radius[i] = hr(i);
@@ -978,10 +1281,20 @@ GrainSnapshot Engine::snapshot() const {
 }
 
 std::vector<ContactRecord> Engine::contacts() const {
+  std::vector<ContactRecord> out;
+  for (int r = 0; r < replica_count(); ++r) {
+    std::vector<ContactRecord> c = contacts(r);
+    out.insert(out.end(), c.begin(), c.end());
+  }
+  return out;
+}
+
+std::vector<ContactRecord> Engine::contacts(int r) const {
   exec_.fence("silodem::Engine::contacts");
+  const int b = block(r).first;
   // Diagnostic path: copy to the host and evaluate there with the same device-callable law
   // (dt = 0, so no spring moves). Not used in the time loop.
-  const GrainSnapshot s = snapshot();
+  const GrainSnapshot s = snapshot(r);
   auto off = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.offsets);
   auto part = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.partners);
   decltype(Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(),
@@ -991,8 +1304,8 @@ std::vector<ContactRecord> Engine::contacts() const {
   auto wspring = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.wall_spring);
   auto him = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.inv_mass);
   std::vector<ContactRecord> out;
-  const HertzMindlin<true> pair_law(pair_constants_), wall_law(wall_constants_);
-  const int n = p_.count;
+  const HertzMindlin<true> pair_law(rep_[r].pair_constants), wall_law(rep_[r].wall_constants);
+  const int n = static_cast<int>(s.id.size());
   auto record = [&](ContactRecord& c, const ContactForce& cf, real overlap, Vec3 nrm, Vec3 sp) {
     c.overlap = overlap;
     c.normal = to_array(nrm);
@@ -1001,11 +1314,12 @@ std::vector<ContactRecord> Engine::contacts() const {
     c.tangential_spring = to_array(sp);
     out.push_back(c);
   };
+  // i and j index the replica's block; b + i the engine's arrays.
   for (int i = 0; i < n; ++i) {
     const Vec3 xi = to_vec(s.position[i]), vi = to_vec(s.velocity[i]),
                wi = to_vec(s.angular_velocity[i]);
-    for (int k = off(i); k < off(i + 1); ++k) {
-      const int j = part(k);
+    for (int k = off(b + i); k < off(b + i + 1); ++k) {
+      const int j = part(k) - b;
       PairContact pc;
       if (!pair_contact<true>(box_, xi, to_vec(s.position[j]), s.radius[i], s.radius[j], vi,
                               to_vec(s.velocity[j]), wi, to_vec(s.angular_velocity[j]), pc))
@@ -1014,7 +1328,7 @@ std::vector<ContactRecord> Engine::contacts() const {
       if (spring.extent(0) > 0) sp = {spring(k, 0), spring(k, 1), spring(k, 2)};
       Vec3 sp_eval = sp;
       const real r_eff = s.radius[i] * s.radius[j] / (s.radius[i] + s.radius[j]);
-      const real m_eff = 1.0 / (him(i) + him(j));
+      const real m_eff = 1.0 / (him(b + i) + him(b + j));
       ContactForce cf = pair_law(pc.overlap, pc.n, pc.v_rel, r_eff, m_eff, sp_eval, 0.0);
       if (!pair_friction_) cf.tangential = {0, 0, 0};
       ContactRecord c;
@@ -1032,19 +1346,19 @@ std::vector<ContactRecord> Engine::contacts() const {
   for (int i = 0; i < n; ++i) {
     const Vec3 x = to_vec(s.position[i]), v = to_vec(s.velocity[i]),
                om = to_vec(s.angular_velocity[i]);
-    const real r = s.radius[i];
+    const real rad = s.radius[i];
     int feature = 0, wall = 0;
     auto one = [&](const WallProximity& w) {
       WallContact wc;
-      if (wall_contact(w, r, v, om, wc)) {
-        Vec3 sp{wspring(i, feature, 0), wspring(i, feature, 1), wspring(i, feature, 2)};
+      if (wall_contact(w, rad, v, om, wc)) {
+        Vec3 sp{wspring(b + i, feature, 0), wspring(b + i, feature, 1), wspring(b + i, feature, 2)};
         Vec3 sp_eval = sp;
-        ContactForce cf = wall_law(wc.overlap, wc.n, wc.v_rel, r, 1.0 / him(i), sp_eval, 0.0);
+        ContactForce cf = wall_law(wc.overlap, wc.n, wc.v_rel, rad, 1.0 / him(b + i), sp_eval, 0.0);
         if (!wall_friction_) cf.tangential = {0, 0, 0};
         ContactRecord c;
         c.id_a = s.id[i];
         c.id_b = -1;
-        c.r_eff = r;
+        c.r_eff = rad;
         c.wall = wall_scene_index_[wall];
         c.feature = feature;
         record(c, cf, wc.overlap, wc.n, sp);
@@ -1052,14 +1366,18 @@ std::vector<ContactRecord> Engine::contacts() const {
       ++feature;
     };
     // `wall` counts in the type grouping of WallSet; wall_scene_index_ maps it back.
-    for (int k = 0; k < walls_.n_planes; ++k, ++wall) one(planes(k).proximity(x));
-    for (int k = 0; k < walls_.n_rectangles; ++k, ++wall) one(rects(k).proximity(x));
-    for (int k = 0; k < walls_.n_cylinders; ++k, ++wall) one(cyls(k).proximity(x));
+    for (int k = 0; k < walls_.n_planes; ++k, ++wall)
+      one(planes(r * walls_.n_planes + k).proximity(x));
+    for (int k = 0; k < walls_.n_rectangles; ++k, ++wall)
+      one(rects(r * walls_.n_rectangles + k).proximity(x));
+    for (int k = 0; k < walls_.n_cylinders; ++k, ++wall)
+      one(cyls(r * walls_.n_cylinders + k).proximity(x));
     for (int k = 0; k < walls_.n_floors; ++k, ++wall) {
-      const int nf = floors(k).feature_count();
+      const FloorWithHoleWall& fl = floors(r * walls_.n_floors + k);
+      const int nf = fl.feature_count();
       for (int q = 0; q < 2; ++q) {
         if (q < nf)
-          one(floors(k).proximity(x, q));
+          one(fl.proximity(x, q));
         else
           ++feature;
       }
@@ -1069,17 +1387,20 @@ std::vector<ContactRecord> Engine::contacts() const {
 }
 
 EnergyReport Engine::energy() const {
+  if (replica_count() != 1)
+    throw std::logic_error("Engine::energy() is for a single system, not an ensemble");
   EnergyReport e;
   const GrainSnapshot s = snapshot();
   auto him = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.inv_mass);
   auto hii = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.inv_inertia);
+  const Vec3 g = rep_[0].physics.gravity;
   for (size_t i = 0; i < s.id.size(); ++i) {
     const Vec3 v = to_vec(s.velocity[i]), w = to_vec(s.angular_velocity[i]);
     e.translational += 0.5 * norm2(v) / him(i);
     e.rotational += 0.5 * norm2(w) / hii(i);
-    e.gravitational -= dot(gravity_, to_vec(s.position[i])) / him(i);
+    e.gravitational -= dot(g, to_vec(s.position[i])) / him(i);
   }
-  const HertzMindlin<true> pl(pair_constants_), wl(wall_constants_);
+  const HertzMindlin<true> pl(rep_[0].pair_constants), wl(rep_[0].wall_constants);
   for (const ContactRecord& c : contacts())
     e.elastic += (c.id_b >= 0 ? pl : wl).normal_energy(c.overlap, c.r_eff);
   return e;

@@ -13,6 +13,7 @@
 #include "neighbor_list.hpp"
 #include "pair_forces.hpp"
 #include "particles.hpp"
+#include "replicas.hpp"
 #include "silo_hooks.hpp"
 #include "system.hpp"
 #include "wall_forces.hpp"
@@ -22,31 +23,58 @@ namespace silodem {
 ContactConstants grain_grain_constants(const Material& g);
 ContactConstants grain_wall_constants(const Material& g, const Material& w);
 
+// One system, or an ensemble of independent replicas of one (silodem run --replicas): the
+// same walls and grain size, each with its own step, gravity, materials, wall positions,
+// grains and protocol hooks, in one set of arrays and one launch per kernel. A replica's list
+// is rebuilt only when its own grains have moved half the skin, and a force evaluation for one
+// replica's new grains leaves the others untouched, so each replica's trajectory is bitwise
+// the one it has alone. The methods without a replica argument are for a single system.
 class Engine {
  public:
   explicit Engine(const SystemSpec& spec, const ExecSpace& exec = ExecSpace());
+  explicit Engine(const std::vector<SystemSpec>& replicas, const ExecSpace& exec = ExecSpace());
   // Continue from a saved state: `spec` gives walls, materials, domain, step and skin; its
   // grains are ignored. The list is rebuilt exactly as it was, so the run continues bitwise.
   Engine(const SystemSpec& spec, const EngineState& state, const ExecSpace& exec = ExecSpace());
+  // An ensemble from the saved states of its replicas (save_state(r)), which must be at the
+  // same step.
+  Engine(const std::vector<SystemSpec>& replicas, const std::vector<EngineState>& states,
+         const ExecSpace& exec = ExecSpace());
   EngineState save_state() const;
+  // Replica r alone: the state a single engine running it would have saved.
+  EngineState save_state(int r) const;
 
-  // --- what the discharge protocol uses ---
-  void enable_silo(const SiloPlanes& planes);
-  SiloCounters silo_counters() const;
-  // Ids of the grains that reached the re-injection plane since the last call; resets the
-  // count on the device.
-  std::vector<ParticleId> take_reinjected();
-  void set_perturbation(const PerturbationSpec& p);
-  // Opens or closes the orifice of every floor_with_hole wall.
-  void set_orifice_open(bool open);
-  // Adds grains (their ids must be new) and rebuilds; existing springs are kept.
-  void add_grains(const std::vector<GrainSpec>& grains);
+  int replica_count() const { return static_cast<int>(rep_.size()); }
+  // Freezes (false) or thaws a replica: a frozen one does not move and costs little.
+  void set_active(int r, bool active);
+
+  // --- what the discharge protocol uses (replica 0 without the argument) ---
+  void enable_silo(const SiloPlanes& planes) { enable_silo(0, planes); }
+  void enable_silo(int r, const SiloPlanes& planes);
+  SiloCounters silo_counters(int r = 0) const;
+  // Ids of the grains of replica r that reached the re-injection plane since the last call;
+  // resets the count on the device.
+  std::vector<ParticleId> take_reinjected(int r = 0);
+  void set_perturbation(const PerturbationSpec& p) { set_perturbation(0, p); }
+  void set_perturbation(int r, const PerturbationSpec& p);
+  // Opens or closes the orifice of every floor_with_hole wall of replica r.
+  void set_orifice_open(bool open) { set_orifice_open(0, open); }
+  void set_orifice_open(int r, bool open);
+  // Adds grains (their ids must be new in the replica) and rebuilds; existing springs are kept.
+  void add_grains(const std::vector<GrainSpec>& grains) { add_grains(0, grains); }
+  void add_grains(int r, const std::vector<GrainSpec>& grains);
   // Moves grains (by id) to new positions and velocities; their wall springs are dropped,
   // and their pair springs open with the contacts they leave.
-  void relocate(const std::vector<GrainMove>& moves);
-  double kinetic_energy() const;  // translational + rotational, on the device
-  // The same over the grains inside `region` (its shape and bounds; `active` is ignored).
-  double kinetic_energy_in(const PerturbationSpec& region) const;
+  void relocate(const std::vector<GrainMove>& moves) { relocate(0, moves); }
+  void relocate(int r, const std::vector<GrainMove>& moves);
+  double kinetic_energy() const;  // translational + rotational, on the device, every grain
+  double kinetic_energy(int r) const;
+  // The same over the grains of replica r inside `region` (its shape and bounds; `active` is
+  // ignored).
+  double kinetic_energy_in(const PerturbationSpec& region) const {
+    return kinetic_energy_in(0, region);
+  }
+  double kinetic_energy_in(int r, const PerturbationSpec& region) const;
 
   void advance(long steps);
   // Rebuild the list and re-sort the grains now, whatever the displacement.
@@ -56,11 +84,12 @@ class Engine {
   // tests use it to force a real re-sort at the next rebuild.
   void shift_cell_grid(const Vec3d& offset);
 
-  double time() const { return time_; }
+  double time(int r = 0) const { return steps_ * static_cast<double>(rep_[r].physics.dt); }
   long step_count() const { return steps_; }
-  long rebuild_count() const { return rebuilds_; }
-  double timestep() const { return dt_; }
+  long rebuild_count(int r = 0) const { return rep_[r].rebuilds; }
+  double timestep(int r = 0) const { return rep_[r].physics.dt; }
   int grain_count() const { return p_.count; }
+  int grain_count(int r) const { return rep_[r].count; }
   const Particles& particles() const { return p_; }
   const NeighborList& neighbor_list() const { return list_; }
   const CellGrid& grid() const { return grid_; }
@@ -68,15 +97,31 @@ class Engine {
   double skin() const { return skin_; }
   bool friction() const { return pair_friction_; }
 
-  GrainSnapshot snapshot() const;
-  std::vector<ContactRecord> contacts() const;
-  EnergyReport energy() const;
+  GrainSnapshot snapshot() const;  // every grain
+  GrainSnapshot snapshot(int r) const;
+  std::vector<ContactRecord> contacts() const;  // every contact
+  std::vector<ContactRecord> contacts(int r) const;
+  EnergyReport energy() const;  // single system
   Vec3d momentum() const;
 
  private:
-  void build_walls(const SystemSpec& spec);
+  // Host copy of what belongs to one replica.
+  struct Replica {
+    ReplicaPhysics physics;
+    Material grain_material;
+    ContactConstants pair_constants, wall_constants;
+    std::vector<FloorWithHoleWall> floors;
+    PerturbationSpec perturbation;
+    SiloPlanes planes;
+    int count = 0;  // grains
+    int begin = 0;  // its first grain: replicas are contiguous blocks after every sort
+    long rebuilds = 0;
+    bool rebuild_pending = false;  // grains were moved by hand (relocate), fixed interval
+  };
+
+  void build_walls(const std::vector<SystemSpec>& specs);
   void setup_grid(const SystemSpec& spec);
-  void compute_forces(real spring_dt, real half_dt);
+  void compute_forces(bool advance);
   void check_domain();
   // The blow-up watch: NaN or Inf anywhere, an overlap too deep, a jump of kinetic energy.
   // Throws BlowUpError naming the step, the grains and the fix.
@@ -84,19 +129,27 @@ class Engine {
   // The force passes flagged a contact past max_overlap (deep_contact.hpp): throws.
   [[noreturn]] void report_deep_contact();
   [[noreturn]] void throw_blow_up(BlowUpCause cause, const std::string& what,
-                                  const std::vector<ParticleId>& ids, const GrainSnapshot& s) const;
+                                  const std::vector<int>& grains, const GrainSnapshot& s) const;
   // The energy the next check compares with: now, after the host changed the state.
   void reset_energy_reference();
-  void upload_floors();  // floors_host_ to the device
+  void upload_floors();   // every replica's floors to the device
+  void upload_physics();  // the replica table
+  void upload_silo();     // planes and perturbations
   void check_initial_overlaps(double tolerance) const;
-  void init_common(const SystemSpec& spec);
-  void restore(const EngineState& state);
+  void init_common(const std::vector<SystemSpec>& specs);
+  void restore(const std::vector<EngineState>& states);
   void allocate(int n);
-  void upload_grains(const std::vector<GrainSpec>& grains, int offset);
+  void upload_grains(const std::vector<GrainSpec>& grains, int offset, int r);
+  // Rebuilds the replicas flagged in rebuild_due_ (the others keep their order and list).
+  void rebuild_flagged();
+  void update_blocks();
+  // Grains [begin, end) of replica r, or every grain with r < 0.
+  Kokkos::pair<int, int> block(int r) const;
+  std::string replica_label(int r) const;
   template <bool F, bool P>
-  void launch_pairs(real spring_dt);
+  void launch_pairs(bool advance);
   template <bool PF, bool WF>
-  void launch_gather(real spring_dt, real half_dt);
+  void launch_gather(bool advance);
 
   ExecSpace exec_;
   Particles p_, scratch_;
@@ -106,21 +159,17 @@ class Engine {
   CellGrid grid_;
   PeriodicBox box_;
   WallSet walls_;
-  ContactConstants pair_constants_, wall_constants_;
+  std::vector<Replica> rep_;
+  ReplicaTable physics_;
+  RebuildFlags rebuild_due_;
   bool pair_friction_ = true, wall_friction_ = true, periodic_ = false;
-  Vec3 gravity_{0, 0, 0};
   Vec3 domain_min_{0, 0, 0}, domain_max_{0, 0, 0};
-  real dt_ = 0, skin_ = 0, max_radius_ = 0;
-  long rebuild_every_ = 0;        // SystemSpec::rebuild_every
-  bool rebuild_pending_ = false;  // grains were moved by hand (relocate)
-  double time_ = 0;
+  real skin_ = 0, max_radius_ = 0;
+  long rebuild_every_ = 0;  // SystemSpec::rebuild_every
   long steps_ = 0, rebuilds_ = 0;
-  std::vector<int> wall_scene_index_;  // WallSet order -> SystemSpec::walls order
-  std::vector<FloorWithHoleWall> floors_host_;
-  Material grain_material_;
+  std::vector<int> wall_scene_index_;  // WallSet order (of one replica) -> SystemSpec::walls order
   bool silo_ = false;
   SiloHooks hooks_;
-  PerturbationSpec perturbation_;
   StabilitySpec stability_;
   DeepContactWatch deep_;
   // Kinetic + elastic energy at the last check (none yet while the engine is being built).

@@ -10,32 +10,42 @@
 namespace silodem {
 
 // Opening half-kick and drift of velocity Verlet. Returns the largest squared displacement
-// since the last list build, so the skin criterion costs no pass of its own. With Silo, the
-// drift also imposes the perturbation velocities and feeds the protocol's counters.
+// since the last list build, so the skin criterion costs no pass of its own, and flags the
+// replicas whose grains moved more than half the skin. With Silo, the drift also imposes the
+// perturbation velocities and feeds the protocol's counters.
 template <bool Silo>
 struct KickDrift {
   Particles p;
-  real dt;
+  ReplicaTable replicas;
+  RebuildFlags rebuild_due;
+  real half_skin2;
   SiloHooks silo;
   DeepContactWatch deep;
 
   // An infinite displacement stands for "a force pass saw a contact too deep" (deep_contact.hpp):
   // the host then runs the blow-up check at once.
   KOKKOS_INLINE_FUNCTION void operator()(const int i, real& max_d2) const {
-    if (i == 0 && deep.seen.data() != nullptr && deep.seen() != DeepContactWatch::none) max_d2 = Kokkos::Experimental::infinity_v<real>;
+    if (i == 0 && deep.seen.data() != nullptr && deep.seen() != DeepContactWatch::none)
+      max_d2 = Kokkos::Experimental::infinity_v<real>;
+    const int rep = p.replica(i);
+    const ReplicaPhysics& rp = replicas(rep);
+    if (!rp.active) return;
+    const real dt = rp.dt;
     const real half_dt = 0.5 * dt;
     const real inv_m = p.inv_mass(i);
     Vec3 v = load(p.velocity, i) + (half_dt * inv_m) * load(p.force, i);
     Vec3 w = load(p.angular_velocity, i) + (half_dt * p.inv_inertia(i)) * load(p.torque, i);
     const Vec3 x_old = load(p.position, i);
-    if constexpr (Silo) silo.perturbed(x_old, p.id(i), v);
+    if constexpr (Silo) silo.perturbed(rep, x_old, p.id(i), v);
     const Vec3 x = x_old + dt * v;
-    if constexpr (Silo) silo.crossings(p.id(i), x_old.z, x.z);
+    if constexpr (Silo) silo.crossings(rep, p.id(i), x_old.z, x.z);
     store(p.velocity, i, v);
     store(p.angular_velocity, i, w);
     store(p.position, i, x);
     const real d2 = norm2(x - load(p.position_at_build, i));
     if (d2 > max_d2) max_d2 = d2;
+    // Several grains may write the same 1: no atomic needed.
+    if (d2 > half_skin2) rebuild_due(rep) = 1;
   }
 };
 
@@ -47,15 +57,18 @@ struct GatherAndKick {
   NeighborList list;
   PairForceBuffers pairs;
   WallContacts<WallFriction> walls;
-  Vec3 gravity;
-  real half_dt;  // 0.5 dt, or 0 for a force evaluation without kick
+  ReplicaTable replicas;
+  bool kick;  // false: a force evaluation without the closing half-kick
 
   KOKKOS_INLINE_FUNCTION void operator()(const int i) const {
+    const int rep = p.replica(i);
+    const ReplicaPhysics& rp = replicas(rep);
+    if (!rp.active) return;
     const Vec3 x = load(p.position, i), v = load(p.velocity, i),
                omega = load(p.angular_velocity, i);
     const real inv_m = p.inv_mass(i);
     const real m = 1.0 / inv_m;
-    Vec3 f = m * gravity, t{0, 0, 0};
+    Vec3 f = m * rp.gravity, t{0, 0, 0};
     for (int s = list.offsets(i); s < list.offsets(i + 1); ++s) {
       f += load(pairs.force, s);
       if constexpr (PairFriction) t += load(pairs.owner_torque, s);
@@ -65,10 +78,11 @@ struct GatherAndKick {
       f -= load(pairs.force, s);
       if constexpr (PairFriction) t += load(pairs.partner_torque, s);
     }
-    walls(i, x, v, omega, p.radius(i), m, f, t);
+    walls(i, rep, x, v, omega, p.radius(i), m, f, t);
     store(p.force, i, f);
     store(p.torque, i, t);
-    if (half_dt != 0) {
+    if (kick) {
+      const real half_dt = 0.5 * rp.dt;
       store(p.velocity, i, v + (half_dt * inv_m) * f);
       store(p.angular_velocity, i, omega + (half_dt * p.inv_inertia(i)) * t);
     }

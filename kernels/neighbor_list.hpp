@@ -43,9 +43,11 @@ KOKKOS_INLINE_FUNCTION void insertion_sort(const V& v, int begin, int end, Key&&
   }
 }
 
-// Sort grains by cell. perm(new) = old; cell_start(c) .. cell_start(c+1) are the grains of
-// cell c in the new order. Inside a cell, grains are ordered by id, so the order (and every
-// sum that follows it) does not depend on thread scheduling.
+// Sort grains by cell of their build position (position_at_build). perm(new) = old;
+// cell_start(c) .. cell_start(c+1) are the grains of cell c in the new order. Inside a cell,
+// grains are ordered by id, so the order (and every sum that follows it) does not depend on
+// thread scheduling. Each replica of an ensemble has its own copy of the grid (cell
+// replica * ncells + c), so its grains sort into one block, in the order they would have alone.
 struct CellBins {
   IndexView cell_of;      // per grain, old order
   IndexView cell_count;   // per cell
@@ -65,19 +67,21 @@ struct CellBins {
     }
   }
 
-  void bin(const ExecSpace& exec, const CellGrid& grid, const Particles& p) {
+  void bin(const ExecSpace& exec, const CellGrid& grid, int replicas, const Particles& p) {
     const int n = p.count;
-    const int nc = grid.ncells();
+    const int per_replica = grid.ncells();
+    const int nc = per_replica * replicas;
     resize(n, nc);
     auto count = cell_count, cursor = cell_cursor, start = cell_start, cof = cell_of, pm = perm;
-    auto x = p.position;
+    auto x = p.position_at_build;
     auto ids = p.id;
+    auto rep = p.replica;
     Kokkos::deep_copy(exec, Kokkos::subview(count, Kokkos::make_pair(0, nc)), 0);
     Kokkos::deep_copy(exec, Kokkos::subview(cursor, Kokkos::make_pair(0, nc)), 0);
     Kokkos::parallel_for(
         "silodem::bin_count", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
         KOKKOS_LAMBDA(const int i) {
-          const int c = grid.cell_of(load(x, i));
+          const int c = rep(i) * per_replica + grid.cell_of(load(x, i));
           cof(i) = c;
           Kokkos::atomic_inc(&count(c));
         });
@@ -98,13 +102,14 @@ struct CellBins {
 };
 
 // Visits every candidate partner j of grain i (larger id, within r_i + r_j + skin) in the 27
-// cells around i's cell.
+// cells around i's cell, in i's replica.
 struct CellStencil {
   CellGrid grid;
   PeriodicBox box;
   StateView x;
   StateScalarView rad;
   IdView ids;
+  IndexView replica;
   IndexView start;
   real skin;
 
@@ -115,6 +120,7 @@ struct CellStencil {
               cz = grid.axis_cell(xi.z, 2);
     const ParticleId idi = ids(i);
     const real ri = rad(i);
+    const int base = replica(i) * grid.ncells();
     for (int dz = -1; dz <= 1; ++dz) {
       const int sz = grid.shift(cz, dz, 2);
       if (sz < 0) continue;
@@ -124,7 +130,7 @@ struct CellStencil {
         for (int dx = -1; dx <= 1; ++dx) {
           const int sx = grid.shift(cx, dx, 0);
           if (sx < 0) continue;
-          const int c = grid.linear(sx, sy, sz);
+          const int c = base + grid.linear(sx, sy, sz);
           for (int j = start(c); j < start(c + 1); ++j) {
             if (ids(j) <= idi) continue;
             const Vec3 d = box.minimum_image(xi - load(x, j));
@@ -177,17 +183,17 @@ struct NeighborList {
     }
   }
 
-  // Build over grains already sorted by `bins` (cell_start in the new order). The cutoff of a
-  // pair is r_i + r_j + skin.
+  // Build over grains already sorted by `bins` (cell_start in the new order), at their build
+  // positions. The cutoff of a pair is r_i + r_j + skin.
   void build(const ExecSpace& exec, const CellGrid& grid, const PeriodicBox& box,
              const Particles& p, const IndexView& cell_start, real skin) {
     const int n = p.count;
     reserve(n, 0);
     auto off = offsets;
-    auto x = p.position;
+    auto x = p.position_at_build;
     auto rad = p.radius;
     auto ids = p.id;
-    const CellStencil visit{grid, box, x, rad, ids, cell_start, skin};
+    const CellStencil visit{grid, box, x, rad, ids, p.replica, cell_start, skin};
     // One stencil pass counts and keeps the first kStaged partners of each grain; the fill
     // then copies them, and walks the stencil again only for grains that had more.
     if (static_cast<int>(staged.extent(0)) < n)

@@ -9,6 +9,7 @@
 #include "deep_contact.hpp"
 #include "neighbor_list.hpp"
 #include "particles.hpp"
+#include "replicas.hpp"
 
 namespace silodem {
 
@@ -63,13 +64,15 @@ struct PairForces {
   Particles p;
   NeighborList list;
   PairForceBuffers out;
-  HertzMindlin<Friction> law;
+  ReplicaTable replicas;
   PeriodicBox box;
-  real dt;
+  bool advance_springs;  // false: forces at this instant, no spring moves (dt = 0)
   DeepContactWatch deep;
 
   KOKKOS_INLINE_FUNCTION void operator()(const int s) const {
     const int i = list.owners(s), j = list.partners(s);
+    const ReplicaPhysics& rp = replicas(p.replica(i));
+    if (!rp.active) return;  // its gather is skipped too: the slot is not read
     const real ri = p.radius(i), rj = p.radius(j);
     PairContact c;
     if (!pair_contact<Periodic>(box, load(p.position, i), load(p.position, j), ri, rj,
@@ -87,13 +90,14 @@ struct PairForces {
       }
       return;
     }
-    deep.check(c.overlap, ri < rj ? ri : rj,
-               [&] { return Kokkos::pair<ParticleId, ParticleId>(p.id(i), p.id(j)); });
+    deep.check(c.overlap, ri < rj ? ri : rj, i, j);
     const real r_eff = ri * rj / (ri + rj);
     const real m_eff = 1.0 / (p.inv_mass(i) + p.inv_mass(j));
     Vec3 spring{0, 0, 0};
     if constexpr (Friction) spring = load(list.tangential_spring, s);
-    const ContactForce cf = law(c.overlap, c.n, c.v_rel, r_eff, m_eff, spring, dt);
+    const HertzMindlin<Friction> law(rp.pair_law);
+    const ContactForce cf =
+        law(c.overlap, c.n, c.v_rel, r_eff, m_eff, spring, advance_springs ? rp.dt : real(0));
     store(out.force, s, cf.normal + cf.tangential);
     if constexpr (Friction) {
       store(list.tangential_spring, s, spring);

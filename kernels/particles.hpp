@@ -21,7 +21,8 @@ struct Particles {
   ScalarView inv_mass;
   ScalarView inv_inertia;
   IdView id;
-  StateView position_at_build;  // for the skin criterion
+  IndexView replica;            // the ensemble member the grain belongs to (0 when alone)
+  StateView position_at_build;  // where the list was built: the skin criterion and the binning
   WallSpringView wall_spring;
 
   Particles() = default;
@@ -36,6 +37,7 @@ struct Particles {
         inv_mass(prefix + "inv_mass", n),
         inv_inertia(prefix + "inv_inertia", n),
         id(prefix + "id", n),
+        replica(prefix + "replica", n),
         position_at_build(prefix + "position_at_build", n),
         wall_spring(prefix + "wall_spring", n, wall_features > 0 ? wall_features : 1) {}
 };
@@ -56,6 +58,7 @@ KOKKOS_INLINE_FUNCTION void copy_grain(const Particles& src, int o, const Partic
   dst.inv_mass(i) = src.inv_mass(o);
   dst.inv_inertia(i) = src.inv_inertia(o);
   dst.id(i) = src.id(o);
+  dst.replica(i) = src.replica(o);
 }
 
 // dst(i) = src(perm(i)) for every per-grain array.

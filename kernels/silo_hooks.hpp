@@ -32,7 +32,8 @@ enum SiloCounter : int {
   silo_counter_count = 4
 };
 
-using CounterView = Kokkos::View<long long*, MemSpace>;
+// Per replica: the counters above.
+using CounterView = Kokkos::View<long long* [silo_counter_count], MemSpace>;
 
 struct PerturbationRegion {
   int active = 0;
@@ -40,9 +41,9 @@ struct PerturbationRegion {
   Vec3 center{0, 0, 0};  // horizontal centre; z ignored
   real half_width = 0;
   real z_low = 0, z_high = 0;
-  real vz = 0;            // imposed vertical velocity (up)
-  real horizontal = 0;    // horizontal velocities uniform in [-horizontal, horizontal]
-  std::uint64_t key = 0;  // changes every step
+  real vz = 0;             // imposed vertical velocity (up)
+  real horizontal = 0;     // horizontal velocities uniform in [-horizontal, horizontal]
+  std::uint64_t seed = 0;  // with the step, the key of the random velocities
 
   // The region's shape and bounds, whether or not it is active.
   static PerturbationRegion from(const PerturbationSpec& q) {
@@ -55,6 +56,7 @@ struct PerturbationRegion {
     r.z_high = q.z_high;
     r.vz = q.vz;
     r.horizontal = q.horizontal;
+    r.seed = q.seed;
     return r;
   }
   KOKKOS_INLINE_FUNCTION bool contains(Vec3 x) const {
@@ -65,34 +67,42 @@ struct PerturbationRegion {
   }
 };
 
-struct SiloHooks {
+// Where one replica's protocol watches and acts.
+struct SiloPlaneSet {
   real detector_z = 0;
   real reinject_z = 0;
   PerturbationRegion perturb;
-  CounterView counters;
-  IdView reinject_ids;  // ids of grains that reached the re-injection plane, reinject_count of them
-  long long step = 0;   // the step being computed
+};
 
-  // A grain moved from height z_old to z_new in one drift: count what it crossed.
-  KOKKOS_INLINE_FUNCTION void crossings(ParticleId id, real z_old, real z_new) const {
-    if (z_old > detector_z && z_new <= detector_z) {
-      Kokkos::atomic_inc(&counters(crossings_down));
-      Kokkos::atomic_max(&counters(last_crossing_step), step);
-    } else if (z_old <= detector_z && z_new > detector_z) {
-      Kokkos::atomic_inc(&counters(crossings_up));
-      Kokkos::atomic_max(&counters(last_crossing_step), step);
+struct SiloHooks {
+  Kokkos::View<SiloPlaneSet*, MemSpace> planes;  // per replica
+  CounterView counters;                          // per replica
+  // Per replica: ids of grains that reached the re-injection plane, reinject_count of them.
+  Kokkos::View<ParticleId**, MemSpace> reinject_ids;
+  long long step = 0;  // the step being computed
+
+  // A grain of replica r moved from height z_old to z_new in one drift: count what it crossed.
+  KOKKOS_INLINE_FUNCTION void crossings(int r, ParticleId id, real z_old, real z_new) const {
+    const SiloPlaneSet& s = planes(r);
+    if (z_old > s.detector_z && z_new <= s.detector_z) {
+      Kokkos::atomic_inc(&counters(r, crossings_down));
+      Kokkos::atomic_max(&counters(r, last_crossing_step), step);
+    } else if (z_old <= s.detector_z && z_new > s.detector_z) {
+      Kokkos::atomic_inc(&counters(r, crossings_up));
+      Kokkos::atomic_max(&counters(r, last_crossing_step), step);
     }
-    if (z_old >= reinject_z && z_new < reinject_z) {
-      const long long k = Kokkos::atomic_fetch_add(&counters(reinject_count), 1LL);
-      if (k < static_cast<long long>(reinject_ids.extent(0))) reinject_ids(k) = id;
+    if (z_old >= s.reinject_z && z_new < s.reinject_z) {
+      const long long k = Kokkos::atomic_fetch_add(&counters(r, reinject_count), 1LL);
+      if (k < static_cast<long long>(reinject_ids.extent(1))) reinject_ids(r, k) = id;
     }
   }
 
   // Inside the perturbation region, the grain takes the imposed velocity.
-  KOKKOS_INLINE_FUNCTION bool perturbed(Vec3 x, ParticleId id, Vec3& v) const {
-    if (!perturb.active || !perturb.contains(x)) return false;
-    v = {perturb.horizontal * uniform_pm1(perturb.key, id, 0),
-         perturb.horizontal * uniform_pm1(perturb.key, id, 1), perturb.vz};
+  KOKKOS_INLINE_FUNCTION bool perturbed(int r, Vec3 x, ParticleId id, Vec3& v) const {
+    const PerturbationRegion& q = planes(r).perturb;
+    if (!q.active || !q.contains(x)) return false;
+    const std::uint64_t key = mix64(q.seed ^ mix64(static_cast<std::uint64_t>(step)));
+    v = {q.horizontal * uniform_pm1(key, id, 0), q.horizontal * uniform_pm1(key, id, 1), q.vz};
     return true;
   }
 };

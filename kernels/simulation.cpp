@@ -62,8 +62,13 @@ std::string Runtime::kernel_timer_report() {
 }
 
 Simulation::Simulation(const SystemSpec& spec) : engine_(std::make_unique<Engine>(spec)) {}
+Simulation::Simulation(const std::vector<SystemSpec>& replicas)
+    : engine_(std::make_unique<Engine>(replicas)) {}
 Simulation::Simulation(const SystemSpec& spec, const EngineState& state)
     : engine_(std::make_unique<Engine>(spec, state)) {}
+Simulation::Simulation(const std::vector<SystemSpec>& replicas,
+                       const std::vector<EngineState>& states)
+    : engine_(std::make_unique<Engine>(replicas, states)) {}
 Simulation::~Simulation() = default;
 void Simulation::advance(long steps) {
   engine_->advance(steps);
@@ -71,26 +76,41 @@ void Simulation::advance(long steps) {
 void Simulation::rebuild() {
   engine_->rebuild();
 }
-double Simulation::time() const {
-  return engine_->time();
+int Simulation::replica_count() const {
+  return engine_->replica_count();
+}
+void Simulation::set_active(int r, bool active) {
+  engine_->set_active(r, active);
+}
+double Simulation::time(int r) const {
+  return engine_->time(r);
 }
 long Simulation::step_count() const {
   return engine_->step_count();
 }
-long Simulation::rebuild_count() const {
-  return engine_->rebuild_count();
+long Simulation::rebuild_count(int r) const {
+  return engine_->rebuild_count(r);
 }
 int Simulation::grain_count() const {
   return engine_->grain_count();
 }
-double Simulation::timestep() const {
-  return engine_->timestep();
+int Simulation::grain_count(int r) const {
+  return engine_->grain_count(r);
+}
+double Simulation::timestep(int r) const {
+  return engine_->timestep(r);
 }
 GrainSnapshot Simulation::snapshot() const {
   return engine_->snapshot();
 }
+GrainSnapshot Simulation::snapshot(int r) const {
+  return engine_->snapshot(r);
+}
 std::vector<ContactRecord> Simulation::contacts() const {
   return engine_->contacts();
+}
+std::vector<ContactRecord> Simulation::contacts(int r) const {
+  return engine_->contacts(r);
 }
 EnergyReport Simulation::energy() const {
   return engine_->energy();
@@ -101,32 +121,38 @@ Vec3d Simulation::momentum() const {
 double Simulation::kinetic_energy() const {
   return engine_->kinetic_energy();
 }
-double Simulation::kinetic_energy_in(const PerturbationSpec& region) const {
-  return engine_->kinetic_energy_in(region);
+double Simulation::kinetic_energy(int r) const {
+  return engine_->kinetic_energy(r);
+}
+double Simulation::kinetic_energy_in(const PerturbationSpec& region, int r) const {
+  return engine_->kinetic_energy_in(r, region);
 }
 EngineState Simulation::save_state() const {
   return engine_->save_state();
 }
-void Simulation::enable_silo(const SiloPlanes& planes) {
-  engine_->enable_silo(planes);
+EngineState Simulation::save_state(int r) const {
+  return engine_->save_state(r);
 }
-SiloCounters Simulation::silo_counters() const {
-  return engine_->silo_counters();
+void Simulation::enable_silo(const SiloPlanes& planes, int r) {
+  engine_->enable_silo(r, planes);
 }
-std::vector<std::int64_t> Simulation::take_reinjected() {
-  return engine_->take_reinjected();
+SiloCounters Simulation::silo_counters(int r) const {
+  return engine_->silo_counters(r);
 }
-void Simulation::set_perturbation(const PerturbationSpec& p) {
-  engine_->set_perturbation(p);
+std::vector<std::int64_t> Simulation::take_reinjected(int r) {
+  return engine_->take_reinjected(r);
 }
-void Simulation::set_orifice_open(bool open) {
-  engine_->set_orifice_open(open);
+void Simulation::set_perturbation(const PerturbationSpec& p, int r) {
+  engine_->set_perturbation(r, p);
 }
-void Simulation::add_grains(const std::vector<GrainSpec>& g) {
-  engine_->add_grains(g);
+void Simulation::set_orifice_open(bool open, int r) {
+  engine_->set_orifice_open(r, open);
 }
-void Simulation::relocate(const std::vector<GrainMove>& m) {
-  engine_->relocate(m);
+void Simulation::add_grains(const std::vector<GrainSpec>& g, int r) {
+  engine_->add_grains(r, g);
+}
+void Simulation::relocate(const std::vector<GrainMove>& m, int r) {
+  engine_->relocate(r, m);
 }
 
 }  // namespace silodem

@@ -34,11 +34,16 @@ class Runtime {
 
 class Engine;
 
+// One system, or an ensemble of independent replicas in one set of device arrays (see
+// Engine). Without a replica argument, a method is about replica 0, the only one of a single
+// system; snapshot() and contacts() without it cover every grain.
 class Simulation {
  public:
   explicit Simulation(const SystemSpec& spec);
+  explicit Simulation(const std::vector<SystemSpec>& replicas);
   // Continue a saved run (see Engine): bitwise the same as if it had never stopped.
   Simulation(const SystemSpec& spec, const EngineState& state);
+  Simulation(const std::vector<SystemSpec>& replicas, const std::vector<EngineState>& states);
   ~Simulation();
   Simulation(const Simulation&) = delete;
   Simulation& operator=(const Simulation&) = delete;
@@ -46,28 +51,37 @@ class Simulation {
   void advance(long steps);
   void rebuild();
 
-  double time() const;
+  int replica_count() const;
+  // A frozen replica (false) does not move; the others go on.
+  void set_active(int replica, bool active);
+
+  double time(int replica = 0) const;
   long step_count() const;
-  long rebuild_count() const;
-  int grain_count() const;
-  double timestep() const;
+  long rebuild_count(int replica = 0) const;
+  int grain_count() const;  // every grain
+  int grain_count(int replica) const;
+  double timestep(int replica = 0) const;
 
   GrainSnapshot snapshot() const;
+  GrainSnapshot snapshot(int replica) const;
   std::vector<ContactRecord> contacts() const;
+  std::vector<ContactRecord> contacts(int replica) const;
   EnergyReport energy() const;
   Vec3d momentum() const;
   double kinetic_energy() const;
-  double kinetic_energy_in(const PerturbationSpec& region) const;
+  double kinetic_energy(int replica) const;
+  double kinetic_energy_in(const PerturbationSpec& region, int replica = 0) const;
   EngineState save_state() const;
+  EngineState save_state(int replica) const;
 
   // The discharge protocol's hooks (kernels/silo_hooks.hpp).
-  void enable_silo(const SiloPlanes& planes);
-  SiloCounters silo_counters() const;
-  std::vector<std::int64_t> take_reinjected();
-  void set_perturbation(const PerturbationSpec& p);
-  void set_orifice_open(bool open);
-  void add_grains(const std::vector<GrainSpec>& grains);
-  void relocate(const std::vector<GrainMove>& moves);
+  void enable_silo(const SiloPlanes& planes, int replica = 0);
+  SiloCounters silo_counters(int replica = 0) const;
+  std::vector<std::int64_t> take_reinjected(int replica = 0);
+  void set_perturbation(const PerturbationSpec& p, int replica = 0);
+  void set_orifice_open(bool open, int replica = 0);
+  void add_grains(const std::vector<GrainSpec>& grains, int replica = 0);
+  void relocate(const std::vector<GrainMove>& moves, int replica = 0);
 
  private:
   std::unique_ptr<Engine> engine_;

@@ -149,6 +149,7 @@ struct BlowUpError : SimulationError {
   long step;
   double time;
   std::vector<std::int64_t> ids;  // the grains that show it, worst first
+  int replica = 0;                // of an ensemble: the replica of the first of them
 };
 
 // Host copy of the grain state, in the engine's current order.
@@ -158,6 +159,7 @@ struct GrainSnapshot {
   std::vector<std::int64_t> id;
   std::vector<double> radius;
   std::vector<Vec3d> position, velocity, angular_velocity, force, torque;
+  std::vector<int> replica;  // of an ensemble (all 0 for a single system)
 };
 
 // One touching contact. id_b = -1 for a wall, then `wall` is the wall index.

@@ -5,12 +5,15 @@
 #include "contact_law.hpp"
 #include "deep_contact.hpp"
 #include "particles.hpp"
+#include "replicas.hpp"
 #include "walls.hpp"
 
 namespace silodem {
 
 // Every wall of a scene, grouped by type so that a type the scene lacks costs one empty loop.
-// Wall features are numbered planes, rectangles, cylinders, then two per floor.
+// Wall features are numbered planes, rectangles, cylinders, then two per floor. Each replica of
+// an ensemble has its own walls of the same types and counts: the n_* of replica r are at
+// r * n_* ... in each array.
 struct WallSet {
   Kokkos::View<PlaneWall*, MemSpace> planes;
   Kokkos::View<RectangleWall*, MemSpace> rectangles;
@@ -27,12 +30,15 @@ struct WallSet {
   // Calls f(centre-to-surface distance) for every wall feature: what the blow-up watch looks
   // at, off the force path.
   template <class F>
-  KOKKOS_INLINE_FUNCTION void for_each_distance(Vec3 x, F&& f) const {
-    for (int k = 0; k < n_planes; ++k) f(planes(k).proximity(x).distance);
-    for (int k = 0; k < n_rectangles; ++k) f(rectangles(k).proximity(x).distance);
-    for (int k = 0; k < n_cylinders; ++k) f(cylinders(k).proximity(x).distance);
-    for (int k = 0; k < n_floors; ++k)
-      for (int q = 0; q < floors(k).feature_count(); ++q) f(floors(k).proximity(x, q).distance);
+  KOKKOS_INLINE_FUNCTION void for_each_distance(Vec3 x, int r, F&& f) const {
+    for (int k = 0; k < n_planes; ++k) f(planes(r * n_planes + k).proximity(x).distance);
+    for (int k = 0; k < n_rectangles; ++k)
+      f(rectangles(r * n_rectangles + k).proximity(x).distance);
+    for (int k = 0; k < n_cylinders; ++k) f(cylinders(r * n_cylinders + k).proximity(x).distance);
+    for (int k = 0; k < n_floors; ++k) {
+      const FloorWithHoleWall& fl = floors(r * n_floors + k);
+      for (int q = 0; q < fl.feature_count(); ++q) f(fl.proximity(x, q).distance);
+    }
   }
 };
 
@@ -58,8 +64,8 @@ template <bool Friction>
 struct WallContacts {
   Particles p;
   WallSet walls;
-  HertzMindlin<Friction> law;
-  real spring_dt;  // dt, or 0 when forces are evaluated without advancing time
+  ReplicaTable replicas;
+  bool advance_springs;  // false: forces at this instant, no spring moves (dt = 0)
   DeepContactWatch deep;
 
   // History of a wall contact that is not (or no longer) touching: gone. Written only when
@@ -70,19 +76,25 @@ struct WallContacts {
       for (int a = 0; a < 3; ++a) p.wall_spring(i, feature, a) = 0;
   }
 
-  KOKKOS_FORCEINLINE_FUNCTION void apply(const int i, int feature, const WallProximity& w, Vec3 v,
-                                         Vec3 omega, real r, real m_eff, Vec3& f, Vec3& t) const {
+  struct Law {
+    HertzMindlin<Friction> law;
+    real spring_dt;
+  };
+
+  KOKKOS_FORCEINLINE_FUNCTION void apply(const Law& l, const int i, int feature,
+                                         const WallProximity& w, Vec3 v, Vec3 omega, real r,
+                                         real m_eff, Vec3& f, Vec3& t) const {
     WallContact c;
     if (!wall_contact(w, r, v, omega, c)) {
       if constexpr (Friction) clear_spring(i, feature);
       return;
     }
-    deep.check(c.overlap, r, [&] { return Kokkos::pair<ParticleId, ParticleId>(p.id(i), -1); });
+    deep.check(c.overlap, r, i, -1);
     Vec3 spring{0, 0, 0};
     if constexpr (Friction)
       spring = {p.wall_spring(i, feature, 0), p.wall_spring(i, feature, 1),
                 p.wall_spring(i, feature, 2)};
-    const ContactForce cf = law(c.overlap, c.n, c.v_rel, r, m_eff, spring, spring_dt);
+    const ContactForce cf = l.law(c.overlap, c.n, c.v_rel, r, m_eff, spring, l.spring_dt);
     f += cf.normal + cf.tangential;
     if constexpr (Friction) {
       p.wall_spring(i, feature, 0) = spring.x;
@@ -94,29 +106,33 @@ struct WallContacts {
 
   // A wall out of reach (its cheap bound says so) costs no proximity query.
   template <class Wall>
-  KOKKOS_FORCEINLINE_FUNCTION void one(const int i, int feature, const Wall& w, Vec3 x, Vec3 v,
-                                       Vec3 omega, real r, real m, Vec3& f, Vec3& t) const {
+  KOKKOS_FORCEINLINE_FUNCTION void one(const Law& l, const int i, int feature, const Wall& w,
+                                       Vec3 x, Vec3 v, Vec3 omega, real r, real m, Vec3& f,
+                                       Vec3& t) const {
     if (w.may_touch(x, r))
-      apply(i, feature, w.proximity(x), v, omega, r, m, f, t);
+      apply(l, i, feature, w.proximity(x), v, omega, r, m, f, t);
     else if constexpr (Friction)
       clear_spring(i, feature);
   }
 
-  KOKKOS_INLINE_FUNCTION void operator()(const int i, Vec3 x, Vec3 v, Vec3 omega, real r, real m,
-                                         Vec3& f, Vec3& t) const {
+  // Grain i of replica rep.
+  KOKKOS_INLINE_FUNCTION void operator()(const int i, const int rep, Vec3 x, Vec3 v, Vec3 omega,
+                                         real r, real m, Vec3& f, Vec3& t) const {
+    const ReplicaPhysics& rp = replicas(rep);
+    const Law l{HertzMindlin<Friction>(rp.wall_law), advance_springs ? rp.dt : real(0)};
     int feature = 0;
     for (int k = 0; k < walls.n_planes; ++k, ++feature)
-      one(i, feature, walls.planes(k), x, v, omega, r, m, f, t);
+      one(l, i, feature, walls.planes(rep * walls.n_planes + k), x, v, omega, r, m, f, t);
     for (int k = 0; k < walls.n_rectangles; ++k, ++feature)
-      one(i, feature, walls.rectangles(k), x, v, omega, r, m, f, t);
+      one(l, i, feature, walls.rectangles(rep * walls.n_rectangles + k), x, v, omega, r, m, f, t);
     for (int k = 0; k < walls.n_cylinders; ++k, ++feature)
-      one(i, feature, walls.cylinders(k), x, v, omega, r, m, f, t);
+      one(l, i, feature, walls.cylinders(rep * walls.n_cylinders + k), x, v, omega, r, m, f, t);
     for (int k = 0; k < walls.n_floors; ++k) {
-      const FloorWithHoleWall fl = walls.floors(k);
+      const FloorWithHoleWall fl = walls.floors(rep * walls.n_floors + k);
       const int nf = fl.may_touch(x, r) ? fl.feature_count() : 0;
       for (int q = 0; q < 2; ++q, ++feature) {
         if (q < nf) {
-          apply(i, feature, fl.proximity(x, q), v, omega, r, m, f, t);
+          apply(l, i, feature, fl.proximity(x, q), v, omega, r, m, f, t);
         } else if constexpr (Friction) {
           clear_spring(i, feature);
         }

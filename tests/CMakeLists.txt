@@ -9,7 +9,8 @@ add_executable(silodem_engine_tests
   engine/test_neighbor_list.cpp
   engine/test_springs.cpp
   engine/test_walls.cpp
-  engine/test_conservation.cpp)
+  engine/test_conservation.cpp
+  engine/test_ensemble.cpp)
 target_link_libraries(silodem_engine_tests PRIVATE silodem_engine silodem_host GTest::gtest)
 gtest_discover_tests(silodem_engine_tests DISCOVERY_MODE PRE_TEST
   PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
@@ -38,7 +39,7 @@ find_program(SILODEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(NOT SILODEM_PYTHON)
   find_program(SILODEM_PYTHON NAMES python3 REQUIRED)
 endif()
-foreach(mode outputs bad_input info reproducible silo blowup analysis sweep accuracy)
+foreach(mode outputs bad_input info reproducible silo blowup analysis sweep accuracy ensemble)
   add_test(NAME cli.${mode} COMMAND ${SILODEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli/check_cli.py
     $<TARGET_FILE:silodem> ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/cli_${mode} ${mode})
   set_tests_properties(cli.${mode} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")

@@ -11,6 +11,7 @@ info:      `silodem info` names the Kokkos version and the default execution spa
 reproducible: 1 and 2 threads give bitwise identical grains.
 silo:      a tiny silo through the whole protocol; interrupted and resumed, it gives the same
            avalanche list; silo input errors.
+ensemble:  three tiny silos as one ensemble give each the avalanches it gives alone
 sweep:     a two-point sweep of the tiny silo: tables match the runs; killed and rerun, it
            resumes exactly.
 analysis:  `silodem fit` recovers A and B from exact points; `convert-jn` as in SPEC 5.
@@ -477,9 +478,58 @@ def info():
 
 
 os.makedirs(work, exist_ok=True)
+def ensemble():
+    """Three tiny silos as one ensemble (their own orifice, gravity and seed): each replica's
+    avalanche list is byte for byte the one the same silo gives alone; bad lists are refused."""
+    ens = os.path.join(work, "ensemble")
+    shutil.rmtree(ens, ignore_errors=True)
+    orifice = [0.025, 0.03, 0.025]
+    gravity = [98.1, 98.1, 60.0]
+    common = ["--set", "protocol.avalanches=2"]
+    r = run(["run", tiny_silo, "--quiet", "--replicas", "3",
+             "--set", f"scene.orifice_diameter={orifice}", "--set", f"scene.gravity={gravity}"]
+            + common, ens)
+    check(r.returncode == 0, f"ensemble failed ({r.returncode}): {r.stderr}")
+    e = json.load(open(os.path.join(ens, "ensemble.json")))
+    check(e["replicas"] == 3 and e["complete"] is True, f"ensemble.json: {e}")
+    check(e["particle_steps_per_second"] > 0, "no aggregate rate")
+    for k in range(3):
+        m = e["members"][k]
+        check(m["seed"] == 7 + k, f"replica {k} seed {m['seed']} (scene seed 7 + k)")
+        d = os.path.join(ens, f"replica_{k:03d}")
+        s = json.load(open(os.path.join(d, "summary.json")))
+        check(s["complete"] is True and s["n_avalanches"] == 2, f"replica {k}: {s.get('stop_reason')}")
+        check(abs(s["pi2"] - orifice[k] / 0.01) < 1e-12 and s["gravity"] == gravity[k],
+              f"replica {k} ran the wrong point")
+        check(s["replica"] == k and s["replicas"] == 3, "summary does not name its replica")
+        alone = os.path.join(work, f"ensemble_alone_{k}")
+        shutil.rmtree(alone, ignore_errors=True)
+        r = run(["run", tiny_silo, "--quiet", "--set", f"scene.orifice_diameter={orifice[k]}",
+                 "--set", f"scene.gravity={gravity[k]}", "--set", f"protocol.seed={7 + k}"]
+                + common, alone)
+        check(r.returncode == 0, f"replica {k} alone failed: {r.stderr}")
+        a = open(os.path.join(alone, "avalanches.csv")).read()
+        b = open(os.path.join(d, "avalanches.csv")).read()
+        check(a == b, f"replica {k}: the ensemble's avalanches differ from the silo alone:\n{b}\n{a}")
+        sa = json.load(open(os.path.join(alone, "summary.json")))
+        check(sa["steps"] == s["steps"] and sa["neighbour_rebuilds"] == s["neighbour_rebuilds"],
+              f"replica {k}: steps or rebuilds differ from the silo alone")
+    # Bad lists: wrong length; a value the replicas cannot differ in.
+    for args, words in [(["--replicas", "2", "--set", "scene.gravity=[1, 2, 3]"],
+                         ["scene.gravity", "3 values for 2 replicas"]),
+                        (["--replicas", "2", "--set", "scene.width=[0.12, 0.2]"],
+                         ["replica 1", "domain"])]:
+        out = os.path.join(work, "ensemble_bad")
+        shutil.rmtree(out, ignore_errors=True)
+        r = run(["run", tiny_silo, "--quiet"] + args, out)
+        check(r.returncode == 2, f"{args}: exit {r.returncode}, expected 2")
+        check(all(w in r.stderr for w in words), f"{args}: message lacks {words}: {r.stderr}")
+        check(not os.path.exists(os.path.join(out, "ensemble.json")), f"{args}: wrote outputs")
+
+
 {"outputs": outputs, "bad_input": bad_input, "info": info, "reproducible": reproducible,
  "silo": silo, "blowup": blowup, "accuracy": accuracy,
- "analysis": analysis, "sweep": sweep}[mode]()
+ "analysis": analysis, "sweep": sweep, "ensemble": ensemble}[mode]()
 if failures:
     sys.exit(f"{len(failures)} check(s) failed")
 print("ok")

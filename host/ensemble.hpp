@@ -1,0 +1,31 @@
+// `silodem run --replicas N`: N silos in one engine (an ensemble, kernels/engine.hpp), each with
+// its own scene values, seed, protocol and outputs. Each replica's protocol runs on a thread of
+// its own that holds the engine only while the coordinator waits: the protocol code is the one
+// of a single run, and every replica evolves bitwise as it would alone.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "host/scene.hpp"
+#include "host/silo_run.hpp"
+
+namespace silodem {
+
+// The overrides of each of `n` replicas from the run's --set list. A value that is a TOML
+// array is one value per replica when the key holds a scalar in the scene (`base_toml`, or
+// not there at all): `scene.orifice_diameter=[0.004, 0.005]`; for a key that holds an array
+// (a vector), a per-replica list is an array of arrays. A list must have n entries. Unless
+// protocol.seed is listed, replica k runs with the scene's seed + k.
+std::vector<std::vector<std::string>> replica_overrides(const std::string& base_toml,
+                                                        const std::vector<std::string>& overrides,
+                                                        int n);
+
+// Runs the replicas (silo scenes that differ only in what an ensemble allows: orifice, gravity,
+// materials, seed, protocol) into DIR/replica_KKK, with DIR/ensemble.json over them. Exit codes
+// as run_silo, the worst of the replicas.
+int run_silo_ensemble(const std::vector<Scene>& replicas,
+                      const std::vector<std::vector<std::string>>& overrides,
+                      const SiloRunOptions& options);
+
+}  // namespace silodem

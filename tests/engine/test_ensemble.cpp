@@ -1,0 +1,177 @@
+// An ensemble (several independent systems in one set of arrays) runs every replica bitwise as
+// that replica runs alone: its own list rebuilds, its own step, gravity and materials, grains
+// added to or moved in one replica leave the others untouched, and a replica saved from an
+// ensemble continues alone exactly as it would have in the ensemble.
+#include <gtest/gtest.h>
+
+#include "precision.hpp"
+
+#include <memory>
+
+#include "helpers.hpp"
+
+namespace silodem {
+namespace {
+
+// Grains falling through an orifice onto a catch plate: they flow, so lists are rebuilt often,
+// and at times that depend on the replica's gravity and orifice.
+SystemSpec hopper(double hole, double g, double youngs, double dt, unsigned seed) {
+  SystemSpec s = testing::empty_system(0.5, 0.5);
+  s.grain_material.youngs_modulus = youngs;
+  s.gravity = {0, 0, -g};
+  s.domain.min = {0, 0, -0.3};
+  s.domain.max = {0.08, 0.08, 0.3};
+  s.grains = testing::random_gas(120, 0.009, 0.011, {0, 0, 0.0}, {0.08, 0.08, 0.12}, 0.1, seed);
+  WallSpec floor;
+  floor.type = WallType::floor_with_hole;
+  floor.name = "floor";
+  floor.point = {0.04, 0.04, 0};
+  floor.normal = {0, 0, 1};
+  floor.hole = HoleShape::circle;
+  floor.hole_diameter = hole;
+  s.walls = {floor,
+             testing::plane({0, 0, -0.25}, {0, 0, 1}),
+             testing::plane({0, 0, 0}, {1, 0, 0}),
+             testing::plane({0.08, 0, 0}, {-1, 0, 0}),
+             testing::plane({0, 0, 0}, {0, 1, 0}),
+             testing::plane({0, 0.08, 0}, {0, -1, 0})};
+  s.timestep = dt;
+  s.skin = 0.001;
+  s.max_grain_diameter = 0.011;
+  return s;
+}
+
+std::vector<SystemSpec> three() {
+  return {hopper(0.03, 9.81, 1e8, 5e-6, 1), hopper(0.045, 5.0, 5e7, 7e-6, 2),
+          hopper(0.03, 20.0, 1e8, 4e-6, 3)};
+}
+
+// Same grains in the same order, bitwise the same state.
+void expect_same(const GrainSnapshot& a, const GrainSnapshot& b, const std::string& what) {
+  ASSERT_EQ(a.id.size(), b.id.size()) << what;
+  long differ = 0;
+  for (size_t i = 0; i < a.id.size(); ++i) {
+    ASSERT_EQ(a.id[i], b.id[i]) << what << ": order differs at " << i;
+    for (int k = 0; k < 3; ++k)
+      differ += a.position[i][k] != b.position[i][k] || a.velocity[i][k] != b.velocity[i][k] ||
+                a.angular_velocity[i][k] != b.angular_velocity[i][k] ||
+                a.force[i][k] != b.force[i][k];
+  }
+  EXPECT_EQ(differ, 0) << what << ": components that differ";
+}
+
+std::vector<ContactRecord> sorted_pairs(std::vector<ContactRecord> c) {
+  std::sort(c.begin(), c.end(), [](const ContactRecord& x, const ContactRecord& y) {
+    return std::tie(x.id_a, x.id_b, x.wall, x.feature) <
+           std::tie(y.id_a, y.id_b, y.wall, y.feature);
+  });
+  return c;
+}
+
+void expect_same_springs(const std::vector<ContactRecord>& a, const std::vector<ContactRecord>& b,
+                         const std::string& what) {
+  const auto x = sorted_pairs(a), y = sorted_pairs(b);
+  ASSERT_EQ(x.size(), y.size()) << what;
+  int loaded = 0;
+  for (size_t k = 0; k < x.size(); ++k) {
+    ASSERT_EQ(x[k].id_a, y[k].id_a) << what;
+    ASSERT_EQ(x[k].id_b, y[k].id_b) << what;
+    for (int c = 0; c < 3; ++c) ASSERT_EQ(x[k].tangential_spring[c], y[k].tangential_spring[c]);
+    loaded += x[k].tangential_spring[0] != 0;
+  }
+  EXPECT_GE(loaded, 5) << what << ": the comparison needs loaded springs";
+}
+
+std::vector<GrainSpec> newcomers() {
+  std::vector<GrainSpec> g;
+  for (int k = 0; k < 6; ++k)
+    g.push_back(testing::grain(1000 + k, 0.01, {0.01 + 0.012 * k, 0.04, 0.25}, {0, 0, -0.5}));
+  return g;
+}
+
+TEST(Ensemble, EveryReplicaEvolvesBitwiseAsAlone) {
+  const std::vector<SystemSpec> specs = three();
+  Engine ensemble(specs);
+  std::vector<std::unique_ptr<Engine>> alone;
+  for (const SystemSpec& s : specs) alone.push_back(std::make_unique<Engine>(s));
+  ASSERT_EQ(ensemble.replica_count(), 3);
+  for (int r = 0; r < 3; ++r) expect_same(ensemble.snapshot(r), alone[r]->snapshot(), "start");
+
+  auto both = [&](long steps) {
+    ensemble.advance(steps);
+    for (auto& e : alone) e->advance(steps);
+  };
+  both(12000);
+  // New grains in replica 1 only; a grain of replica 2 moved by hand.
+  ensemble.add_grains(1, newcomers());
+  alone[1]->add_grains(newcomers());
+  const GrainSnapshot s2 = alone[2]->snapshot();
+  const std::vector<GrainMove> moves = {{s2.id[5], {0.04, 0.04, 0.2}, {0, 0, -1}}};
+  ensemble.relocate(2, moves);
+  alone[2]->relocate(moves);
+  both(12000);
+
+  for (int r = 0; r < 3; ++r) {
+    const std::string what = "replica " + std::to_string(r);
+    expect_same(ensemble.snapshot(r), alone[r]->snapshot(), what);
+    expect_same_springs(ensemble.contacts(r), alone[r]->contacts(), what);
+    EXPECT_EQ(ensemble.rebuild_count(r), alone[r]->rebuild_count()) << what;
+    EXPECT_EQ(ensemble.time(r), alone[r]->time()) << what;
+  }
+  // The replicas really differ: their own rebuilds, their own grains.
+  EXPECT_NE(ensemble.rebuild_count(0), ensemble.rebuild_count(1));
+  EXPECT_NE(ensemble.rebuild_count(0), ensemble.rebuild_count(2));
+  EXPECT_EQ(ensemble.grain_count(1), 126);
+  EXPECT_EQ(ensemble.grain_count(), 366);
+}
+
+TEST(Ensemble, AReplicaSavedFromTheEnsembleContinuesAlone) {
+  const std::vector<SystemSpec> specs = three();
+  Engine ensemble(specs);
+  ensemble.advance(15000);
+  const EngineState saved = ensemble.save_state(1);
+  Engine resumed(specs[1], saved);
+  ensemble.advance(8000);
+  resumed.advance(8000);
+  expect_same(ensemble.snapshot(1), resumed.snapshot(), "replica 1 resumed alone");
+  // And the whole ensemble back from its replicas' states.
+  std::vector<EngineState> states;
+  for (int r = 0; r < 3; ++r) states.push_back(ensemble.save_state(r));
+  Engine again(specs, states);
+  ensemble.advance(5000);
+  again.advance(5000);
+  for (int r = 0; r < 3; ++r)
+    expect_same(ensemble.snapshot(r), again.snapshot(r),
+                "ensemble resumed, replica " + std::to_string(r));
+}
+
+TEST(Ensemble, AFrozenReplicaDoesNotMove) {
+  Engine ensemble(three());
+  ensemble.advance(2000);
+  ensemble.set_active(1, false);
+  const GrainSnapshot before = ensemble.snapshot(1);
+  const GrainSnapshot other = ensemble.snapshot(0);
+  ensemble.advance(3000);
+  expect_same(ensemble.snapshot(1), before, "frozen replica");
+  EXPECT_NE(ensemble.snapshot(0).position[0][2], other.position[0][2]) << "the others go on";
+}
+
+TEST(Ensemble, ReplicasMustShareWhatTheArraysShare) {
+  std::vector<SystemSpec> specs = three();
+  specs[1].domain.max[0] = 0.09;
+  try {
+    Engine e(specs);
+    FAIL() << "replicas with different domains were accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("replica 1: the domain"), std::string::npos) << e.what();
+  }
+  specs = three();
+  specs[2].walls.pop_back();
+  EXPECT_THROW(Engine e(specs), std::invalid_argument);
+  specs = three();
+  specs[2].grain_material.friction = 0;
+  EXPECT_THROW(Engine e(specs), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace silodem
