@@ -151,8 +151,12 @@ std::vector<std::vector<std::string>> replica_overrides(const std::string& base_
 
 int run_silo_ensemble(const std::vector<Scene>& scenes,
                       const std::vector<std::vector<std::string>>& overrides,
+                      const std::vector<std::string>& dirs, const std::vector<std::string>& records,
                       const SiloRunOptions& options) {
   const int n = static_cast<int>(scenes.size());
+  if (static_cast<int>(dirs.size()) != n)
+    throw std::invalid_argument(
+        fmt::format("{} output directories for {} replicas", dirs.size(), n));
   if (n < 1) throw std::invalid_argument("an ensemble needs at least one replica");
   for (int r = 0; r < n; ++r)
     if (!scenes[r].is_silo || scenes[r].kind != scenes[0].kind)
@@ -164,14 +168,16 @@ int run_silo_ensemble(const std::vector<Scene>& scenes,
   for (int r = 0; r < n; ++r) {
     m[r].scene = &scenes[r];
     m[r].prep = prepare_silo(scenes[r]);
-    m[r].dir = (fs::path(options.base.out_dir) / fmt::format("replica_{:03d}", r)).string();
+    m[r].dir = dirs[r];
     if (r < static_cast<int>(overrides.size())) m[r].overrides = overrides[r];
     systems.push_back(m[r].prep.system);
   }
   // Built first: what the replicas may not differ in surfaces before any file exists.
   Simulation sim(systems);
-  fs::create_directories(options.base.out_dir);
-  fs::remove(fs::path(options.base.out_dir) / "ensemble.json");
+  for (const std::string& rec : records) {
+    if (fs::path(rec).has_parent_path()) fs::create_directories(fs::path(rec).parent_path());
+    fs::remove(rec);
+  }
   Baton baton;
   std::atomic<bool> abort{false};
   for (int r = 0; r < n; ++r) {
@@ -291,6 +297,9 @@ int run_silo_ensemble(const std::vector<Scene>& scenes,
                                     {"avalanches", counted},
                                     {"avalanches_target", total_target},
                                     {"steps", sim.step_count()},
+                                    {"wall_seconds", wall()},
+                                    {"compute_seconds", compute_seconds},
+                                    {"particle_steps", psteps},
                                     {"particle_steps_per_second", rate}}
                          .dump()
                          .c_str());
@@ -316,7 +325,7 @@ int run_silo_ensemble(const std::vector<Scene>& scenes,
     complete = complete && ok;
     if (!ok && exit_code == 0) exit_code = 3;
     nlohmann::json j{{"replica", r},
-                     {"dir", fs::path(m[r].dir).filename().string()},
+                     {"dir", m[r].dir},
                      {"seed", scenes[r].silo.seed},
                      {"overrides", m[r].overrides},
                      {"complete", ok}};
@@ -340,8 +349,9 @@ int run_silo_ensemble(const std::vector<Scene>& scenes,
                    {"members", members}};
   if (!failure.empty()) e["stop_reason"] = failure;
   if (blow_up) e["stop_reason"] = blow_up->what();
-  write_json_atomically((fs::path(options.base.out_dir) / "ensemble.json").string(), e);
-  if (blow_up) return report_blow_up(options.base.out_dir, sim, *blow_up);
+  for (const std::string& rec : records) write_json_atomically(rec, e);
+  if (blow_up)
+    return report_blow_up(fs::path(records.front()).parent_path().string(), sim, *blow_up);
   if (g_signal != 0) {
     std::fprintf(stderr, "silodem: ensemble interrupted (signal %d); no checkpoint is kept\n",
                  static_cast<int>(g_signal));
@@ -367,9 +377,9 @@ int run_silo_ensemble(const std::vector<Scene>& scenes,
     }
     std::fprintf(stderr,
                  "silodem: %d replicas, %ld steps in %.4g s wall (%.3g particle-steps/s over the "
-                 "ensemble); outputs in %s\n",
+                 "ensemble); %s\n",
                  n, sim.step_count(), w, psteps / std::max(compute_seconds, 1e-12),
-                 options.base.out_dir.c_str());
+                 records.front().c_str());
   }
   return exit_code;
 }

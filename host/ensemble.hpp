@@ -22,10 +22,12 @@ std::vector<std::vector<std::string>> replica_overrides(const std::string& base_
                                                         int n);
 
 // Runs the replicas (silo scenes that differ only in what an ensemble allows: orifice, gravity,
-// materials, seed, protocol) into DIR/replica_KKK, with DIR/ensemble.json over them. Exit codes
-// as run_silo, the worst of the replicas.
+// materials, seed, protocol), replica k into dirs[k] (summary.json, avalanches.csv,
+// particles.h5 as a single run), with ensemble.json over them written to each of `records`.
+// Exit codes as run_silo, the worst of the replicas.
 int run_silo_ensemble(const std::vector<Scene>& replicas,
                       const std::vector<std::vector<std::string>>& overrides,
+                      const std::vector<std::string>& dirs, const std::vector<std::string>& records,
                       const SiloRunOptions& options);
 
 }  // namespace silodem

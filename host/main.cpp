@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+
+#include <fmt/core.h>
 #include <sstream>
 #include <stdexcept>
 
@@ -102,6 +104,11 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   sweep->add_option("--set", overrides, "Override a key of every point: table.key=value");
+  sweep
+      ->add_option("--ensemble", sweep_options.ensemble,
+                   "Run up to N fresh runs together as one ensemble per child process (one set "
+                   "of device arrays: for a GPU; use with --jobs 1)")
+      ->check(CLI::Range(1, 1 << 20));
   sweep->add_flag("--quiet,-q", sweep_options.quiet, "No progress output");
   bool sweep_dry = false;
   sweep->add_flag("--dry-run", sweep_dry,
@@ -145,6 +152,16 @@ int main(int argc, char** argv) {
                       "CSV with columns J, N and optionally J_err; prints it with "
                       "mean_avalanche, mean_avalanche_err added");
   convert->add_flag("--json", jn.json, "Print {mean_avalanche, mean_avalanche_err}");
+
+  auto* ensemble = app.add_subcommand(
+      "ensemble",
+      "Run the silo scenes DIR/scene.toml of several run directories as one ensemble, each "
+      "replica's outputs in its own DIR (what silodem sweep --ensemble starts)");
+  std::vector<std::string> ensemble_dirs;
+  ensemble->add_option("dirs", ensemble_dirs, "Run directories, each with a scene.toml")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  common(ensemble);
 
   auto* resume =
       app.add_subcommand("resume", "Continue an interrupted silo run from DIR/checkpoint.h5");
@@ -191,7 +208,9 @@ int main(int argc, char** argv) {
     return 2;
   }
   const std::string given = *accuracy ? accuracy_scene : scene_path;
-  const std::string where = *resume ? resume_dir : (given.empty() ? "the default scene" : given);
+  const std::string where = *resume     ? resume_dir
+                            : *ensemble ? "the ensemble's scenes"
+                                        : (given.empty() ? "the default scene" : given);
   if (options.base.profile) silodem::Runtime::enable_kernel_timer();
   struct Report {
     bool on;
@@ -225,8 +244,25 @@ int main(int argc, char** argv) {
       }
       const auto sets = silodem::replica_overrides(base_toml, overrides, replicas);
       std::vector<silodem::Scene> scenes;
-      for (const auto& s : sets) scenes.push_back(scene_with(s));
-      return silodem::run_silo_ensemble(scenes, sets, options);
+      std::vector<std::string> dirs;
+      for (const auto& s : sets) {
+        scenes.push_back(scene_with(s));
+        dirs.push_back((std::filesystem::path(options.base.out_dir) /
+                        fmt::format("replica_{:03d}", dirs.size()))
+                           .string());
+      }
+      return silodem::run_silo_ensemble(
+          scenes, sets, dirs,
+          {(std::filesystem::path(options.base.out_dir) / "ensemble.json").string()}, options);
+    }
+    if (*ensemble) {
+      std::vector<silodem::Scene> scenes;
+      std::vector<std::string> records;
+      for (const std::string& d : ensemble_dirs) {
+        scenes.push_back(silodem::load_scene((std::filesystem::path(d) / "scene.toml").string()));
+        records.push_back((std::filesystem::path(d) / "ensemble.json").string());
+      }
+      return silodem::run_silo_ensemble(scenes, {}, ensemble_dirs, records, options);
     }
     silodem::Scene scene = scene_with(overrides);
     if (scene.is_silo) return silodem::run_silo(scene, options);

@@ -497,19 +497,34 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
                  todo.size(), o.jobs, threads, o.out_dir.c_str());
   std::signal(SIGINT, on_sweep_signal);
   std::signal(SIGTERM, on_sweep_signal);
-  std::map<pid_t, Job> running;
+  // What one child process runs: one run, or (--ensemble) several fresh runs as one ensemble.
+  std::vector<std::vector<Job>> tasks;
+  for (const Job& j : todo) {
+    const bool group = o.ensemble > 0 && j.state == ReplicaState::fresh;
+    if (group && !tasks.empty() && tasks.back().front().state == ReplicaState::fresh &&
+        static_cast<int>(tasks.back().size()) < o.ensemble)
+      tasks.back().push_back(j);
+    else
+      tasks.push_back({j});
+  }
+  std::map<pid_t, std::vector<Job>> running;
   std::vector<std::string> failures;
   bool stopped_early = false;
   size_t next = 0, done_now = 0;
   const auto t0 = std::chrono::steady_clock::now();
   const pid_t parent = getpid();
-  auto start = [&](const Job& j) {
+  auto start = [&](const std::vector<Job>& task) {
+    const Job& j = task.front();
     const fs::path d = replica_dir(o.out_dir, j.point, j.replica);
     std::vector<std::string> args = {o.self};
-    if (j.state == ReplicaState::resumable)
+    if (o.ensemble > 0 && j.state == ReplicaState::fresh) {
+      args.push_back("ensemble");
+      for (const Job& m : task) args.push_back(replica_dir(o.out_dir, m.point, m.replica).string());
+    } else if (j.state == ReplicaState::resumable) {
       args.insert(args.end(), {"resume", d.string()});
-    else
+    } else {
       args.insert(args.end(), {"run", (d / "scene.toml").string(), "--out", d.string()});
+    }
     args.insert(args.end(),
                 {"--quiet", "--checkpoint-every", fmt::format("{}", o.checkpoint_every)});
     const std::string log = (d / "run.log").string();
@@ -534,11 +549,11 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
       execv(o.self.c_str(), argv.data());
       _exit(127);
     }
-    running[pid] = j;
+    running[pid] = task;
   };
-  while (next < todo.size() || !running.empty()) {
-    while (g_sweep_signal == 0 && next < todo.size() && static_cast<int>(running.size()) < o.jobs)
-      start(todo[next++]);
+  while (next < tasks.size() || !running.empty()) {
+    while (g_sweep_signal == 0 && next < tasks.size() && static_cast<int>(running.size()) < o.jobs)
+      start(tasks[next++]);
     if (running.empty()) break;
     int status = 0;
     const pid_t pid = waitpid(-1, &status, 0);
@@ -551,36 +566,43 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
     }
     const auto it = running.find(pid);
     if (it == running.end()) continue;
-    const Job j = it->second;
+    const std::vector<Job> task = it->second;
     running.erase(it);
-    const fs::path d = replica_dir(o.out_dir, j.point, j.replica);
-    const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    std::string desc;
-    for (size_t a = 0; a < plan.axes.size(); ++a)
-      desc +=
-          fmt::format("{}{}={}", a ? ", " : "", plan.axes[a].key, plan.points[j.point].values[a]);
-    if (code == 0 || code == 3) {
-      ++done_now;
-      if (code == 3) stopped_early = true;
-      if (!o.quiet) {
-        const nlohmann::json s = nlohmann::json::parse(read_file((d / "summary.json").string()));
-        const double el =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-        const double eta = el / done_now * (todo.size() - done_now) / 1.0;
-        std::fprintf(stderr,
-                     "  %s[%zu/%zu] point %zu replica %d (%s): <s> = %.4g +- %.2g (%ld "
-                     "avalanches) in %.0f s%s; ETA %.0f s\n",
-                     who.c_str(), finished_before + done_now, mine_total, j.point, j.replica,
-                     desc.c_str(), s.value("mean_avalanche", kNaN),
-                     s.value("stderr_avalanche", kNaN), s.value("n_avalanches", 0L),
-                     s.value("wall_seconds", 0.0), code == 3 ? ", stopped early" : "", eta);
+    const int task_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    for (const Job& j : task) {
+      const fs::path d = replica_dir(o.out_dir, j.point, j.replica);
+      int code = task_code;
+      // In an ensemble that ended, a member without a summary did not finish.
+      if (task.size() > 1 && (code == 0 || code == 3) && !fs::exists(d / "summary.json")) code = 1;
+      std::string desc;
+      for (size_t a = 0; a < plan.axes.size(); ++a)
+        desc +=
+            fmt::format("{}{}={}", a ? ", " : "", plan.axes[a].key, plan.points[j.point].values[a]);
+      if (code == 0 || code == 3) {
+        ++done_now;
+        if (code == 3) stopped_early = true;
+        if (!o.quiet) {
+          const nlohmann::json s = nlohmann::json::parse(read_file((d / "summary.json").string()));
+          const double el =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          const double eta = el / done_now * (todo.size() - done_now) / 1.0;
+          std::fprintf(stderr,
+                       "  %s[%zu/%zu] point %zu replica %d (%s): <s> = %.4g +- %.2g (%ld "
+                       "avalanches) in %.0f s%s; ETA %.0f s\n",
+                       who.c_str(), finished_before + done_now, mine_total, j.point, j.replica,
+                       desc.c_str(), s.value("mean_avalanche", kNaN),
+                       s.value("stderr_avalanche", kNaN), s.value("n_avalanches", 0L),
+                       s.value("wall_seconds", 0.0), code == 3 ? ", stopped early" : "", eta);
+        }
+      } else if (code == 130 || code == 143 || g_sweep_signal != 0) {
+        // Interrupted: its checkpoint (an ensemble's members: none yet) is there for the next
+        // run of the sweep.
+      } else {
+        const fs::path log = replica_dir(o.out_dir, task.front().point, task.front().replica);
+        failures.push_back(fmt::format("point {} replica {} ({}): exit status {}; see {}", j.point,
+                                       j.replica, desc, code, (log / "run.log").string()));
+        if (!o.quiet) std::fprintf(stderr, "  %s\n", failures.back().c_str());
       }
-    } else if (code == 130 || code == 143 || g_sweep_signal != 0) {
-      // Interrupted: its checkpoint is there for the next run of the sweep.
-    } else {
-      failures.push_back(fmt::format("point {} replica {} ({}): exit status {}; see {}", j.point,
-                                     j.replica, desc, code, (d / "run.log").string()));
-      if (!o.quiet) std::fprintf(stderr, "  %s\n", failures.back().c_str());
     }
   }
   const int mine_code = g_sweep_signal != 0 ? 128 + g_sweep_signal

@@ -422,6 +422,19 @@ def sweep():
             a = open(os.path.join(full, "points", f"p{k:04d}", "r0", "avalanches.csv")).read()
             b = open(os.path.join(spread, "points", f"p{k:04d}", "r0", "avalanches.csv")).read()
             check(a == b, f"point {k}: avalanches differ between the serial and the MPI sweep")
+    # Both points as one ensemble (one child, one set of arrays): the same avalanches.
+    grouped = os.path.join(work, "sweep_ensemble")
+    shutil.rmtree(grouped, ignore_errors=True)
+    r = run(["sweep", spec, "--ensemble", "2"], grouped)
+    check(r.returncode == 0, f"ensemble sweep failed ({r.returncode}): {r.stderr}")
+    check(os.path.exists(os.path.join(grouped, "points", "p0000", "r0", "ensemble.json")),
+          "the points did not run as an ensemble")
+    for k in (0, 1):
+        a = open(os.path.join(full, "points", f"p{k:04d}", "r0", "avalanches.csv")).read()
+        b = open(os.path.join(grouped, "points", f"p{k:04d}", "r0", "avalanches.csv")).read()
+        check(a == b, f"point {k}: avalanches differ between the serial and the ensemble sweep")
+    rows = list(csv.DictReader(open(os.path.join(grouped, "points.csv"))))
+    check(len(rows) == 2 and all(row["complete"] == "1" for row in rows), "ensemble points.csv")
     # The same sweep, killed (SIGKILL to the driver and its runs) part-way, then rerun.
     cut = os.path.join(work, "sweep_cut")
     shutil.rmtree(cut, ignore_errors=True)
