@@ -8,6 +8,7 @@
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <memory>
 #include <mutex>
@@ -17,6 +18,7 @@
 #include <fmt/core.h>
 #include <toml++/toml.h>
 
+#include "host/checkpoint.hpp"
 #include "host/output.hpp"
 #include "host/protocol.hpp"
 #include "host/run.hpp"
@@ -83,7 +85,7 @@ class Baton {
 };
 
 struct Member {
-  const Scene* scene = nullptr;
+  Scene scene;
   PreparedSilo prep;
   std::string dir;
   std::vector<std::string> overrides;
@@ -92,10 +94,21 @@ struct Member {
   std::unique_ptr<SnapshotWriter> writer;
   long remaining = 0;  // steps the protocol asked for that the ensemble has not yet done
   double particle_steps = 0;
+  double wall_before = 0;     // wall seconds of earlier sessions (resumed)
+  double compute_before = 0;  // compute seconds of earlier sessions (resumed)
+  long saved_wave = 0;        // the last checkpoint wave it answered
+  bool finished_before = false, restored = false;
   bool done = false, aborted = false;
   std::string error;  // why it stopped early
   nlohmann::json summary;
 };
+
+nlohmann::json read_json(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return nlohmann::json::parse(ss.str());
+}
 
 }  // namespace
 
@@ -149,66 +162,129 @@ std::vector<std::vector<std::string>> replica_overrides(const std::string& base_
   return out;
 }
 
-int run_silo_ensemble(const std::vector<Scene>& scenes,
-                      const std::vector<std::vector<std::string>>& overrides,
-                      const std::vector<std::string>& dirs, const std::vector<std::string>& records,
-                      const SiloRunOptions& options) {
-  const int n = static_cast<int>(scenes.size());
-  if (static_cast<int>(dirs.size()) != n)
-    throw std::invalid_argument(
-        fmt::format("{} output directories for {} replicas", dirs.size(), n));
+int run_silo_ensemble(const std::vector<EnsembleMember>& members,
+                      const std::vector<std::string>& records, const SiloRunOptions& options,
+                      bool resume) {
+  const int n = static_cast<int>(members.size());
   if (n < 1) throw std::invalid_argument("an ensemble needs at least one replica");
-  for (int r = 0; r < n; ++r)
-    if (!scenes[r].is_silo || scenes[r].kind != scenes[0].kind)
-      throw std::invalid_argument(
-          fmt::format("replica {}: --replicas runs silo scenes of one kind ({}), not {}", r,
-                      scenes[0].kind, scenes[r].kind));
   std::vector<Member> m(n);
+  std::vector<int> live;  // members in the engine, in replica order
+  for (int k = 0; k < n; ++k) {
+    Member& me = m[k];
+    me.dir = members[k].dir;
+    me.overrides = members[k].overrides;
+    const fs::path dir(me.dir);
+    if (resume && fs::exists(dir / "summary.json")) {
+      me.finished_before = me.done = true;
+      me.summary = read_json(dir / "summary.json");
+      if (!me.summary.value("complete", false))
+        me.error = me.summary.value("stop_reason", std::string("stopped early"));
+      continue;
+    }
+    me.restored = resume && fs::exists(dir / "checkpoint.h5");
+    me.scene = members[k].scene;
+    if (me.restored) {
+      const Checkpoint c = read_checkpoint((dir / "checkpoint.h5").string());
+      me.scene = parse_scene(c.scene_toml, c.scene_source, me.dir);
+    }
+    if (!me.scene.is_silo)
+      throw std::invalid_argument(
+          fmt::format("{}: an ensemble runs silo scenes, not {}", me.dir, me.scene.kind));
+    me.prep = prepare_silo(me.scene);
+    live.push_back(k);
+  }
+  for (int k : live)
+    if (m[k].scene.kind != m[live.front()].scene.kind)
+      throw std::invalid_argument(fmt::format("{}: {} in an ensemble of {} scenes", m[k].dir,
+                                              m[k].scene.kind, m[live.front()].scene.kind));
+  if (live.empty()) {
+    if (!options.base.quiet) std::fprintf(stderr, "silodem: every replica is already done\n");
+    return 0;
+  }
+  // Built first: what the replicas may not differ in surfaces before any file is touched.
   std::vector<SystemSpec> systems;
-  for (int r = 0; r < n; ++r) {
-    m[r].scene = &scenes[r];
-    m[r].prep = prepare_silo(scenes[r]);
-    m[r].dir = dirs[r];
-    if (r < static_cast<int>(overrides.size())) m[r].overrides = overrides[r];
-    systems.push_back(m[r].prep.system);
+  std::vector<EngineState> states;
+  std::vector<nlohmann::json> meta(n);
+  bool any_restored = false;
+  for (int k : live) {
+    systems.push_back(m[k].prep.system);
+    any_restored = any_restored || m[k].restored;
   }
-  // Built first: what the replicas may not differ in surfaces before any file exists.
-  Simulation sim(systems);
-  for (const std::string& rec : records) {
-    if (fs::path(rec).has_parent_path()) fs::create_directories(fs::path(rec).parent_path());
-    fs::remove(rec);
-  }
+  if (any_restored)
+    for (int k : live) {
+      if (m[k].restored) {
+        Checkpoint c = read_checkpoint((fs::path(m[k].dir) / "checkpoint.h5").string());
+        meta[k] = c.meta;
+        states.push_back(std::move(c.engine));
+      } else {
+        // A fresh replica joins at its step 0: the state of an engine that has just started.
+        states.push_back(Simulation(m[k].prep.system).save_state());
+      }
+    }
+  std::unique_ptr<Simulation> sim_owner = any_restored
+                                              ? std::make_unique<Simulation>(systems, states)
+                                              : std::make_unique<Simulation>(systems);
+  Simulation& sim = *sim_owner;
   Baton baton;
   std::atomic<bool> abort{false};
-  for (int r = 0; r < n; ++r) {
-    sim.enable_silo(silo_planes(scenes[r].silo.geometry), r);
-    fs::create_directories(m[r].dir);
-    fs::remove(fs::path(m[r].dir) / "summary.json");
-    m[r].writer = std::make_unique<SnapshotWriter>(m[r].dir, "particles");
-    m[r].dev = std::make_unique<SiloDevice>(sim, scenes[r].silo, r, [&, r](long steps) {
-      m[r].remaining = steps;
-      baton.give_back(r);
+  std::atomic<long> wave{0};  // checkpoint requests: each live replica answers at its next chunk
+  nlohmann::json listing = nlohmann::json::array();
+  for (int k = 0; k < n; ++k)
+    listing.push_back(
+        {{"replica", k}, {"dir", fs::absolute(m[k].dir).string()}, {"overrides", m[k].overrides}});
+  for (const std::string& rec : records) {
+    if (fs::path(rec).has_parent_path()) fs::create_directories(fs::path(rec).parent_path());
+    // Written at the start so that `silodem resume` finds the members of an interrupted one.
+    write_json_atomically(rec, {{"replicas", n}, {"complete", false}, {"members", listing}});
+  }
+  for (size_t q = 0; q < live.size(); ++q) {
+    const int k = live[q], r = static_cast<int>(q);
+    Member& me = m[k];
+    fs::create_directories(me.dir);
+    fs::remove(fs::path(me.dir) / "summary.json");
+    if (!me.restored) {
+      fs::remove(fs::path(me.dir) / "checkpoint.h5");
+      write_text_atomically((fs::path(me.dir) / "scene.toml").string(), me.scene.resolved_toml);
+      sim.enable_silo(silo_planes(me.scene.silo.geometry), r);
+    }
+    me.writer = std::make_unique<SnapshotWriter>(me.dir, "particles", me.restored);
+    me.dev = std::make_unique<SiloDevice>(sim, me.scene.silo, r, [&, k](long steps) {
+      m[k].remaining = steps;
+      baton.give_back(k);
       if (abort) throw Aborted{};
     });
-    m[r].dev->set_writer(m[r].writer.get());
-    m[r].proto = std::make_unique<Protocol>(scenes[r].silo.protocol, *m[r].dev);
+    me.dev->set_writer(me.writer.get());
+    if (me.restored) me.dev->restore(meta[k].at("device"));
+    me.proto = std::make_unique<Protocol>(me.scene.silo.protocol, *me.dev);
+    if (me.restored) {
+      me.proto->restore(meta[k].at("protocol"));
+      me.wall_before = meta[k].at("driver").at("wall_seconds");
+      me.particle_steps = me.dev->particle_steps();
+      me.compute_before = me.dev->compute_seconds();
+    }
   }
+  const Scene& first = m[live.front()].scene;
   const bool quiet = options.base.quiet;
   const bool json_progress = options.base.progress == ProgressFormat::json;
   if (!quiet && !json_progress)
     std::fprintf(stderr,
-                 "silodem: ensemble of %d %s replicas, %ld grains and %ld avalanches each, backend "
-                 "%s\n",
-                 n, scenes[0].kind.c_str(), scenes[0].silo.protocol.grain_count,
-                 scenes[0].silo.protocol.avalanches, Runtime::backend().c_str());
+                 "silodem: ensemble of %zu %s replicas%s, %ld grains and %ld avalanches each, "
+                 "backend %s\n",
+                 live.size(), first.kind.c_str(),
+                 n > static_cast<int>(live.size())
+                     ? fmt::format(" ({} already done)", n - live.size()).c_str()
+                     : (any_restored ? " (resumed)" : ""),
+                 first.silo.protocol.grain_count, first.silo.protocol.avalanches,
+                 Runtime::backend().c_str());
 
   const auto t_start = Clock::now();
   auto wall = [&] { return std::chrono::duration<double>(Clock::now() - t_start).count(); };
   double compute_seconds = 0;
-  // The protocol of replica r, in its own thread; it touches the engine only on its turn.
-  auto body = [&](int r) {
-    Member& me = m[r];
-    baton.wait_for(r);
+  // The protocol of member k, in its own thread; it touches the engine only on its turn.
+  auto body = [&](int k) {
+    Member& me = m[k];
+    const int r = me.dev->replica();
+    baton.wait_for(k);
     try {
       ProtocolState last = me.proto->state();
       bool more = true;
@@ -222,11 +298,18 @@ int run_silo_ensemble(const std::vector<Scene>& scenes,
         if (last == ProtocolState::settle && me.proto->state() == ProtocolState::flow)
           me.writer->write(sim.snapshot(r));  // the settled pile, orifice just opened
         last = me.proto->state();
+        // Between two chunks the protocol is whole: the moment a checkpoint can be taken.
+        if (more && me.saved_wave < wave) {
+          me.dev->set_accounting(me.compute_before + compute_seconds, me.particle_steps);
+          save_silo_checkpoint(me.dir, me.scene, sim, *me.dev, *me.proto, me.wall_before + wall());
+          me.saved_wave = wave;
+        }
       }
       if (me.error.empty()) me.error = me.proto->stop_reason();
-      me.summary =
-          write_silo_outputs(me.dir, *me.scene, me.prep, sim, *me.dev, *me.proto, *me.writer,
-                             me.error, wall(), compute_seconds, me.particle_steps);
+      me.summary = write_silo_outputs(me.dir, me.scene, me.prep, sim, *me.dev, *me.proto,
+                                      *me.writer, me.error, me.wall_before + wall(),
+                                      me.compute_before + compute_seconds, me.particle_steps);
+      fs::remove(fs::path(me.dir) / "checkpoint.h5");
     } catch (const Aborted&) {
       me.aborted = true;
     } catch (const std::exception& e) {
@@ -234,32 +317,53 @@ int run_silo_ensemble(const std::vector<Scene>& scenes,
       me.aborted = true;
     }
     me.done = true;
-    baton.done(r);
+    baton.done(k);
   };
   std::vector<std::thread> threads;
-  for (int r = 0; r < n; ++r) threads.emplace_back(body, r);
-  for (int r = 0; r < n; ++r) baton.hand_to(r);
+  for (int k : live) threads.emplace_back(body, k);
+  for (int k : live) baton.hand_to(k);
 
   std::signal(SIGINT, on_ensemble_signal);
   std::signal(SIGTERM, on_ensemble_signal);
   std::unique_ptr<BlowUpError> blow_up;
   std::string failure;
-  auto last_report = Clock::now();
+  auto last_report = Clock::now(), last_checkpoint = Clock::now();
   long total_target = 0;
-  for (const Scene& s : scenes) total_target += s.silo.protocol.avalanches;
+  for (int k : live) total_target += m[k].scene.silo.protocol.avalanches;
+  // Stopping (a signal, or --stop-after-steps): a last checkpoint wave, then the end.
+  bool stopping = false;
+  int stop_signal = 0;
   for (;;) {
     long steps = std::numeric_limits<long>::max();
-    for (int r = 0; r < n; ++r) {
-      if (m[r].done) {
-        sim.set_active(r, false);
+    bool all_saved = true;
+    for (size_t q = 0; q < live.size(); ++q) {
+      const Member& me = m[live[q]];
+      if (me.done) {
+        sim.set_active(static_cast<int>(q), false);
         continue;
       }
-      steps = std::min(steps, m[r].remaining);
+      steps = std::min(steps, me.remaining);
+      all_saved = all_saved && me.saved_wave == wave;
     }
     if (steps == std::numeric_limits<long>::max()) break;
-    if (g_signal != 0) {
-      failure = fmt::format("interrupted by signal {}", static_cast<int>(g_signal));
-      break;
+    if (stopping && all_saved) break;
+    if (!stopping && g_signal != 0) {
+      stop_signal = g_signal;
+      stopping = true;
+      ++wave;
+    }
+    long latest = 0;
+    for (size_t q = 0; q < live.size(); ++q)
+      latest = std::max(latest, sim.step_count(static_cast<int>(q)));
+    if (!stopping && options.stop_after_steps > 0 && latest >= options.stop_after_steps) {
+      stopping = true;
+      ++wave;
+    }
+    if (!stopping && options.checkpoint_every > 0 &&
+        std::chrono::duration<double>(Clock::now() - last_checkpoint).count() >=
+            options.checkpoint_every) {
+      last_checkpoint = Clock::now();
+      ++wave;
     }
     const auto c0 = Clock::now();
     try {
@@ -272,31 +376,32 @@ int run_silo_ensemble(const std::vector<Scene>& scenes,
       break;
     }
     compute_seconds += std::chrono::duration<double>(Clock::now() - c0).count();
-    for (int r = 0; r < n; ++r)
-      if (!m[r].done) {
-        m[r].remaining -= steps;
-        m[r].particle_steps += static_cast<double>(steps) * sim.grain_count(r);
-      }
-    for (int r = 0; r < n; ++r)
-      if (!m[r].done && m[r].remaining == 0) baton.hand_to(r);
+    for (size_t q = 0; q < live.size(); ++q) {
+      Member& me = m[live[q]];
+      if (me.done) continue;
+      me.remaining -= steps;
+      me.particle_steps += static_cast<double>(steps) * sim.grain_count(static_cast<int>(q));
+    }
+    for (int k : live)
+      if (!m[k].done && m[k].remaining == 0) baton.hand_to(k);
     if (!quiet && std::chrono::duration<double>(Clock::now() - last_report).count() >=
                       options.base.progress_interval) {
       last_report = Clock::now();
       long counted = 0, finished = 0;
       double psteps = 0;
-      for (const Member& q : m) {
-        counted += q.proto->counted();
-        finished += q.done ? 1 : 0;
-        psteps += q.particle_steps;
+      for (int k : live) {
+        counted += m[k].proto->counted();
+        finished += m[k].done ? 1 : 0;
+        psteps += m[k].particle_steps;
       }
       const double rate = psteps / std::max(compute_seconds, 1e-12);
       if (json_progress)
         std::fprintf(stderr, "%s\n",
                      nlohmann::json{{"replicas_done", finished},
-                                    {"replicas", n},
+                                    {"replicas", live.size()},
                                     {"avalanches", counted},
                                     {"avalanches_target", total_target},
-                                    {"steps", sim.step_count()},
+                                    {"steps", sim.step_count(0)},
                                     {"wall_seconds", wall()},
                                     {"compute_seconds", compute_seconds},
                                     {"particle_steps", psteps},
@@ -304,36 +409,35 @@ int run_silo_ensemble(const std::vector<Scene>& scenes,
                          .dump()
                          .c_str());
       else
-        std::fprintf(
-            stderr, "  ensemble %ld/%d done  avalanches %ld/%ld  step %ld  %.3g particle-steps/s\n",
-            finished, n, counted, total_target, sim.step_count(), rate);
+        std::fprintf(stderr,
+                     "  ensemble %ld/%zu done  avalanches %ld/%ld  step %ld  %.3g "
+                     "particle-steps/s\n",
+                     finished, live.size(), counted, total_target, sim.step_count(0), rate);
     }
   }
   // Whatever is still running is unwound: it ends at its next turn.
   abort = true;
-  for (int r = 0; r < n; ++r)
-    if (!m[r].done) baton.hand_to(r);
+  for (int k : live)
+    if (!m[k].done) baton.hand_to(k);
   for (std::thread& t : threads) t.join();
 
   double psteps = 0;
   bool complete = !blow_up && failure.empty();
-  nlohmann::json members = nlohmann::json::array();
+  nlohmann::json listed = nlohmann::json::array();
   int exit_code = 0;
-  for (int r = 0; r < n; ++r) {
-    psteps += m[r].particle_steps;
-    const bool ok = !m[r].aborted && m[r].error.empty();
+  for (int k = 0; k < n; ++k) {
+    const Member& me = m[k];
+    psteps += me.finished_before ? 0.0 : me.particle_steps;
+    const bool ok = !me.aborted && me.error.empty();
     complete = complete && ok;
-    if (!ok && exit_code == 0) exit_code = 3;
-    nlohmann::json j{{"replica", r},
-                     {"dir", m[r].dir},
-                     {"seed", scenes[r].silo.seed},
-                     {"overrides", m[r].overrides},
-                     {"complete", ok}};
-    if (!m[r].error.empty()) j["stop_reason"] = m[r].error;
-    for (const char* k : {"mean_avalanche", "stderr_avalanche", "n_avalanches", "mean_flow_rate",
-                          "pi2", "pi3", "timestep", "simulated_time"})
-      if (m[r].summary.contains(k)) j[k] = m[r].summary[k];
-    members.push_back(j);
+    if (!ok && !me.aborted && exit_code == 0) exit_code = 3;
+    nlohmann::json j = listing[k];
+    j["complete"] = ok;
+    if (!me.error.empty()) j["stop_reason"] = me.error;
+    for (const char* key : {"seed", "mean_avalanche", "stderr_avalanche", "n_avalanches",
+                            "mean_flow_rate", "pi2", "pi3", "timestep", "simulated_time"})
+      if (me.summary.contains(key)) j[key] = me.summary[key];
+    listed.push_back(j);
   }
   const double w = wall();
   nlohmann::json e{{"silodem_version", SILODEM_VERSION},
@@ -341,32 +445,36 @@ int run_silo_ensemble(const std::vector<Scene>& scenes,
                    {"complete", complete},
                    {"backend", Runtime::backend()},
                    {"precision", Runtime::precision()},
-                   {"steps", sim.step_count()},
+                   {"steps", sim.step_count(0)},
                    {"wall_seconds", w},
                    {"compute_seconds", compute_seconds},
                    {"particle_steps", psteps},
                    {"particle_steps_per_second", psteps / std::max(compute_seconds, 1e-12)},
-                   {"members", members}};
+                   {"members", listed}};
   if (!failure.empty()) e["stop_reason"] = failure;
   if (blow_up) e["stop_reason"] = blow_up->what();
+  if (stopping) e["stop_reason"] = "stopped with a checkpoint of every unfinished replica";
   for (const std::string& rec : records) write_json_atomically(rec, e);
   if (blow_up)
     return report_blow_up(fs::path(records.front()).parent_path().string(), sim, *blow_up);
-  if (g_signal != 0) {
-    std::fprintf(stderr, "silodem: ensemble interrupted (signal %d); no checkpoint is kept\n",
-                 static_cast<int>(g_signal));
-    return 128 + g_signal;
-  }
   if (!failure.empty()) {
     std::fprintf(stderr, "silodem: ensemble failed: %s\n", failure.c_str());
     return 1;
   }
+  if (stopping) {
+    std::fprintf(stderr,
+                 "silodem: ensemble %s at step %ld; every unfinished replica has its checkpoint; "
+                 "continue with: silodem resume %s\n",
+                 stop_signal ? fmt::format("interrupted (signal {})", stop_signal).c_str()
+                             : "stopped as asked",
+                 sim.step_count(0), fs::path(records.front()).parent_path().c_str());
+    return stop_signal ? 128 + stop_signal : 0;
+  }
   if (!quiet) {
-    for (int r = 0; r < n; ++r) {
-      const nlohmann::json& j = members[r];
+    for (int k = 0; k < n; ++k) {
+      const nlohmann::json& j = listed[k];
       std::fprintf(
-          stderr, "  replica %3d  seed %-6s  <s> = %s%s\n", r,
-          std::to_string(scenes[r].silo.seed).c_str(),
+          stderr, "  replica %3d  <s> = %s%s\n", k,
           j.contains("mean_avalanche")
               ? fmt::format("{:.4g} +- {:.2g} ({} avalanches)", j["mean_avalanche"].get<double>(),
                             j["stderr_avalanche"].get<double>(), j["n_avalanches"].get<long>())
@@ -376,12 +484,34 @@ int run_silo_ensemble(const std::vector<Scene>& scenes,
                                     : "");
     }
     std::fprintf(stderr,
-                 "silodem: %d replicas, %ld steps in %.4g s wall (%.3g particle-steps/s over the "
+                 "silodem: %zu replicas, %ld steps in %.4g s wall (%.3g particle-steps/s over the "
                  "ensemble); %s\n",
-                 n, sim.step_count(), w, psteps / std::max(compute_seconds, 1e-12),
+                 live.size(), sim.step_count(0), w, psteps / std::max(compute_seconds, 1e-12),
                  records.front().c_str());
   }
   return exit_code;
+}
+
+int resume_silo_ensemble(const std::string& dir, const SiloRunOptions& options) {
+  const fs::path record = fs::path(dir) / "ensemble.json";
+  const nlohmann::json e = read_json(record);
+  std::vector<EnsembleMember> members;
+  for (const nlohmann::json& j : e.at("members")) {
+    EnsembleMember mb;
+    mb.dir = j.at("dir").get<std::string>();
+    const fs::path here = fs::path(dir) / fs::path(mb.dir).filename();
+    if (fs::exists(here)) mb.dir = here.string();  // the ensemble directory was moved
+    mb.overrides = j.value("overrides", std::vector<std::string>{});
+    const fs::path scene = fs::path(mb.dir) / "scene.toml";
+    if (!fs::exists(fs::path(mb.dir) / "summary.json") &&
+        !fs::exists(fs::path(mb.dir) / "checkpoint.h5")) {
+      if (!fs::exists(scene))
+        throw std::invalid_argument(mb.dir + " has neither a checkpoint nor a scene.toml");
+      mb.scene = load_scene(scene.string());
+    }
+    members.push_back(std::move(mb));
+  }
+  return run_silo_ensemble(members, {record.string()}, options, true);
 }
 
 }  // namespace silodem

@@ -21,13 +21,25 @@ std::vector<std::vector<std::string>> replica_overrides(const std::string& base_
                                                         const std::vector<std::string>& overrides,
                                                         int n);
 
-// Runs the replicas (silo scenes that differ only in what an ensemble allows: orifice, gravity,
-// materials, seed, protocol), replica k into dirs[k] (summary.json, avalanches.csv,
-// particles.h5 as a single run), with ensemble.json over them written to each of `records`.
+struct EnsembleMember {
+  Scene scene;  // unused for a member resumed from DIR/checkpoint.h5 or already finished
+  std::string dir;
+  std::vector<std::string> overrides;  // for the record
+};
+
+// Runs the members (silo scenes that differ only in what an ensemble allows: orifice, gravity,
+// materials, seed, protocol) as one ensemble, member k into its dir (summary.json,
+// avalanches.csv, particles.h5, scene.toml and, while it runs, checkpoint.h5, as a single
+// run), with ensemble.json over them written to each of `records`. With `resume`, a member
+// whose dir has a summary is done already and one with a checkpoint goes on from it; the
+// others start afresh. Checkpoints every options.checkpoint_every wall seconds and on SIGINT
+// or SIGTERM: each replica saves at the end of its next chunk of steps, so each checkpoint is
+// one a single run could have written (silodem resume DIR of a member continues it alone).
 // Exit codes as run_silo, the worst of the replicas.
-int run_silo_ensemble(const std::vector<Scene>& replicas,
-                      const std::vector<std::vector<std::string>>& overrides,
-                      const std::vector<std::string>& dirs, const std::vector<std::string>& records,
-                      const SiloRunOptions& options);
+int run_silo_ensemble(const std::vector<EnsembleMember>& members,
+                      const std::vector<std::string>& records, const SiloRunOptions& options,
+                      bool resume);
+// Continues the ensemble of DIR/ensemble.json (silodem run --replicas into DIR).
+int resume_silo_ensemble(const std::string& dir, const SiloRunOptions& options);
 
 }  // namespace silodem

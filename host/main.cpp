@@ -224,7 +224,13 @@ int main(int argc, char** argv) {
     if (*accuracy)
       return silodem::run_accuracy_command(accuracy_scene, overrides, accuracy_out, accuracy_quick,
                                            options.base.quiet);
-    if (*resume) return silodem::resume_silo(resume_dir, options);
+    if (*resume) {
+      const std::filesystem::path d(resume_dir);
+      if (!std::filesystem::exists(d / "checkpoint.h5") &&
+          std::filesystem::exists(d / "ensemble.json"))
+        return silodem::resume_silo_ensemble(resume_dir, options);
+      return silodem::resume_silo(resume_dir, options);
+    }
     if (options.base.out_dir.empty()) options.base.out_dir = "silodem-out";
     auto scene_with = [&](const std::vector<std::string>& sets_given) {
       if (!scene_path.empty()) return silodem::load_scene(scene_path, sets_given);
@@ -243,26 +249,34 @@ int main(int argc, char** argv) {
         base_toml = ss.str();
       }
       const auto sets = silodem::replica_overrides(base_toml, overrides, replicas);
-      std::vector<silodem::Scene> scenes;
-      std::vector<std::string> dirs;
+      std::vector<silodem::EnsembleMember> members;
       for (const auto& s : sets) {
-        scenes.push_back(scene_with(s));
-        dirs.push_back((std::filesystem::path(options.base.out_dir) /
-                        fmt::format("replica_{:03d}", dirs.size()))
-                           .string());
+        silodem::EnsembleMember m;
+        m.scene = scene_with(s);
+        m.dir = (std::filesystem::path(options.base.out_dir) /
+                 fmt::format("replica_{:03d}", members.size()))
+                    .string();
+        m.overrides = s;
+        members.push_back(std::move(m));
       }
       return silodem::run_silo_ensemble(
-          scenes, sets, dirs,
-          {(std::filesystem::path(options.base.out_dir) / "ensemble.json").string()}, options);
+          members, {(std::filesystem::path(options.base.out_dir) / "ensemble.json").string()},
+          options, false);
     }
     if (*ensemble) {
-      std::vector<silodem::Scene> scenes;
+      std::vector<silodem::EnsembleMember> members;
       std::vector<std::string> records;
       for (const std::string& d : ensemble_dirs) {
-        scenes.push_back(silodem::load_scene((std::filesystem::path(d) / "scene.toml").string()));
-        records.push_back((std::filesystem::path(d) / "ensemble.json").string());
+        const std::filesystem::path dir(d);
+        silodem::EnsembleMember m;
+        m.dir = d;
+        if (!std::filesystem::exists(dir / "summary.json") &&
+            !std::filesystem::exists(dir / "checkpoint.h5"))
+          m.scene = silodem::load_scene((dir / "scene.toml").string());
+        members.push_back(std::move(m));
+        records.push_back((dir / "ensemble.json").string());
       }
-      return silodem::run_silo_ensemble(scenes, {}, ensemble_dirs, records, options);
+      return silodem::run_silo_ensemble(members, records, options, true);
     }
     silodem::Scene scene = scene_with(overrides);
     if (scene.is_silo) return silodem::run_silo(scene, options);

@@ -43,7 +43,7 @@ nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const T
   j["precision"] = Runtime::precision();
   j["concurrency"] = Runtime::concurrency();
   j["grains"] = sim.grain_count(replica);
-  j["steps"] = sim.step_count();
+  j["steps"] = sim.step_count(replica);
   j["simulated_time"] = sim.time(replica);
   j["wall_seconds"] = wall_seconds;
   j["compute_seconds"] = compute_seconds;

@@ -29,7 +29,7 @@ class SiloDevice : public ProtocolDevice {
   SiloDevice(Simulation& sim, const SiloSpec& spec, int replica = 0, Stepper stepper = {})
       : sim_(sim), spec_(spec), rng_(spec.seed), replica_(replica), stepper_(std::move(stepper)) {}
 
-  long step() const override { return sim_.step_count(); }
+  long step() const override { return sim_.step_count(replica_); }
   double timestep() const override { return sim_.timestep(replica_); }
   void advance(long n) override {
     if (stepper_) {
@@ -131,6 +131,12 @@ class SiloDevice : public ProtocolDevice {
   }
 
   void set_writer(SnapshotWriter* w) { writer_ = w; }
+  // In an ensemble the driver counts compute time and particle steps; this records its count
+  // for the checkpoint.
+  void set_accounting(double compute_seconds, double particle_steps) {
+    compute_seconds_ = compute_seconds;
+    particle_steps_ = particle_steps;
+  }
   double compute_seconds() const { return compute_seconds_; }
   double particle_steps() const { return particle_steps_; }
   long reinjected() const { return reinjected_; }

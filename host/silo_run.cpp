@@ -74,14 +74,7 @@ struct DriverClock {
 
 void save_checkpoint(const std::string& dir, const Scene& scene, const Simulation& sim,
                      const SiloDevice& dev, const Protocol& proto, const DriverClock& clock) {
-  Checkpoint c;
-  c.scene_toml = scene.resolved_toml;
-  c.scene_source = scene.source;
-  c.meta["protocol"] = proto.save();
-  c.meta["device"] = dev.save();
-  c.meta["driver"] = {{"wall_seconds", clock.wall()}};
-  c.engine = sim.save_state();
-  write_checkpoint((fs::path(dir) / "checkpoint.h5").string(), c);
+  save_silo_checkpoint(dir, scene, sim, dev, proto, clock.wall());
 }
 
 std::string format_eta(double s) {
@@ -92,6 +85,18 @@ std::string format_eta(double s) {
 }
 
 }  // namespace
+
+void save_silo_checkpoint(const std::string& dir, const Scene& scene, const Simulation& sim,
+                          const SiloDevice& dev, const Protocol& proto, double wall_seconds) {
+  Checkpoint c;
+  c.scene_toml = scene.resolved_toml;
+  c.scene_source = scene.source;
+  c.meta["protocol"] = proto.save();
+  c.meta["device"] = dev.save();
+  c.meta["driver"] = {{"wall_seconds", wall_seconds}};
+  c.engine = sim.save_state(dev.replica());
+  write_checkpoint((fs::path(dir) / "checkpoint.h5").string(), c);
+}
 
 nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
                                   const PreparedSilo& prep, const Simulation& sim,

@@ -25,6 +25,10 @@ class SiloDevice;
 class Protocol;
 class SnapshotWriter;
 struct PreparedSilo;
+// DIR/checkpoint.h5: everything to continue the device's replica alone (silodem resume DIR) or
+// in an ensemble (silodem ensemble DIR ...), bitwise.
+void save_silo_checkpoint(const std::string& dir, const Scene& scene, const Simulation& sim,
+                          const SiloDevice& dev, const Protocol& proto, double wall_seconds);
 // The outputs of a silo run that has ended (or stopped early, `error`): the final snapshot,
 // DIR/avalanches.csv and DIR/summary.json (returned). Of the device's replica.
 nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,

@@ -306,7 +306,7 @@ EngineState Engine::save_state(int r) const {
   const auto [b, e] = block(r);
   const Replica& R = rep_[r];
   EngineState st;
-  st.steps = steps_;
+  st.steps = step_count(r);
   st.rebuilds = R.rebuilds;
   st.time = time(r);
   st.grid_origin = to_array(grid_.origin);
@@ -368,9 +368,11 @@ void Engine::restore(const std::vector<EngineState>& states) {
       throw std::invalid_argument("checkpoint has " + std::to_string(st.wall_features) +
                                   " wall features, the scene " +
                                   std::to_string(walls_.feature_count()));
-    if (st.steps != states[0].steps || !same_vec(st.grid_origin, states[0].grid_origin))
-      throw std::invalid_argument("the saved replicas are not at the same step (replica " +
-                                  std::to_string(r) + ")");
+    if (!same_vec(st.grid_origin, states[0].grid_origin))
+      throw std::invalid_argument(
+          "the saved replicas do not share the cell grid's origin "
+          "(replica " +
+          std::to_string(r) + ")");
     n += static_cast<int>(st.id.size());
   }
   allocate(n);
@@ -456,7 +458,12 @@ void Engine::restore(const std::vector<EngineState>& states) {
   Kokkos::deep_copy(exec_, p_.force, hf);
   Kokkos::deep_copy(exec_, p_.torque, ht);
   Kokkos::deep_copy(exec_, p_.wall_spring, hs);
-  steps_ = states[0].steps;
+  // Replicas saved at different steps go on from their own: the ensemble counts from the
+  // latest, the others carry an offset.
+  steps_ = 0;
+  for (const EngineState& st : states) steps_ = std::max(steps_, st.steps);
+  for (int r = 0; r < nr; ++r) rep_[r].step_offset = states[r].steps - steps_;
+  upload_silo();
   rebuilds_ = 0;
   for (int r = 0; r < nr; ++r) {
     rep_[r].rebuilds = states[r].rebuilds;
@@ -893,13 +900,16 @@ void Engine::advance(long steps) {
     bool due = false;
     if (rebuild_every_ > 0) {
       // A fixed interval: the displacement flags of the drift are overridden.
-      const bool all = (steps_ + 1) % rebuild_every_ == 0;
-      due = all;
-      for (const Replica& r : rep_) due = due || r.rebuild_pending;
+      // Each replica on its own count of steps.
+      std::vector<int> flag(nr);
+      for (int r = 0; r < nr; ++r) {
+        flag[r] = (step_count(r) + 1) % rebuild_every_ == 0 || rep_[r].rebuild_pending;
+        due = due || flag[r];
+      }
       if (due) {
         auto h = Kokkos::create_mirror_view(rebuild_due_);
         for (int r = 0; r < nr; ++r) {
-          h(r) = all || rep_[r].rebuild_pending ? 1 : 0;
+          h(r) = flag[r];
           rep_[r].rebuild_pending = false;
         }
         Kokkos::deep_copy(exec_, rebuild_due_, h);
@@ -949,6 +959,7 @@ void Engine::upload_silo() {
     hooks_.planes = Kokkos::View<SiloPlaneSet*, MemSpace>("silodem::silo_planes", nr);
   auto h = Kokkos::create_mirror_view(hooks_.planes);
   for (int r = 0; r < nr; ++r) {
+    h(r).step_offset = rep_[r].step_offset;
     h(r).detector_z = rep_[r].planes.detector_z;
     h(r).reinject_z = rep_[r].planes.reinject_z;
     h(r).perturb = PerturbationRegion::from(rep_[r].perturbation);
@@ -1151,13 +1162,14 @@ void Engine::throw_blow_up(BlowUpCause cause, const std::string& what,
   const double dt = rep_[r].physics.dt;
   const double rayleigh = rayleigh_time(r_min, rep_[r].grain_material);
   std::ostringstream msg;
-  msg << std::setprecision(3) << "numerical blow-up at step " << steps_ << " (t = " << time(r)
-      << " s): " << what << ". Likely cause: the time step " << dt << " s (" << dt / rayleigh
+  msg << std::setprecision(3) << "numerical blow-up at step " << step_count(r)
+      << " (t = " << time(r) << " s): " << what << ". Likely cause: the time step " << dt << " s ("
+      << dt / rayleigh
       << " x the Rayleigh time) is too large for these grains and impacts. Fix: a smaller "
          "[run] timestep (try half), or timestep = \"auto\"";
   std::vector<ParticleId> ids;
   for (int g : grains) ids.push_back(s.id[g]);
-  BlowUpError e(msg.str(), cause, steps_, time(r), ids);
+  BlowUpError e(msg.str(), cause, step_count(r), time(r), ids);
   e.replica = r;
   throw e;
 }
@@ -1229,7 +1241,7 @@ GrainSnapshot Engine::snapshot(int r) const {
   const int b = block(r).first, e = block(r).second;
   GrainSnapshot s;
   s.time = time(r);
-  s.step = steps_;
+  s.step = step_count(r);
   const int n = e - b;
   // One replica's block, staged contiguously on the device, so that a replica's snapshot
   // moves its own grains only.

@@ -84,8 +84,10 @@ class Engine {
   // tests use it to force a real re-sort at the next rebuild.
   void shift_cell_grid(const Vec3d& offset);
 
-  double time(int r = 0) const { return steps_ * static_cast<double>(rep_[r].physics.dt); }
-  long step_count() const { return steps_; }
+  // A replica's own step count: the ensemble's, less the steps it had not yet done when it
+  // joined (restored from an earlier step than the others).
+  long step_count(int r = 0) const { return steps_ + rep_[r].step_offset; }
+  double time(int r = 0) const { return step_count(r) * static_cast<double>(rep_[r].physics.dt); }
   long rebuild_count(int r = 0) const { return rep_[r].rebuilds; }
   double timestep(int r = 0) const { return rep_[r].physics.dt; }
   int grain_count() const { return p_.count; }
@@ -116,6 +118,7 @@ class Engine {
     int count = 0;  // grains
     int begin = 0;  // its first grain: replicas are contiguous blocks after every sort
     long rebuilds = 0;
+    long step_offset = 0;          // its step count less the ensemble's (<= 0)
     bool rebuild_pending = false;  // grains were moved by hand (relocate), fixed interval
   };
 

@@ -69,6 +69,7 @@ struct PerturbationRegion {
 
 // Where one replica's protocol watches and acts.
 struct SiloPlaneSet {
+  long long step_offset = 0;  // the replica's step less the ensemble's (Engine::step_count)
   real detector_z = 0;
   real reinject_z = 0;
   PerturbationRegion perturb;
@@ -79,17 +80,18 @@ struct SiloHooks {
   CounterView counters;                          // per replica
   // Per replica: ids of grains that reached the re-injection plane, reinject_count of them.
   Kokkos::View<ParticleId**, MemSpace> reinject_ids;
-  long long step = 0;  // the step being computed
+  long long step = 0;  // the step being computed, counted by the ensemble
 
   // A grain of replica r moved from height z_old to z_new in one drift: count what it crossed.
   KOKKOS_INLINE_FUNCTION void crossings(int r, ParticleId id, real z_old, real z_new) const {
     const SiloPlaneSet& s = planes(r);
+    const long long own_step = step + s.step_offset;
     if (z_old > s.detector_z && z_new <= s.detector_z) {
       Kokkos::atomic_inc(&counters(r, crossings_down));
-      Kokkos::atomic_max(&counters(r, last_crossing_step), step);
+      Kokkos::atomic_max(&counters(r, last_crossing_step), own_step);
     } else if (z_old <= s.detector_z && z_new > s.detector_z) {
       Kokkos::atomic_inc(&counters(r, crossings_up));
-      Kokkos::atomic_max(&counters(r, last_crossing_step), step);
+      Kokkos::atomic_max(&counters(r, last_crossing_step), own_step);
     }
     if (z_old >= s.reinject_z && z_new < s.reinject_z) {
       const long long k = Kokkos::atomic_fetch_add(&counters(r, reinject_count), 1LL);
@@ -101,7 +103,8 @@ struct SiloHooks {
   KOKKOS_INLINE_FUNCTION bool perturbed(int r, Vec3 x, ParticleId id, Vec3& v) const {
     const PerturbationRegion& q = planes(r).perturb;
     if (!q.active || !q.contains(x)) return false;
-    const std::uint64_t key = mix64(q.seed ^ mix64(static_cast<std::uint64_t>(step)));
+    const std::uint64_t key =
+        mix64(q.seed ^ mix64(static_cast<std::uint64_t>(step + planes(r).step_offset)));
     v = {q.horizontal * uniform_pm1(key, id, 0), q.horizontal * uniform_pm1(key, id, 1), q.vz};
     return true;
   }

@@ -85,8 +85,8 @@ void Simulation::set_active(int r, bool active) {
 double Simulation::time(int r) const {
   return engine_->time(r);
 }
-long Simulation::step_count() const {
-  return engine_->step_count();
+long Simulation::step_count(int r) const {
+  return engine_->step_count(r);
 }
 long Simulation::rebuild_count(int r) const {
   return engine_->rebuild_count(r);

@@ -56,7 +56,7 @@ class Simulation {
   void set_active(int replica, bool active);
 
   double time(int replica = 0) const;
-  long step_count() const;
+  long step_count(int replica = 0) const;
   long rebuild_count(int replica = 0) const;
   int grain_count() const;  // every grain
   int grain_count(int replica) const;

@@ -527,6 +527,35 @@ def ensemble():
         sa = json.load(open(os.path.join(alone, "summary.json")))
         check(sa["steps"] == s["steps"] and sa["neighbour_rebuilds"] == s["neighbour_rebuilds"],
               f"replica {k}: steps or rebuilds differ from the silo alone")
+    # Stopped part-way (every replica checkpoints at the end of its next chunk), then resumed:
+    # the same avalanches. One replica's checkpoint also continues alone.
+    cut = os.path.join(work, "ensemble_cut")
+    shutil.rmtree(cut, ignore_errors=True)
+    args = ["run", tiny_silo, "--quiet", "--replicas", "3", "--stop-after-steps", "45000",
+            "--set", f"scene.orifice_diameter={orifice}", "--set", f"scene.gravity={gravity}"] + common
+    r = run(args, cut)
+    check(r.returncode == 0, f"stopped ensemble: exit {r.returncode}: {r.stderr}")
+    for k in range(3):
+        check(os.path.exists(os.path.join(cut, f"replica_{k:03d}", "checkpoint.h5")),
+              f"replica {k}: no checkpoint")
+    alone_cut = os.path.join(work, "ensemble_cut_alone")
+    shutil.rmtree(alone_cut, ignore_errors=True)
+    shutil.copytree(cut, alone_cut)
+    r = run(["resume", cut, "--quiet"])
+    check(r.returncode == 0, f"resumed ensemble: exit {r.returncode}: {r.stderr}")
+    e = json.load(open(os.path.join(cut, "ensemble.json")))
+    check(e["complete"] is True, f"resumed ensemble incomplete: {e.get('stop_reason')}")
+    r = run(["resume", os.path.join(alone_cut, "replica_001"), "--quiet"])
+    check(r.returncode == 0, f"replica 1 resumed alone: exit {r.returncode}: {r.stderr}")
+    for k in range(3):
+        a = open(os.path.join(work, f"ensemble_alone_{k}", "avalanches.csv")).read()
+        b = open(os.path.join(cut, f"replica_{k:03d}", "avalanches.csv")).read()
+        check(a == b, f"replica {k}: avalanches differ after the ensemble's stop and resume")
+        check(not os.path.exists(os.path.join(cut, f"replica_{k:03d}", "checkpoint.h5")),
+              f"replica {k}: checkpoint left behind")
+    b = open(os.path.join(alone_cut, "replica_001", "avalanches.csv")).read()
+    check(b == open(os.path.join(work, "ensemble_alone_1", "avalanches.csv")).read(),
+          "replica 1 resumed alone differs")
     # Bad lists: wrong length; a value the replicas cannot differ in.
     for args, words in [(["--replicas", "2", "--set", "scene.gravity=[1, 2, 3]"],
                          ["scene.gravity", "3 values for 2 replicas"]),

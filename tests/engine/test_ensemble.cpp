@@ -145,6 +145,29 @@ TEST(Ensemble, AReplicaSavedFromTheEnsembleContinuesAlone) {
                 "ensemble resumed, replica " + std::to_string(r));
 }
 
+TEST(Ensemble, ReplicasSavedAtDifferentStepsGoOnFromTheirOwn) {
+  // On a fixed rebuild interval, each replica's rebuilds follow its own step count.
+  std::vector<SystemSpec> specs = three();
+  for (SystemSpec& s : specs) s.rebuild_every = 7;
+  const long at[3] = {5000, 8003, 2001};
+  std::vector<std::unique_ptr<Engine>> alone;
+  std::vector<EngineState> states;
+  for (int r = 0; r < 3; ++r) {
+    alone.push_back(std::make_unique<Engine>(specs[r]));
+    alone[r]->advance(at[r]);
+    states.push_back(alone[r]->save_state());
+  }
+  Engine together(specs, states);
+  for (int r = 0; r < 3; ++r) EXPECT_EQ(together.step_count(r), at[r]);
+  together.advance(4000);
+  for (int r = 0; r < 3; ++r) {
+    alone[r]->advance(4000);
+    expect_same(together.snapshot(r), alone[r]->snapshot(), "replica " + std::to_string(r));
+    EXPECT_EQ(together.step_count(r), at[r] + 4000);
+    EXPECT_EQ(together.rebuild_count(r), alone[r]->rebuild_count());
+  }
+}
+
 TEST(Ensemble, AFrozenReplicaDoesNotMove) {
   Engine ensemble(three());
   ensemble.advance(2000);
