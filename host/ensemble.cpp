@@ -98,6 +98,7 @@ struct Member {
   double compute_before = 0;  // compute seconds of earlier sessions (resumed)
   long saved_wave = 0;        // the last checkpoint wave it answered
   bool finished_before = false, restored = false;
+  long resumed_from_step = 0;
   bool done = false, aborted = false;
   std::string error;  // why it stopped early
   nlohmann::json summary;
@@ -215,6 +216,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
       if (m[k].restored) {
         Checkpoint c = read_checkpoint((fs::path(m[k].dir) / "checkpoint.h5").string());
         meta[k] = c.meta;
+        m[k].resumed_from_step = c.engine.steps;
         states.push_back(std::move(c.engine));
       } else {
         // A fresh replica joins at its step 0: the state of an engine that has just started.
@@ -433,6 +435,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     if (!ok && !me.aborted && exit_code == 0) exit_code = 3;
     nlohmann::json j = listing[k];
     j["complete"] = ok;
+    if (me.restored) j["resumed_from_step"] = me.resumed_from_step;
     if (!me.error.empty()) j["stop_reason"] = me.error;
     for (const char* key : {"seed", "mean_avalanche", "stderr_avalanche", "n_avalanches",
                             "mean_flow_rate", "pi2", "pi3", "timestep", "simulated_time"})

@@ -106,7 +106,7 @@ int main(int argc, char** argv) {
   sweep->add_option("--set", overrides, "Override a key of every point: table.key=value");
   sweep
       ->add_option("--ensemble", sweep_options.ensemble,
-                   "Run up to N fresh runs together as one ensemble per child process (one set "
+                   "Run up to N runs together as one ensemble per child process (one set "
                    "of device arrays: for a GPU; use with --jobs 1)")
       ->check(CLI::Range(1, 1 << 20));
   sweep->add_flag("--quiet,-q", sweep_options.quiet, "No progress output");

@@ -497,12 +497,11 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
                  todo.size(), o.jobs, threads, o.out_dir.c_str());
   std::signal(SIGINT, on_sweep_signal);
   std::signal(SIGTERM, on_sweep_signal);
-  // What one child process runs: one run, or (--ensemble) several fresh runs as one ensemble.
+  // What one child process runs: one run, or (--ensemble) up to that many runs, fresh or
+  // resumable, as one ensemble.
   std::vector<std::vector<Job>> tasks;
   for (const Job& j : todo) {
-    const bool group = o.ensemble > 0 && j.state == ReplicaState::fresh;
-    if (group && !tasks.empty() && tasks.back().front().state == ReplicaState::fresh &&
-        static_cast<int>(tasks.back().size()) < o.ensemble)
+    if (o.ensemble > 0 && !tasks.empty() && static_cast<int>(tasks.back().size()) < o.ensemble)
       tasks.back().push_back(j);
     else
       tasks.push_back({j});
@@ -517,7 +516,7 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
     const Job& j = task.front();
     const fs::path d = replica_dir(o.out_dir, j.point, j.replica);
     std::vector<std::string> args = {o.self};
-    if (o.ensemble > 0 && j.state == ReplicaState::fresh) {
+    if (o.ensemble > 0) {
       args.push_back("ensemble");
       for (const Job& m : task) args.push_back(replica_dir(o.out_dir, m.point, m.replica).string());
     } else if (j.state == ReplicaState::resumable) {
@@ -595,8 +594,7 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
                        s.value("wall_seconds", 0.0), code == 3 ? ", stopped early" : "", eta);
         }
       } else if (code == 130 || code == 143 || g_sweep_signal != 0) {
-        // Interrupted: its checkpoint (an ensemble's members: none yet) is there for the next
-        // run of the sweep.
+        // Interrupted: its checkpoint is there for the next run of the sweep.
       } else {
         const fs::path log = replica_dir(o.out_dir, task.front().point, task.front().replica);
         failures.push_back(fmt::format("point {} replica {} ({}): exit status {}; see {}", j.point,

@@ -41,9 +41,9 @@ struct SweepOptions {
   int threads_per_job = 0;       // OMP_NUM_THREADS of each child; 0: cores / jobs
   double checkpoint_every = 60;  // wall seconds, passed to each run
   bool quiet = false;
-  // > 0: fresh runs go, up to this many at a time, into one ensemble (silodem ensemble): one
-  // child process and one set of device arrays for many runs, for a GPU. A killed ensemble's
-  // runs start again from the beginning: ensembles keep no checkpoints yet.
+  // > 0: runs go, up to this many at a time, into one ensemble (silodem ensemble): one child
+  // process and one set of device arrays for many runs, for a GPU. Its members checkpoint and
+  // resume as single runs do.
   int ensemble = 0;
   std::string self;  // the silodem executable
 };

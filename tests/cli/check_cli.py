@@ -435,6 +435,27 @@ def sweep():
         check(a == b, f"point {k}: avalanches differ between the serial and the ensemble sweep")
     rows = list(csv.DictReader(open(os.path.join(grouped, "points.csv"))))
     check(len(rows) == 2 and all(row["complete"] == "1" for row in rows), "ensemble points.csv")
+    # The ensemble sweep killed (SIGKILL) past a checkpoint wave, then rerun: it resumes.
+    gcut = os.path.join(work, "sweep_ensemble_cut")
+    shutil.rmtree(gcut, ignore_errors=True)
+    p = subprocess.Popen([silodem, "sweep", spec, "--quiet", "--out", gcut, "--ensemble", "2",
+                          "--checkpoint-every", "0.5"], start_new_session=True)
+    ck = os.path.join(gcut, "points", "p0001", "r0", "checkpoint.h5")
+    t0 = time.time()
+    while not os.path.exists(ck) and time.time() - t0 < 300:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    os.killpg(p.pid, signal.SIGKILL)
+    p.wait()
+    check(os.path.exists(ck), "the ensemble wrote no checkpoint before the kill")
+    r = run(["sweep", spec, "--quiet", "--ensemble", "2", "--checkpoint-every", "0.5"], gcut)
+    check(r.returncode == 0, f"resumed ensemble sweep failed ({r.returncode}): {r.stderr}")
+    rec = json.load(open(os.path.join(gcut, "points", "p0001", "r0", "ensemble.json")))
+    check(rec["members"][1].get("resumed_from_step", 0) > 0, f"the rerun started afresh: {rec}")
+    for k in (0, 1):
+        a = open(os.path.join(full, "points", f"p{k:04d}", "r0", "avalanches.csv")).read()
+        b = open(os.path.join(gcut, "points", f"p{k:04d}", "r0", "avalanches.csv")).read()
+        check(a == b, f"point {k}: avalanches differ after the ensemble sweep's kill and resume")
     # The same sweep, killed (SIGKILL to the driver and its runs) part-way, then rerun.
     cut = os.path.join(work, "sweep_cut")
     shutil.rmtree(cut, ignore_errors=True)
