@@ -436,6 +436,11 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     nlohmann::json j = listing[k];
     j["complete"] = ok;
     if (me.restored) j["resumed_from_step"] = me.resumed_from_step;
+    if (me.proto) {  // where it stands (also for one stopped before it was done)
+      j["state"] = state_name(me.proto->state());
+      j["avalanches_counted"] = me.proto->counted();
+      j["own_simulated_time"] = me.dev->step() * me.dev->timestep();
+    }
     if (!me.error.empty()) j["stop_reason"] = me.error;
     for (const char* key : {"seed", "mean_avalanche", "stderr_avalanche", "n_avalanches",
                             "mean_flow_rate", "pi2", "pi3", "timestep", "simulated_time"})

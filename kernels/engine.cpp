@@ -219,6 +219,31 @@ bool same_vec(const Vec3d& a, const Vec3d& b) {
   return a[0] == b[0] && a[1] == b[1] && a[2] == b[2];
 }
 
+// Rows [b, e) of a per-grain or per-slot array, (row, [feature,] component) flattened, on the
+// host: one replica's share of the arrays moves, not the ensemble's.
+template <class V>
+std::vector<double> rows_of(const ExecSpace& exec, const V& v, int b, int e) {
+  const int n = e - b;
+  const int nf = V::rank == 3 ? static_cast<int>(v.extent(1)) : 1;
+  Kokkos::View<double*, MemSpace> flat("silodem::rows", static_cast<size_t>(n) * nf * 3);
+  Kokkos::parallel_for(
+      "silodem::rows_of", Kokkos::RangePolicy<ExecSpace>(exec, 0, n), KOKKOS_LAMBDA(const int i) {
+        // Captured here, not first inside the if constexpr (nvcc cannot).
+        const auto src = v;
+        const auto dst = flat;
+        const int row = b + i;
+        for (int f = 0; f < nf; ++f)
+          for (int a = 0; a < 3; ++a) {
+            if constexpr (V::rank == 3)
+              dst((static_cast<size_t>(i) * nf + f) * 3 + a) = src(row, f, a);
+            else
+              dst(static_cast<size_t>(i) * 3 + a) = src(row, a);
+          }
+      });
+  auto h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), flat);
+  return std::vector<double>(h.data(), h.data() + h.extent(0));
+}
+
 }  // namespace
 
 ContactConstants grain_grain_constants(const Material& g) {
@@ -318,38 +343,37 @@ EngineState Engine::save_state(int r) const {
   st.angular_velocity = g.angular_velocity;
   st.force = g.force;
   st.torque = g.torque;
-  auto hb = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.position_at_build);
-  auto hs = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), p_.wall_spring);
   const int n = e - b, nf = static_cast<int>(p_.wall_spring.extent(1));
+  const std::vector<double> at_build = rows_of(exec_, p_.position_at_build, b, e);
   st.position_at_build.resize(n);
-  st.wall_features = nf;
-  st.wall_spring.resize(static_cast<size_t>(n) * nf * 3);
   for (int i = 0; i < n; ++i)
-    for (int a = 0; a < 3; ++a) {
-      st.position_at_build[i][a] = hb(b + i, a);
-      for (int f = 0; f < nf; ++f)
-        st.wall_spring[(static_cast<size_t>(i) * nf + f) * 3 + a] = hs(b + i, f, a);
-    }
+    for (int a = 0; a < 3; ++a)
+      st.position_at_build[i][a] = at_build[static_cast<size_t>(i) * 3 + a];
+  st.wall_features = nf;
+  st.wall_spring = rows_of(exec_, p_.wall_spring, b, e);
   if (list_.pairs > 0) {
-    auto off = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.offsets);
-    auto hp = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.partners);
     // A replica owns the slots of its grains, a contiguous range: its partners are its own.
-    const int s0 = off(b), s1 = off(e);
-    for (int s = s0; s < s1; ++s) st.list_partners.push_back(hp(s) - b);
-    if (pair_friction_) {
-      auto hsp = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.tangential_spring);
-      st.list_springs.resize(static_cast<size_t>(s1 - s0) * 3);
-      for (int s = s0; s < s1; ++s)
-        for (int a = 0; a < 3; ++a)
-          st.list_springs[static_cast<size_t>(s - s0) * 3 + a] = hsp(s, a);
+    int s0 = 0, s1 = 0;
+    Kokkos::deep_copy(s0, Kokkos::subview(list_.offsets, b));
+    Kokkos::deep_copy(s1, Kokkos::subview(list_.offsets, e));
+    if (s1 > s0) {
+      auto hp = Kokkos::create_mirror_view_and_copy(
+          Kokkos::HostSpace(), Kokkos::subview(list_.partners, Kokkos::make_pair(s0, s1)));
+      for (int s = 0; s < s1 - s0; ++s) st.list_partners.push_back(hp(s) - b);
+      if (pair_friction_) st.list_springs = rows_of(exec_, list_.tangential_spring, s0, s1);
     }
   }
   st.silo = silo_;
   if (silo_) {
     st.counters = silo_counters(r);
     st.planes = R.planes;
-    auto hid = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), hooks_.reinject_ids);
-    for (long long k = 0; k < st.counters.reinjected; ++k) st.reinject_ids.push_back(hid(r, k));
+    const int listed = static_cast<int>(st.counters.reinjected);
+    if (listed > 0) {
+      auto hid = Kokkos::create_mirror_view_and_copy(
+          Kokkos::HostSpace(),
+          Kokkos::subview(hooks_.reinject_ids, r, Kokkos::make_pair(0, listed)));
+      for (int k = 0; k < listed; ++k) st.reinject_ids.push_back(hid(k));
+    }
   }
   st.perturbation = R.perturbation;
   for (const FloorWithHoleWall& f : R.floors) st.floor_open.push_back(static_cast<char>(f.open));
@@ -945,7 +969,7 @@ void Engine::enable_silo(int r, const SiloPlanes& planes) {
   for (const Replica& q : rep_) need = std::max(need, q.count);
   const int have = static_cast<int>(hooks_.reinject_ids.extent(1));
   if (have < need) {
-    Kokkos::View<ParticleId**, MemSpace> grown("silodem::reinject_ids", nr, need);
+    ReinjectIdView grown("silodem::reinject_ids", nr, need);
     if (have > 0)
       Kokkos::deep_copy(exec_, Kokkos::subview(grown, Kokkos::ALL, Kokkos::make_pair(0, have)),
                         hooks_.reinject_ids);

@@ -32,8 +32,10 @@ enum SiloCounter : int {
   silo_counter_count = 4
 };
 
-// Per replica: the counters above.
-using CounterView = Kokkos::View<long long* [silo_counter_count], MemSpace>;
+// Per replica: the counters above. Row-major on every backend, so that one replica's row is
+// contiguous and copies to the host as it is.
+using CounterView = Kokkos::View<long long* [silo_counter_count], Kokkos::LayoutRight, MemSpace>;
+using ReinjectIdView = Kokkos::View<ParticleId**, Kokkos::LayoutRight, MemSpace>;
 
 struct PerturbationRegion {
   int active = 0;
@@ -79,7 +81,7 @@ struct SiloHooks {
   Kokkos::View<SiloPlaneSet*, MemSpace> planes;  // per replica
   CounterView counters;                          // per replica
   // Per replica: ids of grains that reached the re-injection plane, reinject_count of them.
-  Kokkos::View<ParticleId**, MemSpace> reinject_ids;
+  ReinjectIdView reinject_ids;
   long long step = 0;  // the step being computed, counted by the ensemble
 
   // A grain of replica r moved from height z_old to z_new in one drift: count what it crossed.
