@@ -177,6 +177,7 @@ class Engine {
   DeepContactWatch deep_;
   // Kinetic + elastic energy at the last check (none yet while the engine is being built).
   double energy_reference_ = std::numeric_limits<double>::infinity();
+  bool energy_reference_stale_ = false;  // ensembles: take it at the next check
 };
 
 }  // namespace silodem

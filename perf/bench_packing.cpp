@@ -4,7 +4,12 @@
 // collapse under gravity into a random packing before timing starts.
 //
 //   silodem_bench_packing [--grains N] [--settle-steps S] [--steps T] [--skin F] [--repeat R]
-//                         [--profile]
+//                         [--profile] [--friction MU] [--replicas K]
+//
+// --friction: of grains and walls (default 0.5); 0 selects the frictionless kernels (no
+// tangential springs at all), a tiny value (1e-12) runs the frictional kernels on a scene
+// with no friction to speak of, which is what a kernel without the compile-time variant does.
+// --replicas: K copies of the packing as one ensemble (kernels/engine.hpp), N grains each.
 //
 // Prints one line per repeat and a JSON line with the median, for perf/RESULTS.md.
 #include <Kokkos_Core.hpp>
@@ -30,6 +35,8 @@ struct Options {
   double skin = 0.2;  // diameters
   int repeat = 3;
   bool profile = false;  // time per kernel (fenced), after the timed repeats
+  double friction = 0.5;
+  int replicas = 1;
 };
 
 Options parse(int argc, char** argv) {
@@ -55,6 +62,10 @@ Options parse(int argc, char** argv) {
       o.repeat = std::atoi(next());
     else if (a == "--profile")
       o.profile = true;
+    else if (a == "--friction")
+      o.friction = std::atof(next());
+    else if (a == "--replicas")
+      o.replicas = std::max(1, std::atoi(next()));
     else {
       std::fprintf(stderr, "unknown option %s\n", a.c_str());
       std::exit(2);
@@ -70,7 +81,7 @@ silodem::SystemSpec packing(const Options& o) {
   const long n = std::max(3L, static_cast<long>(std::lround(std::cbrt(o.grains / 2.0))));
   const long layers = (o.grains + n * n - 1) / (n * n);
   SystemSpec sys;
-  sys.grain_material = {2500.0, 1e8, 0.3, 0.9, 0.5};
+  sys.grain_material = {2500.0, 1e8, 0.3, 0.9, o.friction};
   sys.wall_material = sys.grain_material;
   sys.gravity = {0, 0, -9.81};
   sys.domain.min = {0, 0, 0};
@@ -103,7 +114,8 @@ silodem::SystemSpec packing(const Options& o) {
 int main(int argc, char** argv) {
   Kokkos::ScopeGuard kokkos(argc, argv);
   const Options o = parse(argc, argv);
-  silodem::Engine eng(packing(o));
+  silodem::Engine eng(std::vector<silodem::SystemSpec>(o.replicas, packing(o)));
+  const long grains = o.grains * o.replicas;
   eng.advance(o.settle_steps);
   Kokkos::fence();
   const auto contacts = eng.contacts();
@@ -116,12 +128,12 @@ int main(int argc, char** argv) {
     eng.advance(o.steps);
     Kokkos::fence();
     const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    const double rate = static_cast<double>(o.grains) * o.steps / sec;
+    const double rate = static_cast<double>(grains) * o.steps / sec;
     rates.push_back(rate);
     std::printf(
         "repeat %d: %ld grains x %ld steps in %.3f s = %.4g particle-steps/s (%.4g ms/step, "
         "%ld rebuilds)\n",
-        r, o.grains, o.steps, sec, rate, 1e3 * sec / o.steps, eng.rebuild_count() - rebuilds0);
+        r, grains, o.steps, sec, rate, 1e3 * sec / o.steps, eng.rebuild_count() - rebuilds0);
   }
   if (o.profile) {
     silodem::perf::KernelTimer::enable();
@@ -134,10 +146,10 @@ int main(int argc, char** argv) {
   std::printf(
       "{\"benchmark\": \"packing\", \"backend\": \"%s\", \"concurrency\": %d, \"grains\": %ld, "
       "\"steps\": %ld, \"skin_d\": %.3g, \"contacts_per_grain\": %.3f, \"list_pairs_per_grain\": "
-      "%.3f, \"median_particle_steps_per_second\": %.5g, \"max_particle_steps_per_second\": "
-      "%.5g}\n",
-      silodem::ExecSpace::name(), silodem::ExecSpace().concurrency(), o.grains, o.steps, o.skin,
-      2.0 * pair_contacts / o.grains, static_cast<double>(eng.neighbor_list().pairs) / o.grains,
-      median, rates.back());
+      "%.3f, \"friction\": %.3g, \"replicas\": %d, \"median_particle_steps_per_second\": %.5g, "
+      "\"max_particle_steps_per_second\": %.5g}\n",
+      silodem::ExecSpace::name(), silodem::ExecSpace().concurrency(), grains, o.steps, o.skin,
+      2.0 * pair_contacts / grains, static_cast<double>(eng.neighbor_list().pairs) / grains,
+      o.friction, o.replicas, median, rates.back());
   return 0;
 }

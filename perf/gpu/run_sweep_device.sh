@@ -19,7 +19,7 @@ grep -E "^(base|replicas)|avalanches" $sweep
 n=$(( $($B/silodem sweep $sweep --dry-run | grep -c '  point ') * reps ))
 echo "runs: $n"
 ( time timeout -s TERM ${CAP_S:-420} $B/silodem sweep $sweep --out /tmp/q2d --ensemble "$n" --jobs 1 \
-  --checkpoint-every 100000 ) > "$final/sweep_log.txt" 2>&1
+  --checkpoint-every 100000 --set protocol.settle_kinetic_energy=${SETTLE_J:-1e-6} ) > "$final/sweep_log.txt" 2>&1
 echo "sweep exit: $?"; tail -4 "$final/sweep_log.txt"
 cp /tmp/q2d/points/p0000/r0/ensemble.json "$final/sweep_ensemble.json" 2>/dev/null
 cp /tmp/q2d/points.csv "$final/sweep_points.csv" 2>/dev/null
