@@ -910,15 +910,13 @@ void Engine::advance(long steps) {
     const auto policy = Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count);
     hooks_.step = steps_ + 1;
     if (silo_) {
-      Kokkos::parallel_reduce(
-          "silodem::kick_drift", policy,
-          KickDrift<true>{p_, physics_, rebuild_due_, half_skin2, hooks_, deep_},
-          Kokkos::Max<real>(max_d2));
+      Kokkos::parallel_reduce("silodem::kick_drift", policy,
+                              KickDrift<true>{p_, physics_, hooks_, deep_},
+                              Kokkos::Max<real>(max_d2));
     } else {
-      Kokkos::parallel_reduce(
-          "silodem::kick_drift", policy,
-          KickDrift<false>{p_, physics_, rebuild_due_, half_skin2, hooks_, deep_},
-          Kokkos::Max<real>(max_d2));
+      Kokkos::parallel_reduce("silodem::kick_drift", policy,
+                              KickDrift<false>{p_, physics_, hooks_, deep_},
+                              Kokkos::Max<real>(max_d2));
     }
     if (max_d2 == Kokkos::Experimental::infinity_v<real>) report_deep_contact();
     bool due = false;
@@ -939,7 +937,12 @@ void Engine::advance(long steps) {
         Kokkos::deep_copy(exec_, rebuild_due_, h);
       }
     } else {
+      // On displacement: every replica at once. The sums do not depend on when a list was
+      // built (neighbor_list.hpp), so this rebuilds more often than a replica alone would
+      // but changes no trajectory, and costs one rebuild pass where staggered replicas would
+      // need one every few steps.
       due = max_d2 > half_skin2;
+      if (due) Kokkos::deep_copy(exec_, rebuild_due_, 1);
     }
     if (due) rebuild_flagged();
     compute_forces(true);

@@ -25,10 +25,12 @@ ContactConstants grain_wall_constants(const Material& g, const Material& w);
 
 // One system, or an ensemble of independent replicas of one (silodem run --replicas): the
 // same walls and grain size, each with its own step, gravity, materials, wall positions,
-// grains and protocol hooks, in one set of arrays and one launch per kernel. A replica's list
-// is rebuilt only when its own grains have moved half the skin, and a force evaluation for one
+// grains and protocol hooks, in one set of arrays and one launch per kernel. Forces are summed
+// in an order that does not depend on when the list was built, the lists of all replicas are
+// rebuilt together when any grain has moved half the skin, and a force evaluation for one
 // replica's new grains leaves the others untouched, so each replica's trajectory is bitwise
-// the one it has alone. The methods without a replica argument are for a single system.
+// the one it has alone (in a domain without periodic axes, where a rebuild also wraps
+// coordinates). The methods without a replica argument are for a single system.
 class Engine {
  public:
   explicit Engine(const SystemSpec& spec, const ExecSpace& exec = ExecSpace());

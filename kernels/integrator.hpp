@@ -10,15 +10,12 @@
 namespace silodem {
 
 // Opening half-kick and drift of velocity Verlet. Returns the largest squared displacement
-// since the last list build, so the skin criterion costs no pass of its own, and flags the
-// replicas whose grains moved more than half the skin. With Silo, the drift also imposes the
-// perturbation velocities and feeds the protocol's counters.
+// since the last list build, so the skin criterion costs no pass of its own. With Silo, the
+// drift also imposes the perturbation velocities and feeds the protocol's counters.
 template <bool Silo>
 struct KickDrift {
   Particles p;
   ReplicaTable replicas;
-  RebuildFlags rebuild_due;
-  real half_skin2;
   SiloHooks silo;
   DeepContactWatch deep;
 
@@ -44,8 +41,6 @@ struct KickDrift {
     store(p.position, i, x);
     const real d2 = norm2(x - load(p.position_at_build, i));
     if (d2 > max_d2) max_d2 = d2;
-    // Several grains may write the same 1: no atomic needed.
-    if (d2 > half_skin2) rebuild_due(rep) = 1;
   }
 };
 

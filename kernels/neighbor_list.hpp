@@ -149,11 +149,11 @@ struct CellStencil {
 // (the reverse list), so that forces are summed per grain in a fixed order: no atomics, and
 // the same sums whatever the number of threads.
 struct NeighborList {
-  IndexView offsets;          // n + 1: slots of owner i are offsets(i) .. offsets(i+1)
-  IndexView owners;           // capacity
-  IndexView partners;         // capacity
+  IndexView offsets;   // n + 1: slots of owner i are offsets(i) .. offsets(i+1), by partner id
+  IndexView owners;    // capacity
+  IndexView partners;  // capacity
   IndexView reverse_offsets;  // n + 1
-  IndexView reverse_slots;    // capacity: slots whose partner is j, ascending
+  IndexView reverse_slots;    // capacity: slots whose partner is j, by owner id
   IndexView reverse_cursor;   // n, workspace of the build
   static constexpr int kStaged = 16;
   Kokkos::View<int* [kStaged], MemSpace> staged;  // n, workspace of the build
@@ -234,6 +234,10 @@ struct NeighborList {
             int k = 0;
             visit(i, [&](int j) { put(k++, j); });
           }
+          // Partners by id: the gather then sums a grain's contacts in an order that does not
+          // depend on where the list was built (listed pairs that do not touch add exact
+          // zeros), so the trajectory does not depend on when the list is rebuilt.
+          insertion_sort(part, begin, begin + count, [&](int j) { return ids(j); });
         });
     // Reverse list: count (above) -> scan -> fill -> order each grain's slots.
     exclusive_scan(exec, "silodem::nl_reverse_scan", roff, roff, n);
@@ -248,7 +252,7 @@ struct NeighborList {
     Kokkos::parallel_for(
         "silodem::nl_reverse_order", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
         KOKKOS_LAMBDA(const int j) {
-          insertion_sort(rslot, roff(j), roff(j + 1), [](int v) { return v; });
+          insertion_sort(rslot, roff(j), roff(j + 1), [&](int v) { return ids(own(v)); });
         });
   }
 

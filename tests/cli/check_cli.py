@@ -546,8 +546,7 @@ def ensemble():
         b = open(os.path.join(d, "avalanches.csv")).read()
         check(a == b, f"replica {k}: the ensemble's avalanches differ from the silo alone:\n{b}\n{a}")
         sa = json.load(open(os.path.join(alone, "summary.json")))
-        check(sa["steps"] == s["steps"] and sa["neighbour_rebuilds"] == s["neighbour_rebuilds"],
-              f"replica {k}: steps or rebuilds differ from the silo alone")
+        check(sa["steps"] == s["steps"], f"replica {k}: steps differ from the silo alone")
     # Stopped part-way (every replica checkpoints at the end of its next chunk), then resumed:
     # the same avalanches. One replica's checkpoint also continues alone.
     cut = os.path.join(work, "ensemble_cut")

@@ -1,11 +1,13 @@
 // An ensemble (several independent systems in one set of arrays) runs every replica bitwise as
-// that replica runs alone: its own list rebuilds, its own step, gravity and materials, grains
-// added to or moved in one replica leave the others untouched, and a replica saved from an
-// ensemble continues alone exactly as it would have in the ensemble.
+// that replica runs alone: its own step, gravity and materials, lists rebuilt at other times
+// than alone without effect on the sums, grains added to or moved in one replica leaving the
+// others untouched, and a replica saved from an ensemble continuing alone exactly as it would
+// have in the ensemble.
 #include <gtest/gtest.h>
 
 #include "precision.hpp"
 
+#include <map>
 #include <memory>
 
 #include "helpers.hpp"
@@ -46,16 +48,20 @@ std::vector<SystemSpec> three() {
           hopper(0.03, 20.0, 1e8, 4e-6, 3)};
 }
 
-// Same grains in the same order, bitwise the same state.
+// The same grains, bitwise in the same state (matched by id: the order of the arrays follows
+// the last list build, which need not be the same).
 void expect_same(const GrainSnapshot& a, const GrainSnapshot& b, const std::string& what) {
   ASSERT_EQ(a.id.size(), b.id.size()) << what;
+  std::map<std::int64_t, size_t> in_b;
+  for (size_t i = 0; i < b.id.size(); ++i) in_b[b.id[i]] = i;
   long differ = 0;
   for (size_t i = 0; i < a.id.size(); ++i) {
-    ASSERT_EQ(a.id[i], b.id[i]) << what << ": order differs at " << i;
+    ASSERT_EQ(in_b.count(a.id[i]), 1u) << what << ": grain " << a.id[i] << " missing";
+    const size_t j = in_b[a.id[i]];
     for (int k = 0; k < 3; ++k)
-      differ += a.position[i][k] != b.position[i][k] || a.velocity[i][k] != b.velocity[i][k] ||
-                a.angular_velocity[i][k] != b.angular_velocity[i][k] ||
-                a.force[i][k] != b.force[i][k];
+      differ += a.position[i][k] != b.position[j][k] || a.velocity[i][k] != b.velocity[j][k] ||
+                a.angular_velocity[i][k] != b.angular_velocity[j][k] ||
+                a.force[i][k] != b.force[j][k];
   }
   EXPECT_EQ(differ, 0) << what << ": components that differ";
 }
@@ -115,12 +121,11 @@ TEST(Ensemble, EveryReplicaEvolvesBitwiseAsAlone) {
     const std::string what = "replica " + std::to_string(r);
     expect_same(ensemble.snapshot(r), alone[r]->snapshot(), what);
     expect_same_springs(ensemble.contacts(r), alone[r]->contacts(), what);
-    EXPECT_EQ(ensemble.rebuild_count(r), alone[r]->rebuild_count()) << what;
     EXPECT_EQ(ensemble.time(r), alone[r]->time()) << what;
+    // The ensemble rebuilds when any replica needs it: more often than each alone, which
+    // changes nothing above.
+    EXPECT_GT(ensemble.rebuild_count(r), alone[r]->rebuild_count()) << what;
   }
-  // The replicas really differ: their own rebuilds, their own grains.
-  EXPECT_NE(ensemble.rebuild_count(0), ensemble.rebuild_count(1));
-  EXPECT_NE(ensemble.rebuild_count(0), ensemble.rebuild_count(2));
   EXPECT_EQ(ensemble.grain_count(1), 126);
   EXPECT_EQ(ensemble.grain_count(), 366);
 }
