@@ -1055,10 +1055,17 @@ void Engine::add_grains(int r, const std::vector<GrainSpec>& grains) {
   exec_.fence("silodem::Engine::add_grains");
   const int n0 = p_.count, n1 = n0 + static_cast<int>(grains.size());
   const int nf = walls_.feature_count();
-  Particles grown("silodem::grains::", n1, nf);
-  copy_grains(exec_, p_, grown, n0);
-  p_ = grown;
-  scratch_ = Particles("silodem::grains_sorted::", n1, nf);
+  if (n1 > static_cast<int>(p_.position.extent(0))) {
+    // Grown with room to spare: a silo fills in dozens of batches, an ensemble in dozens per
+    // replica, and each reallocation re-initialises and copies every array.
+    const int capacity = std::max(n1, n0 + n0 / 2 + 64);
+    Particles grown("silodem::grains::", capacity, nf);
+    copy_grains(exec_, p_, grown, n0);
+    p_ = grown;
+    scratch_ = Particles("silodem::grains_sorted::", capacity, nf);
+  }
+  // Slots past the count are never written before they are used: still as allocated.
+  p_.count = scratch_.count = n1;
   upload_grains(grains, n0, r);
   rep_[r].count += static_cast<int>(grains.size());
   // Only this replica is rebuilt (its new grains have no build position yet); the others
@@ -1283,7 +1290,9 @@ GrainSnapshot Engine::snapshot(int r) const {
   // moves its own grains only.
   Particles src = p_;
   if (replica_count() > 1) {
-    src = Particles("silodem::snapshot::", n, 1);
+    if (static_cast<int>(snapshot_stage_.position.extent(0)) < n)
+      snapshot_stage_ = Particles("silodem::snapshot::", n + n / 2 + 64, 1);
+    src = snapshot_stage_;
     const Particles all = p_;
     Kokkos::parallel_for(
         "silodem::snapshot_block", Kokkos::RangePolicy<ExecSpace>(exec_, 0, n),

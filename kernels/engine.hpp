@@ -157,7 +157,9 @@ class Engine {
   void launch_gather(bool advance);
 
   ExecSpace exec_;
+  // The grains; the arrays may hold more than p_.count (room for insertions).
   Particles p_, scratch_;
+  mutable Particles snapshot_stage_;  // one replica's block, for its snapshot
   NeighborList list_, old_list_;
   PairForceBuffers pair_buffers_;
   CellBins bins_;

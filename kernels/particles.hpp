@@ -11,7 +11,7 @@ namespace silodem {
 using WallSpringView = Kokkos::View<stored_real** [3], MemSpace>;
 
 struct Particles {
-  int count = 0;
+  int count = 0;  // grains; the arrays may be longer (Engine::add_grains keeps room)
   StateView position;
   StateView velocity;
   StateView angular_velocity;
