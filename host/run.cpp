@@ -63,16 +63,12 @@ nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const T
   return j;
 }
 
-namespace {
-
 std::string format_duration(double s) {
   if (!std::isfinite(s) || s < 0) return "?";
   if (s < 90) return fmt::format("{:.0f} s", s);
   if (s < 5400) return fmt::format("{:.1f} min", s / 60);
   return fmt::format("{:.1f} h", s / 3600);
 }
-
-}  // namespace
 
 int report_blow_up(const std::string& dir, const Simulation& sim, const BlowUpError& e) {
   SnapshotWriter writer(dir, "blowup");

@@ -35,6 +35,9 @@ nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const T
                               double wall_seconds, double compute_seconds, double particle_steps,
                               int replica = 0);
 
+// "42 s", "3.5 min", "2.1 h" (an ETA or a wall time); "?" for a negative or unknown one.
+std::string format_duration(double seconds);
+
 // Exit status of a run stopped by the blow-up watch.
 constexpr int kExitBlowUp = 4;
 // What a driver does when the engine reports a blow-up: the state of that step (grains and

@@ -72,18 +72,6 @@ struct DriverClock {
   }
 };
 
-void save_checkpoint(const std::string& dir, const Scene& scene, const Simulation& sim,
-                     const SiloDevice& dev, const Protocol& proto, const DriverClock& clock) {
-  save_silo_checkpoint(dir, scene, sim, dev, proto, clock.wall());
-}
-
-std::string format_eta(double s) {
-  if (!std::isfinite(s) || s < 0) return "?";
-  if (s < 90) return fmt::format("{:.0f} s", s);
-  if (s < 5400) return fmt::format("{:.1f} min", s / 60);
-  return fmt::format("{:.1f} h", s / 3600);
-}
-
 }  // namespace
 
 void save_silo_checkpoint(const std::string& dir, const Scene& scene, const Simulation& sim,
@@ -231,12 +219,12 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
                                           : std::string("-"));
         std::fprintf(stderr, "  %-7s %s  t = %.4g s  %.3g particle-steps/s  ETA %s\n",
                      state_name(proto.state()), what.c_str(), sim.time(), rate,
-                     format_eta(eta).c_str());
+                     format_duration(eta).c_str());
       }
     }
     if (!more) break;
     if (g_signal != 0) {
-      save_checkpoint(dir, scene, sim, dev, proto, clock);
+      save_silo_checkpoint(dir, scene, sim, dev, proto, clock.wall());
       const int sig = g_signal;
       std::fprintf(stderr,
                    "silodem: interrupted (signal %d) at t = %.6g s; checkpoint written to %s; "
@@ -246,11 +234,11 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
     }
     if (options.checkpoint_every > 0 &&
         std::chrono::duration<double>(now - last_checkpoint).count() >= options.checkpoint_every) {
-      save_checkpoint(dir, scene, sim, dev, proto, clock);
+      save_silo_checkpoint(dir, scene, sim, dev, proto, clock.wall());
       last_checkpoint = Clock::now();
     }
     if (options.stop_after_steps > 0 && sim.step_count() >= options.stop_after_steps) {
-      save_checkpoint(dir, scene, sim, dev, proto, clock);
+      save_silo_checkpoint(dir, scene, sim, dev, proto, clock.wall());
       if (!quiet)
         std::fprintf(stderr,
                      "silodem: stopped after step %ld as asked; continue with: silodem resume %s\n",

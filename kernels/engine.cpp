@@ -830,11 +830,14 @@ void Engine::check_initial_overlaps(double tolerance) const {
 }
 
 void Engine::rebuild() {
-  Kokkos::deep_copy(exec_, rebuild_due_, 1);
-  rebuild_flagged();
+  rebuild_replicas(std::vector<int>(replica_count(), 1));
 }
 
-void Engine::rebuild_flagged() {
+void Engine::rebuild_replicas(const std::vector<int>& due) {
+  // The host decides which replicas are due: their flags go down once, none come back.
+  auto h = Kokkos::create_mirror_view(rebuild_due_);
+  for (int r = 0; r < replica_count(); ++r) h(r) = due[r];
+  Kokkos::deep_copy(exec_, rebuild_due_, h);
   prepare_build(exec_, p_, rebuild_due_, domain_min_, box_);
   check_domain();
   bins_.bin(exec_, grid_, replica_count(), p_);
@@ -845,14 +848,8 @@ void Engine::rebuild_flagged() {
   pair_buffers_.reserve(list_.capacity(), pair_friction_);
   // old_list_ indexes the grains as they were before the sort, i.e. scratch_.
   list_.transfer_springs(exec_, old_list_, scratch_, p_, bins_.perm);
-  if (replica_count() == 1) {
-    ++rep_[0].rebuilds;
-  } else {
-    auto h = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), rebuild_due_);
-    for (int r = 0; r < replica_count(); ++r)
-      if (h(r)) ++rep_[r].rebuilds;
-  }
-  Kokkos::deep_copy(exec_, rebuild_due_, 0);
+  for (int r = 0; r < replica_count(); ++r)
+    if (due[r]) ++rep_[r].rebuilds;
   update_blocks();
   ++rebuilds_;
 }
@@ -920,21 +917,13 @@ void Engine::advance(long steps) {
     }
     if (max_d2 == Kokkos::Experimental::infinity_v<real>) report_deep_contact();
     bool due = false;
+    std::vector<int> flag(nr, 0);
     if (rebuild_every_ > 0) {
-      // A fixed interval: the displacement flags of the drift are overridden.
-      // Each replica on its own count of steps.
-      std::vector<int> flag(nr);
+      // A fixed interval, each replica on its own count of steps.
       for (int r = 0; r < nr; ++r) {
         flag[r] = (step_count(r) + 1) % rebuild_every_ == 0 || rep_[r].rebuild_pending;
+        rep_[r].rebuild_pending = false;
         due = due || flag[r];
-      }
-      if (due) {
-        auto h = Kokkos::create_mirror_view(rebuild_due_);
-        for (int r = 0; r < nr; ++r) {
-          h(r) = flag[r];
-          rep_[r].rebuild_pending = false;
-        }
-        Kokkos::deep_copy(exec_, rebuild_due_, h);
       }
     } else {
       // On displacement: every replica at once. The sums do not depend on when a list was
@@ -942,9 +931,9 @@ void Engine::advance(long steps) {
       // but changes no trajectory, and costs one rebuild pass where staggered replicas would
       // need one every few steps.
       due = max_d2 > half_skin2;
-      if (due) Kokkos::deep_copy(exec_, rebuild_due_, 1);
+      flag.assign(nr, 1);
     }
-    if (due) rebuild_flagged();
+    if (due) rebuild_replicas(flag);
     compute_forces(true);
     ++steps_;
     if (steps_ % stability_.check_every == 0) check_health();
@@ -1070,9 +1059,9 @@ void Engine::add_grains(int r, const std::vector<GrainSpec>& grains) {
   rep_[r].count += static_cast<int>(grains.size());
   // Only this replica is rebuilt (its new grains have no build position yet); the others
   // keep their order and lists, as if it had never happened.
-  Kokkos::deep_copy(exec_, rebuild_due_, 0);
-  Kokkos::deep_copy(exec_, Kokkos::subview(rebuild_due_, r), 1);
-  rebuild_flagged();
+  std::vector<int> only(replica_count(), 0);
+  only[r] = 1;
+  rebuild_replicas(only);
   if (silo_) enable_silo(r, rep_[r].planes);
   // Forces on the new grains from their contacts, without advancing any spring; in an
   // ensemble, only in this replica.

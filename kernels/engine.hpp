@@ -145,8 +145,8 @@ class Engine {
   void restore(const std::vector<EngineState>& states);
   void allocate(int n);
   void upload_grains(const std::vector<GrainSpec>& grains, int offset, int r);
-  // Rebuilds the replicas flagged in rebuild_due_ (the others keep their order and list).
-  void rebuild_flagged();
+  // Rebuilds the replicas with due[r] != 0 (the others keep their order and list).
+  void rebuild_replicas(const std::vector<int>& due);
   void update_blocks();
   // Grains [begin, end) of replica r, or every grain with r < 0.
   Kokkos::pair<int, int> block(int r) const;

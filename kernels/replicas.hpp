@@ -21,7 +21,7 @@ struct ReplicaPhysics {
 };
 
 using ReplicaTable = Kokkos::View<ReplicaPhysics*, MemSpace>;
-// Per replica: a grain moved half the skin since the replica's last list build.
+// Per replica: due for a list rebuild (set by the host, read by the build's first pass).
 using RebuildFlags = Kokkos::View<int*, MemSpace>;
 
 }  // namespace silodem
