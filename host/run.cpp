@@ -29,6 +29,7 @@ PreparedRun prepare_run(const Scene& scene) {
   for (const GrainSpec& g : sys.grains) d_max = std::max(d_max, g.diameter);
   sys.skin = scene.run.skin * d_max;
   sys.rebuild_every = scene.run.rebuild_every;
+  sys.list_check_max_interval = scene.run.list_check_max_interval;
   return r;
 }
 
@@ -56,6 +57,15 @@ nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const T
   j["timestep_over_rayleigh"] = ts.timestep / ts.rayleigh_time;
   j["hertz_time"] = ts.hertz_time;
   j["neighbour_rebuilds"] = sim.rebuild_count(replica);
+  // Steps that ran on a list past half its skin (of the whole ensemble): 0 unless grains
+  // accelerated beyond the look-ahead of the displacement watch (README, Neighbour list).
+  j["late_rebuilds"] = sim.late_rebuild_count();
+  if (sim.late_rebuild_count() > 0)
+    std::fprintf(stderr,
+                 "silodem: warning: %ld look(s) at the neighbour list found a step that ran on a "
+                 "list past half its skin; contacts may have been missed (late_rebuilds in "
+                 "summary.json)\n",
+                 sim.late_rebuild_count());
   if (sim.replica_count() > 1) {
     j["replica"] = replica;
     j["replicas"] = sim.replica_count();

@@ -347,15 +347,23 @@ double parse_timestep(const Section& s) {
 
 // run.recommendation: `silodem accuracy`'s recommended.json for these grains; "auto" then takes
 // its step. A file that is missing, malformed or out of range is an error, never ignored.
-// run.rebuild_every: 0 (on displacement, the default) or a fixed interval in steps.
+// run.rebuild_every: 0 (on displacement, the default) or a fixed interval in steps;
+// run.list_check_max_interval: the most steps between two looks at the displacement.
 void parse_rebuild_every(const Section& run, RunSettings& rs) {
-  if (!run.has("rebuild_every")) return;
-  const std::int64_t n = run.integer("rebuild_every");
-  require(n >= 0 && n <= 1000000, "run.rebuild_every", static_cast<double>(n),
-          "must be 0 (rebuild when a grain has moved half the skin) or a number of steps in "
-          "[1, 1e6] (rebuild every N steps, unchecked: contacts that form between builds are "
-          "missed)");
-  rs.rebuild_every = static_cast<long>(n);
+  if (run.has("rebuild_every")) {
+    const std::int64_t n = run.integer("rebuild_every");
+    require(n >= 0 && n <= 1000000, "run.rebuild_every", static_cast<double>(n),
+            "must be 0 (rebuild when a grain has moved half the skin) or a number of steps in "
+            "[1, 1e6] (rebuild every N steps, unchecked: contacts that form between builds are "
+            "missed)");
+    rs.rebuild_every = static_cast<long>(n);
+  }
+  if (!run.has("list_check_max_interval")) return;
+  const std::int64_t k = run.integer("list_check_max_interval");
+  require(k >= 1 && k <= 10000, "run.list_check_max_interval", static_cast<double>(k),
+          "must be a number of steps in [1, 10000] (the most steps between two host looks at "
+          "the neighbour-list displacement; 1: every step)");
+  rs.list_check_max_interval = static_cast<long>(k);
 }
 
 void parse_recommendation(const Section& run, const std::string& base_dir, RunSettings& rs) {
@@ -478,7 +486,7 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
   if (const toml::table* run_t = top.table("run")) {
     const Section run(*run_t, "run",
                       {"duration", "timestep", "force_timestep", "skin", "rebuild_every",
-                       "initial_overlap_tolerance", "recommendation"});
+                       "list_check_max_interval", "initial_overlap_tolerance", "recommendation"});
     sc.run.duration = positive(run, "duration", 0.0, "simulated seconds");
     sc.run.timestep = parse_timestep(run);
     parse_recommendation(run, base_dir, sc.run);
@@ -662,7 +670,7 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
   if (const toml::table* run_t = top.table("run")) {
     const Section run(*run_t, "run",
                       {"timestep", "force_timestep", "skin", "rebuild_every",
-                       "initial_overlap_tolerance", "recommendation"});
+                       "list_check_max_interval", "initial_overlap_tolerance", "recommendation"});
     sc.run.timestep = parse_timestep(run);
     parse_recommendation(run, base_dir, sc.run);
     sc.run.force_timestep = run.boolean("force_timestep", false);

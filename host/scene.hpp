@@ -25,8 +25,9 @@ struct RunSettings {
   // the file and its dt_over_rayleigh; empty and 0: the built-in recommendation.
   std::string recommendation;
   double recommended_fraction_rayleigh = 0;
-  double skin = 0.1;       // neighbour skin in (largest) grain diameters
-  long rebuild_every = 0;  // 0: on displacement; N: every N steps (SystemSpec)
+  double skin = 0.1;                  // neighbour skin in (largest) grain diameters
+  long rebuild_every = 0;             // 0: on displacement; N: every N steps (SystemSpec)
+  long list_check_max_interval = 50;  // SystemSpec
   double initial_overlap_tolerance = 0.05;
 };
 

@@ -51,6 +51,7 @@ PreparedSilo prepare_silo(const Scene& scene) {
   p.system.timestep = p.timestep.timestep;
   p.system.skin = scene.run.skin * g.grain_diameter;
   p.system.rebuild_every = scene.run.rebuild_every;
+  p.system.list_check_max_interval = scene.run.list_check_max_interval;
   return p;
 }
 

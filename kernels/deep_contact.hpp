@@ -1,6 +1,7 @@
 // A contact deeper than the blow-up watch allows, seen on the device by the force passes at any
 // step, so that one shorter than the check interval (two grains driven through each other in a
-// few steps) is not missed. The kick-drift reduction of the next step reports it to the host.
+// few steps) is not missed. The kick-drift of the next step puts it in the drift watch, and the
+// host reports it at its next look, before any re-sort (integrator.hpp, Engine::advance).
 #pragma once
 
 #include "types.hpp"

@@ -523,6 +523,14 @@ void Engine::init_common(const std::vector<SystemSpec>& specs) {
   deep_.seen = Kokkos::View<unsigned long long, MemSpace>("silodem::deep_contact");
   Kokkos::deep_copy(deep_.seen, DeepContactWatch::none);
   deep_.max_overlap = stability_.max_overlap;
+  drift_watch_ = Kokkos::View<DriftWatch, MemSpace>("silodem::drift_watch");
+  drift_seen_ = Kokkos::create_mirror_view(drift_watch_);
+  drift_extremes_ = Kokkos::View<DriftExtremes, MemSpace>("silodem::drift_extremes");
+  if (spec.list_check_max_interval < 1)
+    throw std::invalid_argument(
+        "list_check_max_interval = " + std::to_string(spec.list_check_max_interval) +
+        ": must be >= 1 (1: the host looks at the displacement every step)");
+  list_check_max_ = spec.list_check_max_interval;
   if (!(spec.skin >= 0)) throw std::invalid_argument("skin must be >= 0");
   skin_ = spec.skin;
   rebuild_every_ = spec.rebuild_every;
@@ -548,6 +556,8 @@ void Engine::init_common(const std::vector<SystemSpec>& specs) {
       differs("the domain");
     if (s.skin != spec.skin) differs("the skin");
     if (s.rebuild_every != spec.rebuild_every) differs("run.rebuild_every");
+    if (s.list_check_max_interval != spec.list_check_max_interval)
+      differs("run.list_check_max_interval");
     if (s.stability.check_every != spec.stability.check_every ||
         s.stability.max_overlap != spec.stability.max_overlap ||
         s.stability.energy_jump != spec.stability.energy_jump)
@@ -874,6 +884,73 @@ void Engine::launch_gather(bool advance) {
                        Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count), k);
 }
 
+template <bool PF, bool WF, bool Silo>
+void Engine::launch_gather_drift() {
+  // The drift belongs to the next step: its crossings are counted as that step's.
+  SiloHooks next = hooks_;
+  next.step = steps_ + 2;
+  GatherKickDrift<PF, WF, Silo> k{
+      GatherAndKick<PF, WF>{p_, list_, pair_buffers_,
+                            WallContacts<WF>{p_, walls_, physics_, true, deep_}, physics_, true},
+      KickDrift<Silo>{p_, physics_, next, deep_, drift_watch_, drift_fresh_}};
+  Kokkos::parallel_reduce("silodem::gather_walls_kick_drift",
+                          Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count), k, drift_extremes_);
+  drift_fresh_ = false;
+}
+
+void Engine::launch_kick_drift() {
+  hooks_.step = steps_ + 1;
+  const auto policy = Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count);
+  // Into a device View: no host synchronisation, the host reads it every few steps.
+  if (silo_)
+    Kokkos::parallel_reduce(
+        "silodem::kick_drift", policy,
+        KickDrift<true>{p_, physics_, hooks_, deep_, drift_watch_, drift_fresh_}, drift_extremes_);
+  else
+    Kokkos::parallel_reduce(
+        "silodem::kick_drift", policy,
+        KickDrift<false>{p_, physics_, hooks_, deep_, drift_watch_, drift_fresh_}, drift_extremes_);
+  drift_fresh_ = false;
+}
+
+void Engine::finish_step(bool fuse_next_drift) {
+  if (!fuse_next_drift) {
+    compute_forces(true);
+    return;
+  }
+  if (pair_friction_) {
+    if (periodic_)
+      launch_pairs<true, true>(true);
+    else
+      launch_pairs<true, false>(true);
+  } else {
+    if (periodic_)
+      launch_pairs<false, true>(true);
+    else
+      launch_pairs<false, false>(true);
+  }
+  auto with_silo = [&](auto pf, auto wf) {
+    constexpr bool PF = decltype(pf)::value, WF = decltype(wf)::value;
+    if (silo_)
+      launch_gather_drift<PF, WF, true>();
+    else
+      launch_gather_drift<PF, WF, false>();
+  };
+  using T = std::true_type;
+  using F = std::false_type;
+  if (pair_friction_) {
+    if (wall_friction_)
+      with_silo(T{}, T{});
+    else
+      with_silo(T{}, F{});
+  } else {
+    if (wall_friction_)
+      with_silo(F{}, T{});
+    else
+      with_silo(F{}, F{});
+  }
+}
+
 void Engine::compute_forces(bool advance) {
   if (pair_friction_) {
     if (periodic_)
@@ -899,42 +976,86 @@ void Engine::compute_forces(bool advance) {
   }
 }
 
+void Engine::read_drift_watch() {
+  Kokkos::deep_copy(exec_, drift_seen_, drift_watch_);
+  exec_.fence("silodem::Engine::read_drift_watch");
+  drift_fresh_ = true;
+  ++looks_;
+  const DriftWatch& w = drift_seen_();
+  if (w.latest.displacement2 == Kokkos::Experimental::infinity_v<real> ||
+      w.worst_before_latest == Kokkos::Experimental::infinity_v<real>)
+    report_deep_contact();
+  // The steps since the last look ran on a list no look had confirmed for them (a fixed
+  // interval confirms nothing by design).
+  if (rebuild_every_ == 0 && w.worst_before_latest > 0.25 * skin_ * skin_) ++late_rebuilds_;
+}
+
+long Engine::steps_to_next_check(double margin) const {
+  // The fastest grain at twice its speed, any imposed perturbation velocity and the largest
+  // gravity over the interval: how far a grain could go in m steps.
+  double dt = 0, g = 0, imposed = 0;
+  for (const Replica& r : rep_) {
+    dt = std::max(dt, static_cast<double>(r.physics.dt));
+    g = std::max(g, norm(r.physics.gravity));
+    if (r.perturbation.active)
+      imposed =
+          std::max(imposed, std::sqrt(r.perturbation.vz * r.perturbation.vz +
+                                      2.0 * r.perturbation.horizontal * r.perturbation.horizontal));
+  }
+  const double v = 2.0 * std::sqrt(static_cast<double>(drift_seen_().latest.speed2)) + imposed;
+  auto reach = [&](long m) {
+    const double t = m * dt;
+    return v * t + 0.5 * g * t * t;
+  };
+  // The steps between two looks run unconfirmed: m of them are safe while reach(m) < margin.
+  long m = 0;
+  while (m + 1 < list_check_max_ && reach(m + 1) <= margin) ++m;
+  return m + 1;
+}
+
 void Engine::advance(long steps) {
   const real half_skin2 = 0.25 * skin_ * skin_;
   const int nr = replica_count();
+  std::vector<int> flag(nr, 1);
+  // The first step of a call is always looked at: between calls the host may have added,
+  // moved or perturbed grains.
+  long until_check = 1;
+  bool drifted = false;  // this step's kick-drift was fused into the last step's gather
   for (long s = 0; s < steps; ++s) {
-    real max_d2 = 0;
-    const auto policy = Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count);
-    hooks_.step = steps_ + 1;
-    if (silo_) {
-      Kokkos::parallel_reduce("silodem::kick_drift", policy,
-                              KickDrift<true>{p_, physics_, hooks_, deep_},
-                              Kokkos::Max<real>(max_d2));
-    } else {
-      Kokkos::parallel_reduce("silodem::kick_drift", policy,
-                              KickDrift<false>{p_, physics_, hooks_, deep_},
-                              Kokkos::Max<real>(max_d2));
-    }
-    if (max_d2 == Kokkos::Experimental::infinity_v<real>) report_deep_contact();
+    if (!drifted) launch_kick_drift();
+    const bool look = --until_check <= 0;
+    if (look) read_drift_watch();
     bool due = false;
-    std::vector<int> flag(nr, 0);
     if (rebuild_every_ > 0) {
-      // A fixed interval, each replica on its own count of steps.
+      // A fixed interval, each replica on its own count of steps; the watch only serves the
+      // deep-contact report.
       for (int r = 0; r < nr; ++r) {
         flag[r] = (step_count(r) + 1) % rebuild_every_ == 0 || rep_[r].rebuild_pending;
         rep_[r].rebuild_pending = false;
         due = due || flag[r];
       }
-    } else {
+      if (look) until_check = list_check_max_;
+      // A re-sort would make the deep-contact watch's grain indices stale: look first.
+      if (due && !look) {
+        read_drift_watch();
+        until_check = list_check_max_;
+      }
+    } else if (look) {
       // On displacement: every replica at once. The sums do not depend on when a list was
       // built (neighbor_list.hpp), so this rebuilds more often than a replica alone would
       // but changes no trajectory, and costs one rebuild pass where staggered replicas would
-      // need one every few steps.
-      due = max_d2 > half_skin2;
-      flag.assign(nr, 1);
+      // need one every few steps. For the same reason the look may come every few steps:
+      // the list only has to hold until then.
+      const real d2 = drift_seen_().latest.displacement2;
+      due = d2 > half_skin2;
+      const double margin = 0.5 * skin_ - (due ? 0.0 : std::sqrt(static_cast<double>(d2)));
+      until_check = steps_to_next_check(margin);
     }
     if (due) rebuild_replicas(flag);
-    compute_forces(true);
+    // Fused with the next step's drift unless the host needs the state between the two: at
+    // the end of the call, or for the blow-up check.
+    drifted = s + 1 < steps && (steps_ + 1) % stability_.check_every != 0;
+    finish_step(drifted);
     ++steps_;
     if (steps_ % stability_.check_every == 0) check_health();
   }

@@ -91,6 +91,11 @@ class Engine {
   long step_count(int r = 0) const { return steps_ + rep_[r].step_offset; }
   double time(int r = 0) const { return step_count(r) * static_cast<double>(rep_[r].physics.dt); }
   long rebuild_count(int r = 0) const { return rep_[r].rebuilds; }
+  // Looks at the drift watch that found a step since the previous look had run on a list
+  // past half its skin (contacts may have been missed). Zero unless grains accelerate far
+  // beyond what the look-ahead allows (SystemSpec::list_check_max_interval).
+  long late_rebuild_count() const { return late_rebuilds_; }
+  long look_count() const { return looks_; }  // host reads of the drift watch
   double timestep(int r = 0) const { return rep_[r].physics.dt; }
   int grain_count() const { return p_.count; }
   int grain_count(int r) const { return rep_[r].count; }
@@ -128,6 +133,10 @@ class Engine {
   void setup_grid(const SystemSpec& spec);
   void compute_forces(bool advance);
   void check_domain();
+  // Copies the drift watch to the host; reports a deep contact, counts a late rebuild.
+  void read_drift_watch();
+  // Steps until the next look, for a grain `margin` metres from half the skin.
+  long steps_to_next_check(double margin) const;
   // The blow-up watch: NaN or Inf anywhere, an overlap too deep, a jump of kinetic energy.
   // Throws BlowUpError naming the step, the grains and the fix.
   void check_health();
@@ -155,6 +164,11 @@ class Engine {
   void launch_pairs(bool advance);
   template <bool PF, bool WF>
   void launch_gather(bool advance);
+  // This step's forces, closing kick, and the next step's opening kick and drift, in one pass.
+  template <bool PF, bool WF, bool Silo>
+  void launch_gather_drift();
+  void launch_kick_drift();  // the opening kick and drift of the step about to be computed
+  void finish_step(bool fuse_next_drift);  // the pair pass, then the gather (fused or not)
 
   ExecSpace exec_;
   // The grains; the arrays may hold more than p_.count (room for insertions).
@@ -179,6 +193,11 @@ class Engine {
   SiloHooks hooks_;
   StabilitySpec stability_;
   DeepContactWatch deep_;
+  Kokkos::View<DriftWatch, MemSpace> drift_watch_;
+  Kokkos::View<DriftWatch, MemSpace>::host_mirror_type drift_seen_;
+  Kokkos::View<DriftExtremes, MemSpace> drift_extremes_;  // the reduction's target, unread
+  bool drift_fresh_ = true;                               // the watch was read after the last drift
+  long list_check_max_ = 50, late_rebuilds_ = 0, looks_ = 0;
   // Kinetic + elastic energy at the last check (none yet while the engine is being built).
   double energy_reference_ = std::numeric_limits<double>::infinity();
   bool energy_reference_stale_ = false;  // ensembles: take it at the next check

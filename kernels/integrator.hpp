@@ -9,21 +9,56 @@
 
 namespace silodem {
 
-// Opening half-kick and drift of velocity Verlet. Returns the largest squared displacement
-// since the last list build, so the skin criterion costs no pass of its own. With Silo, the
-// drift also imposes the perturbation velocities and feeds the protocol's counters.
+// One drift's extremes over the grains.
+struct DriftExtremes {
+  real displacement2;  // largest squared displacement since the list's build
+  real speed2;         // largest squared speed
+};
+
+// What the drifts since the host last looked tell it about the list (Engine::advance reads it
+// every few steps, not every step).
+struct DriftWatch {
+  DriftExtremes latest{0, 0};  // the last drift
+  // Largest squared displacement of the drifts before the last one since the host looked:
+  // beyond half the skin (squared), a step ran on a list that was due, a late rebuild.
+  // Infinite: a force pass saw a contact too deep (deep_contact.hpp).
+  real worst_before_latest = 0;
+};
+
+// Opening half-kick and drift of velocity Verlet. Reduces the largest displacement since the
+// last list build and the largest speed, and folds them into a DriftWatch on the device, so
+// the skin criterion costs no pass of its own and no readback. With Silo, the drift also
+// imposes the perturbation velocities and feeds the protocol's counters.
 template <bool Silo>
 struct KickDrift {
+  using value_type = DriftExtremes;
   Particles p;
   ReplicaTable replicas;
   SiloHooks silo;
   DeepContactWatch deep;
+  Kokkos::View<DriftWatch, MemSpace> watch;
+  bool fresh;  // the host read the watch after the last drift: start a new worst
 
-  // An infinite displacement stands for "a force pass saw a contact too deep" (deep_contact.hpp):
-  // the host then runs the blow-up check at once.
-  KOKKOS_INLINE_FUNCTION void operator()(const int i, real& max_d2) const {
+  KOKKOS_INLINE_FUNCTION void init(DriftExtremes& m) const {
+    m.displacement2 = 0;
+    m.speed2 = 0;
+  }
+  KOKKOS_INLINE_FUNCTION void join(DriftExtremes& m, const DriftExtremes& o) const {
+    if (o.displacement2 > m.displacement2) m.displacement2 = o.displacement2;
+    if (o.speed2 > m.speed2) m.speed2 = o.speed2;
+  }
+  // Runs once on the reduced value, where it lives (on the device for CUDA).
+  KOKKOS_INLINE_FUNCTION void final(DriftExtremes& m) const {
+    DriftWatch& w = watch();
+    const real before = w.latest.displacement2;
+    w.worst_before_latest =
+        fresh ? real(0) : (before > w.worst_before_latest ? before : w.worst_before_latest);
+    w.latest = m;
+  }
+
+  KOKKOS_INLINE_FUNCTION void operator()(const int i, DriftExtremes& m) const {
     if (i == 0 && deep.seen.data() != nullptr && deep.seen() != DeepContactWatch::none)
-      max_d2 = Kokkos::Experimental::infinity_v<real>;
+      m.displacement2 = Kokkos::Experimental::infinity_v<real>;
     const int rep = p.replica(i);
     const ReplicaPhysics& rp = replicas(rep);
     if (!rp.active) return;
@@ -40,7 +75,9 @@ struct KickDrift {
     store(p.angular_velocity, i, w);
     store(p.position, i, x);
     const real d2 = norm2(x - load(p.position_at_build, i));
-    if (d2 > max_d2) max_d2 = d2;
+    if (d2 > m.displacement2) m.displacement2 = d2;
+    const real v2 = norm2(v);
+    if (v2 > m.speed2) m.speed2 = v2;
   }
 };
 
@@ -81,6 +118,28 @@ struct GatherAndKick {
       store(p.velocity, i, v + (half_dt * inv_m) * f);
       store(p.angular_velocity, i, omega + (half_dt * p.inv_inertia(i)) * t);
     }
+  }
+};
+
+// The closing half-kick of one step and the opening half-kick and drift of the next in one
+// pass. After the pair pass, each grain's gather, kick and drift read and write that grain
+// alone, so no barrier is needed between them, and the arithmetic is that of the two passes
+// apart (each value goes through its storage type in between): the same trajectory to the
+// bit with one launch less per step (tested).
+template <bool PairFriction, bool WallFriction, bool Silo>
+struct GatherKickDrift {
+  using value_type = DriftExtremes;
+  GatherAndKick<PairFriction, WallFriction> gather;
+  KickDrift<Silo> drift;
+
+  KOKKOS_INLINE_FUNCTION void init(DriftExtremes& m) const { drift.init(m); }
+  KOKKOS_INLINE_FUNCTION void join(DriftExtremes& m, const DriftExtremes& o) const {
+    drift.join(m, o);
+  }
+  KOKKOS_INLINE_FUNCTION void final(DriftExtremes& m) const { drift.final(m); }
+  KOKKOS_INLINE_FUNCTION void operator()(const int i, DriftExtremes& m) const {
+    gather(i);
+    drift(i, m);
   }
 };
 

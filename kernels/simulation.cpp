@@ -91,6 +91,9 @@ long Simulation::step_count(int r) const {
 long Simulation::rebuild_count(int r) const {
   return engine_->rebuild_count(r);
 }
+long Simulation::late_rebuild_count() const {
+  return engine_->late_rebuild_count();
+}
 int Simulation::grain_count() const {
   return engine_->grain_count();
 }

@@ -58,7 +58,8 @@ class Simulation {
   double time(int replica = 0) const;
   long step_count(int replica = 0) const;
   long rebuild_count(int replica = 0) const;
-  int grain_count() const;  // every grain
+  long late_rebuild_count() const;  // Engine::late_rebuild_count
+  int grain_count() const;          // every grain
   int grain_count(int replica) const;
   double timestep(int replica = 0) const;
 

@@ -121,6 +121,12 @@ struct SystemSpec {
   // LIGGGHTS' `neigh_modify every N check no`; contacts that form between builds are missed.
   // For the accuracy study, which measures what that costs.
   long rebuild_every = 0;
+  // With rebuild_every = 0, the host reads the device's displacement watch every few steps,
+  // not every step: as many as the fastest grain at twice its speed, plus gravity and any
+  // imposed perturbation, needs to close the rest of half the skin, at most this many.
+  // Trajectories do not depend on when the list is rebuilt, so this changes no result; a step
+  // that ran on a list past half its skin is counted (Engine::late_rebuild_count). 1: every step.
+  long list_check_max_interval = 50;
   // Largest initial overlap accepted, as a fraction of the smaller diameter of the pair.
   double overlap_tolerance = 0.05;
   // Largest diameter the cell grid must serve, for grains added later (0: from `grains`).

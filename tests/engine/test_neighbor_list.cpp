@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <memory>
 #include <set>
 
 #include "helpers.hpp"
@@ -129,6 +130,64 @@ TEST(NeighborList, FixedIntervalRebuildsOnScheduleAndMissesWhatFormsBetween) {
   // One interval longer than the run: the pair was not in the first list and never enters.
   EXPECT_EQ(final_velocity(1000000, &never), 1.0);
   EXPECT_EQ(never, 0);
+}
+
+// The host looks at the device's displacement watch every few steps (SystemSpec::
+// list_check_max_interval), not every step. The list is rebuilt at the same steps as with a
+// look at every step, so the trajectory is the same to the bit, in a pile that falls, collides
+// and compresses against walls with friction.
+TEST(NeighborList, LooksEveryFewStepsWithoutChangingTheTrajectory) {
+  auto run = [](long max_interval) {
+    SystemSpec s = testing::empty_system(0.5, 0.5);
+    s.gravity = {0, 0, -50};
+    s.domain.min = {0, 0, 0};
+    s.domain.max = {0.05, 0.05, 0.3};
+    s.grains = testing::random_gas(150, 0.008, 0.012, {0, 0, 0}, {0.05, 0.05, 0.3}, 0.5, 4);
+    s.walls = {testing::plane({0, 0, 0}, {0, 0, 1}), testing::plane({0, 0, 0}, {1, 0, 0}),
+               testing::plane({0.05, 0, 0}, {-1, 0, 0}), testing::plane({0, 0, 0}, {0, 1, 0}),
+               testing::plane({0, 0.05, 0}, {0, -1, 0})};
+    s.timestep = 5e-6;
+    s.skin = 0.0005;
+    s.list_check_max_interval = max_interval;
+    auto e = std::make_unique<Engine>(s);
+    for (int k = 0; k < 6; ++k) e->advance(5000);
+    return e;
+  };
+  const auto every = run(1), few = run(50);
+  const GrainSnapshot a = every->snapshot(), b = few->snapshot();
+  ASSERT_EQ(a.id, b.id);
+  for (size_t i = 0; i < a.id.size(); ++i)
+    for (int k = 0; k < 3; ++k) {
+      ASSERT_EQ(a.position[i][k], b.position[i][k]) << "grain " << a.id[i];
+      ASSERT_EQ(a.velocity[i][k], b.velocity[i][k]) << "grain " << a.id[i];
+      ASSERT_EQ(a.angular_velocity[i][k], b.angular_velocity[i][k]) << "grain " << a.id[i];
+    }
+  EXPECT_GT(every->rebuild_count(), 50);
+  EXPECT_EQ(few->rebuild_count(), every->rebuild_count());
+  EXPECT_EQ(few->late_rebuild_count(), 0);
+  EXPECT_EQ(every->look_count(), 30000);
+  // Grains at a few m/s against a quarter-millimetre half skin at 5 us steps: a look-ahead of
+  // five to ten steps at twice the top speed, longer as the pile slows.
+  EXPECT_LT(few->look_count(), 30000 / 3);
+}
+
+// Two grains at rest, overlapping by 2 % of their diameter: at the first look nothing moves,
+// so the look-ahead is the longest allowed, and the contact drives them past half of a 1 um
+// skin within it. The watch on the device sees the steps in between, and counts them.
+TEST(NeighborList, TheWatchCountsALookAheadThatWasFooled) {
+  auto late = [](long max_interval) {
+    SystemSpec s = testing::empty_system(0.9, 0.5);
+    const double d = 0.01;
+    s.grains = {testing::grain(1, d, {-0.49 * d, 0, 0}), testing::grain(2, d, {0.49 * d, 0, 0})};
+    s.skin = 1e-6;
+    s.list_check_max_interval = max_interval;
+    Engine eng(s);
+    eng.advance(200);
+    EXPECT_GT(eng.snapshot().velocity[1][0], 0.01);  // they did fly apart
+    return eng.late_rebuild_count();
+  };
+  EXPECT_GT(late(50), 0);
+  EXPECT_EQ(late(1), 0);  // a look at every step cannot be late
 }
 
 TEST(NeighborList, GrowsBeyondItsFirstCapacity) {

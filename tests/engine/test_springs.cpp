@@ -92,6 +92,27 @@ TEST(TangentialSprings, TrajectoryUnchangedByResort) {
     for (int q = 0; q < 3; ++q) EXPECT_NEAR(pb.at(k)[q], v[q], at_least_ulps(1e-9, 1e3) * 1e-5);
 }
 
+TEST(TangentialSprings, OnePassForTwoKicksChangesNothing) {
+  // advance(n) fuses each step's closing kick with the next step's drift; one step per call
+  // never does. The same pile both ways: bitwise the same grains and springs.
+  Engine fused(frictional_pile()), apart(frictional_pile());
+  fused.advance(20000);  // 0.1 s: falling, landing, the first contacts with walls
+  for (int k = 0; k < 20000; ++k) apart.advance(1);
+  const GrainSnapshot a = fused.snapshot(), b = apart.snapshot();
+  ASSERT_EQ(a.id, b.id);
+  for (size_t i = 0; i < a.id.size(); ++i)
+    for (int k = 0; k < 3; ++k) {
+      ASSERT_EQ(a.position[i][k], b.position[i][k]) << "grain " << a.id[i];
+      ASSERT_EQ(a.velocity[i][k], b.velocity[i][k]) << "grain " << a.id[i];
+      ASSERT_EQ(a.angular_velocity[i][k], b.angular_velocity[i][k]) << "grain " << a.id[i];
+      ASSERT_EQ(a.force[i][k], b.force[i][k]) << "grain " << a.id[i];
+    }
+  EXPECT_EQ(testing::pair_springs(fused), testing::pair_springs(apart));
+  EXPECT_EQ(wall_springs(fused), wall_springs(apart));
+  EXPECT_GT(fused.rebuild_count(), 0);
+  EXPECT_FALSE(testing::pair_springs(fused).empty());
+}
+
 TEST(TangentialSprings, DeletedWhenTheContactOpens) {
   // An oblique frictional collision loads the spring; once the grains part it must be zero.
   SystemSpec s = empty_system(0.9, 0.5);

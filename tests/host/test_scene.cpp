@@ -122,6 +122,8 @@ TEST(Scene, OverridesFromTheCommandLine) {
   EXPECT_DOUBLE_EQ(sc.system.gravity[2], -1.3);
   EXPECT_EQ(sc.run.rebuild_every, 0);  // on displacement unless asked
   EXPECT_EQ(parse(kGood, {"run.rebuild_every=50"}).run.rebuild_every, 50);
+  EXPECT_EQ(sc.run.list_check_max_interval, 50);
+  EXPECT_EQ(parse(kGood, {"run.list_check_max_interval=1"}).run.list_check_max_interval, 1);
   EXPECT_NE(sc.resolved_toml.find("0.5"), std::string::npos);
   EXPECT_NE(error_of(kGood, {"run.durration=1"}).find("run.durration"), std::string::npos);
   EXPECT_NE(error_of(kGood, {"noequals"}).find("key=value"), std::string::npos);
@@ -151,6 +153,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"skin = 0.2", "skin = \"wide\"", "run.skin"},
         BadCase{"skin = 0.2", "skin = 0.2\nrebuild_every = -3", "run.rebuild_every = -3"},
         BadCase{"skin = 0.2", "skin = 0.2\nrebuild_every = 2.5", "must be an integer"},
+        BadCase{"skin = 0.2", "skin = 0.2\nlist_check_max_interval = 0",
+                "run.list_check_max_interval = 0"},
         BadCase{"diameter = 0.012", "diameter = -0.012", "grains[1].diameter"},
         BadCase{"restitution = 0.6", "restitution = 1.5", "(0, 1]"},
         BadCase{"restitution = 0.6", "restitution = 0", "grain_material.restitution"},
