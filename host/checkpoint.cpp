@@ -107,6 +107,7 @@ void write_checkpoint(const std::string& path, const Checkpoint& c) {
                     {"rebuilds", e.rebuilds},
                     {"time", e.time},
                     {"grid_origin", e.grid_origin},
+                    {"gravity", e.gravity},
                     {"wall_features", e.wall_features},
                     {"silo", e.silo},
                     {"counters",
@@ -163,6 +164,8 @@ Checkpoint read_checkpoint(const std::string& path) {
     e.rebuilds = m.at("rebuilds");
     e.time = m.at("time");
     e.grid_origin = m.at("grid_origin");
+    e.has_gravity = m.contains("gravity");
+    if (e.has_gravity) e.gravity = m.at("gravity");
     e.wall_features = m.at("wall_features");
     e.silo = m.at("silo");
     const auto& k = m.at("counters");

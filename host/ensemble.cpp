@@ -458,6 +458,8 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                    {"compute_seconds", compute_seconds},
                    {"particle_steps", psteps},
                    {"particle_steps_per_second", psteps / std::max(compute_seconds, 1e-12)},
+                   {"neighbour_rebuilds", sim.rebuild_count(0)},
+                   {"late_rebuilds", sim.late_rebuild_count()},
                    {"members", listed}};
   if (!failure.empty()) e["stop_reason"] = failure;
   if (blow_up) e["stop_reason"] = blow_up->what();

@@ -117,6 +117,11 @@ bool Protocol::clogged_early() {
 bool Protocol::advance() {
   const double dt = dev_.timestep();
   long now = dev_.step();
+  // Once per run (and per resume: the engine comes back with the scene's gravity).
+  if (p_.fill_gravity > 0 && !gravity_set_) {
+    dev_.set_gravity(state_ == ProtocolState::fill ? p_.fill_gravity : p_.gravity);
+    gravity_set_ = true;
+  }
   switch (state_) {
     case ProtocolState::fill: {
       const long missing = p_.grain_count - dev_.grain_count();
@@ -125,6 +130,7 @@ bool Protocol::advance() {
         next_insert_ = now + steps_of(p_.fill_interval);
       }
       if (dev_.grain_count() >= p_.grain_count) {
+        if (p_.fill_gravity > 0) dev_.set_gravity(p_.gravity);
         enter(ProtocolState::settle);
         return true;
       }
@@ -240,6 +246,7 @@ void Protocol::restore(const nlohmann::json& j) {
   state_steps_ = j.at("state_steps");
   stop_reason_ = j.at("stop_reason");
   early_clogs_ = j.value("early_clogs", 0L);
+  gravity_set_ = false;
   avalanches_.clear();
   for (const auto& v : j.at("avalanches")) {
     Avalanche a;

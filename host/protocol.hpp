@@ -40,6 +40,12 @@ struct ProtocolParams {
   // check interval and the grains over the orifice (the perturbation region) hold less
   // kinetic energy than this (J). 0: off (the reference protocol waits t_wait).
   double early_clog_kinetic_energy = 0;
+  // > 0: gravity (m/s^2, along -z) while filling, the scene's `gravity` from the settle on.
+  // At high g, grains rained in from the top hit the pile at tens of m/s and overlap by half
+  // a radius (Hertz); filled at 9.8 m/s^2, the pile is the same pile, then pressed by the
+  // scene's gravity before it settles. 0: the scene's gravity throughout.
+  double fill_gravity = 0;
+  double gravity = 9.81;  // the scene's, m/s^2
 };
 
 struct Avalanche {
@@ -67,6 +73,8 @@ class ProtocolDevice {
   virtual long insert(long count) = 0;
   virtual void set_orifice_open(bool open) = 0;
   virtual void set_perturbation(bool active) = 0;
+  // Gravity of magnitude g (m/s^2) along -z from now on (ProtocolParams::fill_gravity).
+  virtual void set_gravity(double g) = 0;
   // Called after every chunk: grains that reached the re-injection plane go back on top.
   virtual void reinject() = 0;
   virtual void on_clog(const Avalanche&) {}
@@ -122,6 +130,7 @@ class Protocol {
   std::string stop_reason_;
   long wait_steps_ = 0, pert_steps_ = 0, relax_steps_ = 0, check_steps_ = 0;
   long early_clogs_ = 0;
+  bool gravity_set_ = false;  // fill_gravity applied since construction or restore
   // No crossing for a check interval and the grains over the orifice at rest.
   bool clogged_early();
 };

@@ -616,7 +616,7 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
         {"avalanches", "count_first", "t_wait", "t_pert", "t_relax", "seed",
          "settle_kinetic_energy", "settle_max_time", "fill_interval", "fill_batch", "fill_velocity",
          "fill_max_time", "max_avalanche_time", "perturb_width", "perturb_height",
-         "perturb_velocity", "check_interval", "early_clog_kinetic_energy"});
+         "perturb_velocity", "check_interval", "early_clog_kinetic_energy", "fill_gravity"});
     if (pr.has("avalanches")) {
       const double a = pr.number("avalanches");
       require(a >= 1 && a == std::floor(a), "protocol.avalanches", a,
@@ -657,7 +657,13 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
     if (pr.has("perturb_velocity"))
       sc.silo.perturb_velocity = positive(pr, "perturb_velocity", 0.0, "m/s, upwards");
     pp.check_interval = positive(pr, "check_interval", pp.check_interval, "s");
+    pp.fill_gravity = pr.number("fill_gravity", pp.fill_gravity);
+    require(pp.fill_gravity >= 0 && pp.fill_gravity <= 1e5, "protocol.fill_gravity",
+            pp.fill_gravity,
+            "must be 0 (fill under the scene's gravity) or a gravity in m/s^2 in (0, 1e5] for "
+            "the fill alone");
   }
+  pp.gravity = g.gravity;
   if (sc.silo.perturb_velocity == 0) sc.silo.perturb_velocity = 6 * d / pp.t_pert;
   require(sc.silo.perturb_width >= g.orifice_diameter, "protocol.perturb_width",
           sc.silo.perturb_width,

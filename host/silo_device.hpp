@@ -65,6 +65,7 @@ class SiloDevice : public ProtocolDevice {
   }
 
   void set_orifice_open(bool open) override { sim_.set_orifice_open(open, replica_); }
+  void set_gravity(double g) override { sim_.set_gravity({0, 0, -g}, replica_); }
 
   std::string describe_kinetic_energy() const override {
     return silodem::describe_kinetic_energy(sim_.snapshot(replica_), sim_.contacts(replica_));

@@ -335,6 +335,8 @@ EngineState Engine::save_state(int r) const {
   st.rebuilds = R.rebuilds;
   st.time = time(r);
   st.grid_origin = to_array(grid_.origin);
+  st.has_gravity = true;
+  st.gravity = to_array(R.physics.gravity);
   const GrainSnapshot g = snapshot(r);
   st.id = g.id;
   st.radius = g.radius;
@@ -388,6 +390,7 @@ void Engine::restore(const std::vector<EngineState>& states) {
   int n = 0;
   for (int r = 0; r < nr; ++r) {
     const EngineState& st = states[r];
+    if (st.has_gravity) rep_[r].physics.gravity = to_vec(st.gravity);
     if (st.wall_features != std::max(walls_.feature_count(), 1))
       throw std::invalid_argument("checkpoint has " + std::to_string(st.wall_features) +
                                   " wall features, the scene " +
@@ -511,6 +514,7 @@ void Engine::restore(const std::vector<EngineState>& states) {
     }
     set_perturbation(r, st.perturbation);
   }
+  upload_physics();  // the saved gravities
 }
 
 void Engine::init_common(const std::vector<SystemSpec>& specs) {
@@ -1151,6 +1155,19 @@ void Engine::set_orifice_open(int r, bool open) {
   reset_energy_reference();
 }
 
+void Engine::set_gravity(int r, const Vec3d& g) {
+  block(r);
+  const Vec3 now = to_vec(g);
+  const Vec3 was = rep_[r].physics.gravity;
+  if (now.x == was.x && now.y == was.y && now.z == was.z) return;
+  rep_[r].physics.gravity = now;
+  upload_physics();
+  // The forces of this instant under the new gravity, so the next step's opening kick uses
+  // them.
+  forces_now(r);
+  reset_energy_reference();
+}
+
 void Engine::upload_floors() {
   auto h = Kokkos::create_mirror_view(walls_.floors);
   const int nf = walls_.n_floors;
@@ -1184,22 +1201,26 @@ void Engine::add_grains(int r, const std::vector<GrainSpec>& grains) {
   only[r] = 1;
   rebuild_replicas(only);
   if (silo_) enable_silo(r, rep_[r].planes);
-  // Forces on the new grains from their contacts, without advancing any spring; in an
-  // ensemble, only in this replica.
+  // Forces on the new grains from their contacts.
+  forces_now(r);
+  reset_energy_reference();
+}
+
+void Engine::forces_now(int r) {
+  // Without advancing any spring; in an ensemble, only in replica r.
   if (replica_count() == 1) {
     compute_forces(false);
-  } else {
-    std::vector<int> was(replica_count());
-    for (int q = 0; q < replica_count(); ++q) {
-      was[q] = rep_[q].physics.active;
-      rep_[q].physics.active = q == r ? 1 : 0;
-    }
-    upload_physics();
-    compute_forces(false);
-    for (int q = 0; q < replica_count(); ++q) rep_[q].physics.active = was[q];
-    upload_physics();
+    return;
   }
-  reset_energy_reference();
+  std::vector<int> was(replica_count());
+  for (int q = 0; q < replica_count(); ++q) {
+    was[q] = rep_[q].physics.active;
+    rep_[q].physics.active = q == r ? 1 : 0;
+  }
+  upload_physics();
+  compute_forces(false);
+  for (int q = 0; q < replica_count(); ++q) rep_[q].physics.active = was[q];
+  upload_physics();
 }
 
 void Engine::reset_energy_reference() {

@@ -61,6 +61,8 @@ class Engine {
   void set_perturbation(int r, const PerturbationSpec& p);
   // Opens or closes the orifice of every floor_with_hole wall of replica r.
   void set_orifice_open(bool open) { set_orifice_open(0, open); }
+  // Gravity of replica r (m/s^2) from the next step on.
+  void set_gravity(int r, const Vec3d& g);
   void set_orifice_open(int r, bool open);
   // Adds grains (their ids must be new in the replica) and rebuilds; existing springs are kept.
   void add_grains(const std::vector<GrainSpec>& grains) { add_grains(0, grains); }
@@ -146,6 +148,8 @@ class Engine {
                                   const std::vector<int>& grains, const GrainSnapshot& s) const;
   // The energy the next check compares with: now, after the host changed the state.
   void reset_energy_reference();
+  // The forces at the current state, springs unmoved, in replica r only (the others untouched).
+  void forces_now(int r);
   void upload_floors();   // every replica's floors to the device
   void upload_physics();  // the replica table
   void upload_silo();     // planes and perturbations

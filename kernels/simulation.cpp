@@ -148,6 +148,9 @@ std::vector<std::int64_t> Simulation::take_reinjected(int r) {
 void Simulation::set_perturbation(const PerturbationSpec& p, int r) {
   engine_->set_perturbation(r, p);
 }
+void Simulation::set_gravity(const Vec3d& g, int r) {
+  engine_->set_gravity(r, g);
+}
 void Simulation::set_orifice_open(bool open, int r) {
   engine_->set_orifice_open(r, open);
 }

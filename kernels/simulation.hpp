@@ -81,6 +81,7 @@ class Simulation {
   std::vector<std::int64_t> take_reinjected(int replica = 0);
   void set_perturbation(const PerturbationSpec& p, int replica = 0);
   void set_orifice_open(bool open, int replica = 0);
+  void set_gravity(const Vec3d& g, int replica = 0);  // m/s^2, from the next step on
   void add_grains(const std::vector<GrainSpec>& grains, int replica = 0);
   void relocate(const std::vector<GrainMove>& moves, int replica = 0);
 

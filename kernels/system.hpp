@@ -234,6 +234,10 @@ struct EngineState {
   SiloPlanes planes;
   PerturbationSpec perturbation;
   std::vector<char> floor_open;  // per floor wall, in scene order of floors
+  // Gravity at the save (Engine::set_gravity may have changed the spec's); absent in
+  // checkpoints written before it was saved.
+  bool has_gravity = false;
+  Vec3d gravity{0, 0, 0};
 };
 
 struct EnergyReport {

@@ -3,7 +3,7 @@
 # the deferred neighbour-list looks (run.list_check_max_interval = 1 is a look at every step):
 # one quasi-2D reference silo alone, an ensemble of 64, and a short profile of each.
 # With .carry/asan (an AddressSanitizer CUDA build of the engine tests), also runs those.
-# usage (device): perf/gpu/run_latency_device.sh   [BUILD=double] [CAP_S=45]
+# usage (device): perf/gpu/run_latency_device.sh   [BUILD=double] [CAP_S=45] [TESTS="engine ..."]
 set -u
 final=${OUT:-gpu-out}
 out=$(mktemp -d)
@@ -14,13 +14,13 @@ cap=${CAP_S:-45}
 SETTLE="--set protocol.settle_kinetic_energy=${SETTLE_J:-1e-6}"
 pack() { tar -C "$out" -czf "$final/latency_device.tar.gz" .; }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
-for t in engine host silo stability; do
+for t in ${TESTS:-engine host silo stability}; do
   [ -x $B/silodem_${t}_tests ] || continue
-  ( time timeout 240 $B/silodem_${t}_tests ) > "$out/${t}_tests.txt" 2>&1
+  ( time timeout ${TEST_S:-150} $B/silodem_${t}_tests ) > "$out/${t}_tests.txt" 2>&1
   echo "$t tests: exit $? $(grep -E '^\[  (PASSED|FAILED) ' "$out/${t}_tests.txt" | tr '\n' ' ')"
 done
 if [ -x .carry/asan/bin/silodem_engine_tests ]; then
-  ASAN_OPTIONS=protect_shadow_gap=0:detect_leaks=0:replace_intrin=0 timeout 200 \
+  ASAN_OPTIONS=protect_shadow_gap=0:detect_leaks=0:replace_intrin=0 timeout ${ASAN_S:-120} \
     .carry/asan/bin/silodem_engine_tests --gtest_filter='Ensemble.*' > "$out/asan_ensemble.txt" 2>&1
   echo "asan ensemble tests: exit $?"; grep -m3 -E "ERROR: AddressSanitizer|PASSED|FAILED" "$out/asan_ensemble.txt"
 fi

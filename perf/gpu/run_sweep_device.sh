@@ -4,7 +4,8 @@
 # (AVALANCHES = 200 / REPLICAS each), so the points' serial avalanche chains run in parallel.
 # At the cap the ensemble checkpoints; DIR/points/*/r*/ensemble.json then says, per member,
 # how far it got (state, avalanches_counted, own_simulated_time), from which perf/RESULTS.md
-# extrapolates the whole sweep.
+# extrapolates the whole sweep. G_TO and G_COUNT restrict the gravity axis (G_TO=98 G_COUNT=3:
+# the three lowest of its five values).
 set -u
 final=${OUT:-gpu-out}
 mkdir -p "$final"
@@ -14,8 +15,10 @@ reps=${REPLICAS:-8}
 aval=${AVALANCHES:-$((200 / reps))}
 sweep=/tmp/q2d_sweep.toml
 sed -e "s/^replicas = .*/replicas = $reps/" -e "s/\"protocol.avalanches\" = .*/\"protocol.avalanches\" = $aval/" \
-  -e "s#^base = \"#base = \"$PWD/silo/sweeps/#" silo/sweeps/quasi2d_reference.toml > $sweep
-grep -E "^(base|replicas)|avalanches" $sweep
+  -e "s#^base = \"#base = \"$PWD/silo/sweeps/#" \
+  -e "s/^to = 980/to = ${G_TO:-980}/" -e "s/^count = 5/count = ${G_COUNT:-5}/" \
+  silo/sweeps/quasi2d_reference.toml > $sweep
+grep -E "^(base|replicas|to|count)|avalanches" $sweep
 n=$(( $($B/silodem sweep $sweep --dry-run | grep -c '  point ') * reps ))
 echo "runs: $n"
 ( time timeout -s TERM ${CAP_S:-420} $B/silodem sweep $sweep --out /tmp/q2d --ensemble "$n" --jobs 1 \

@@ -45,6 +45,28 @@ TEST(Conservation, ElasticFrictionlessGasKeepsItsEnergy) {
 
 // The kinetic energy over a region (early clog confirmation watches the one over the
 // orifice): exactly the grains inside, translation and spin, for the box and the cylinder.
+// Engine::set_gravity (protocol.fill_gravity): a free grain falls under the first gravity,
+// then under the second from the next step on. Velocity Verlet is exact for a constant force,
+// so v = g1 t1 + g2 t2 to round-off.
+TEST(Gravity, ChangedMidRunActsFromTheNextStep) {
+  SystemSpec s = testing::empty_system();
+  s.gravity = {0, 0, -9.8};
+  s.grains = {testing::grain(1, 0.01, {0, 0, 0.4})};
+  Engine eng(s);
+  eng.advance(10000);
+  eng.set_gravity(0, {0, 0, -98});
+  eng.advance(5000);
+  const double v = eng.snapshot().velocity[0][2];
+  EXPECT_NEAR(v, -(9.8 * 10000 + 98 * 5000) * s.timestep, roundoff(1e-12) * std::fabs(v));
+  EXPECT_THROW(eng.set_gravity(1, {0, 0, -1}), std::out_of_range);
+  // A saved state keeps the changed gravity: the engine restored from it goes on bitwise.
+  Engine resumed(s, eng.save_state());
+  eng.advance(3000);
+  resumed.advance(3000);
+  EXPECT_EQ(resumed.snapshot().velocity[0][2], eng.snapshot().velocity[0][2]);
+  EXPECT_EQ(resumed.snapshot().position[0][2], eng.snapshot().position[0][2]);
+}
+
 TEST(Conservation, KineticEnergyInARegionCountsOnlyTheGrainsInside) {
   SystemSpec s = testing::empty_system();
   const double d = 0.01;

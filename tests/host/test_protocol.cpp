@@ -61,6 +61,8 @@ class FakeDevice : public ProtocolDevice {
     perturb_log.push_back({now, a});
   }
   void reinject() override {}
+  std::vector<std::pair<long, double>> gravity_log;  // (step, g)
+  void set_gravity(double g) override { gravity_log.push_back({now, g}); }
   void on_clog(const Avalanche& a) override { clogs.push_back(a); }
   std::string motion;  // what describe_kinetic_energy says
   std::string describe_kinetic_energy() const override { return motion; }
@@ -271,6 +273,45 @@ TEST(Protocol, FillWithoutRoomIsAnError) {
     EXPECT_NE(std::string(e.what()).find("70 of 100"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("grain_count"), std::string::npos);
   }
+}
+
+// protocol.fill_gravity: the fill alone runs under it, the scene's gravity from the settle on,
+// and a protocol restored from a checkpoint sets the one of its state again (the engine comes
+// back with the scene's).
+TEST(Protocol, FillGravityHoldsWhileFillingOnly) {
+  ProtocolParams p = params();
+  p.fill_gravity = 9.8;
+  p.gravity = 980;
+  FakeDevice dev;
+  dev.ke = [](long s) { return s < 100 ? 1.0 : 0.0; };
+  Protocol proto(p, dev);
+  proto.advance();
+  ASSERT_EQ(dev.gravity_log.size(), 1u);
+  EXPECT_EQ(dev.gravity_log[0], std::make_pair(0L, 9.8));
+  const nlohmann::json in_fill = proto.save();
+  while (proto.state() == ProtocolState::fill) proto.advance();
+  ASSERT_EQ(dev.gravity_log.size(), 2u);
+  EXPECT_EQ(dev.gravity_log[1].second, 980);
+  EXPECT_EQ(dev.grains, p.grain_count);  // switched once the last batch was in
+  while (proto.state() != ProtocolState::flow) proto.advance();
+  const nlohmann::json in_flow = proto.save();
+  run_to_end(proto);
+  EXPECT_EQ(dev.gravity_log.size(), 2u);
+
+  for (const auto& [saved, g] : {std::make_pair(in_fill, 9.8), std::make_pair(in_flow, 980.0)}) {
+    FakeDevice again;
+    Protocol resumed(p, again);
+    resumed.restore(saved);
+    resumed.advance();
+    ASSERT_FALSE(again.gravity_log.empty());
+    EXPECT_EQ(again.gravity_log[0].second, g);
+  }
+  // Without it, gravity is never touched.
+  FakeDevice plain;
+  plain.ke = dev.ke;
+  Protocol untouched(params(), plain);
+  run_to_end(untouched);
+  EXPECT_TRUE(plain.gravity_log.empty());
 }
 
 TEST(Protocol, SaveAndRestoreContinueExactly) {

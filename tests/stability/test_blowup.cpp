@@ -78,7 +78,7 @@ TEST(BlowUpWatch, TheSameImpactAtASafeStepNeverTripsIt) {
 }
 
 // A pile settled at a safe step, then continued at `factor` times that step.
-Engine pile_at(double factor, const StabilitySpec& watch) {
+Engine pile_at(double factor, const StabilitySpec& watch, long list_check_max_interval = 50) {
   SystemSpec s = empty_system(0.5, 0.5);
   s.gravity = {0, 0, -9.81};
   s.domain.min = {0, 0, 0};
@@ -93,6 +93,7 @@ Engine pile_at(double factor, const StabilitySpec& watch) {
   settled.advance(60000);
   s.timestep *= factor;
   s.stability = watch;
+  s.list_check_max_interval = list_check_max_interval;
   return Engine(s, settled.save_state());
 }
 
@@ -114,10 +115,16 @@ TEST(BlowUpWatch, EnergyJumpOfAnUnstableStepIsCaught) {
 TEST(BlowUpWatch, GrainsThrownOutOfTheBoxAreReportedAsTheBlowUp) {
   // Three times the Rayleigh time: grains pass the walls before the first check. The domain
   // check must name the blow-up (and its fix), not suggest a bigger box.
-  Engine eng = pile_at(30.0, StabilitySpec{});
-  const BlowUpError e = expect_blow_up(eng, 2000);
-  EXPECT_LT(e.step - 60000, 20);
-  EXPECT_NE(std::string(e.what()).find("smaller [run] timestep"), std::string::npos) << e.what();
+  // The deep-contact watch reports at the host's next look at the drift watch: with a look at
+  // every step within 20 steps of the change, otherwise within one look interval more (the
+  // pile is at rest at the first look, so that interval is the longest, 50 steps).
+  for (const long every : {1L, 50L}) {
+    Engine eng = pile_at(30.0, StabilitySpec{}, every);
+    const BlowUpError e = expect_blow_up(eng, 2000);
+    EXPECT_LT(e.step - 60000, 20 + (every > 1 ? every : 0))
+        << "looks at most " << every << " apart";
+    EXPECT_NE(std::string(e.what()).find("smaller [run] timestep"), std::string::npos) << e.what();
+  }
 }
 
 TEST(BlowUpWatch, AHealthyPileAtTheSafeStepNeverTripsIt) {
