@@ -603,6 +603,7 @@ void Engine::init_common(const std::vector<SystemSpec>& specs) {
   }
   physics_ = ReplicaTable("silodem::replica_physics", nr);
   rebuild_due_ = RebuildFlags("silodem::rebuild_due", nr);
+  rebuild_due_host_ = Kokkos::create_mirror_view(rebuild_due_);
   upload_physics();
 }
 
@@ -849,9 +850,8 @@ void Engine::rebuild() {
 
 void Engine::rebuild_replicas(const std::vector<int>& due) {
   // The host decides which replicas are due: their flags go down once, none come back.
-  auto h = Kokkos::create_mirror_view(rebuild_due_);
-  for (int r = 0; r < replica_count(); ++r) h(r) = due[r];
-  Kokkos::deep_copy(exec_, rebuild_due_, h);
+  for (int r = 0; r < replica_count(); ++r) rebuild_due_host_(r) = due[r];
+  Kokkos::deep_copy(exec_, rebuild_due_, rebuild_due_host_);
   prepare_build(exec_, p_, rebuild_due_, domain_min_, box_);
   check_domain();
   bins_.bin(exec_, grid_, replica_count(), p_);

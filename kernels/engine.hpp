@@ -187,6 +187,7 @@ class Engine {
   std::vector<Replica> rep_;
   ReplicaTable physics_;
   RebuildFlags rebuild_due_;
+  RebuildFlags::host_mirror_type rebuild_due_host_;  // kept: a rebuild allocates nothing
   bool pair_friction_ = true, wall_friction_ = true, periodic_ = false;
   Vec3 domain_min_{0, 0, 0}, domain_max_{0, 0, 0};
   real skin_ = 0, max_radius_ = 0;
