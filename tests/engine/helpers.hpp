@@ -39,6 +39,20 @@ inline WallSpec plane(Vec3d point, Vec3d normal) {
   return plane_wall(point, normal);
 }
 
+// A horizontal floor at `centre` (normal up) with a circular hole of diameter `width`, or a
+// slot of that width running along y.
+inline WallSpec floor_with_hole(Vec3d centre, HoleShape hole, double width) {
+  WallSpec w;
+  w.type = WallType::floor_with_hole;
+  w.name = "floor";
+  w.point = centre;
+  w.normal = {0, 0, 1};
+  w.hole = hole;
+  w.hole_diameter = width;
+  w.axis_u = {0, 1, 0};
+  return w;
+}
+
 // Random non-overlapping grains in [lo, hi]^3 (rejection sampling, fixed seed).
 inline std::vector<GrainSpec> random_gas(int n, double d_min, double d_max, Vec3d lo, Vec3d hi,
                                          double speed, unsigned seed,

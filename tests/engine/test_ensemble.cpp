@@ -24,14 +24,7 @@ SystemSpec hopper(double hole, double g, double youngs, double dt, unsigned seed
   s.domain.min = {0, 0, -0.3};
   s.domain.max = {0.08, 0.08, 0.3};
   s.grains = testing::random_gas(120, 0.009, 0.011, {0, 0, 0.0}, {0.08, 0.08, 0.12}, 0.1, seed);
-  WallSpec floor;
-  floor.type = WallType::floor_with_hole;
-  floor.name = "floor";
-  floor.point = {0.04, 0.04, 0};
-  floor.normal = {0, 0, 1};
-  floor.hole = HoleShape::circle;
-  floor.hole_diameter = hole;
-  s.walls = {floor,
+  s.walls = {testing::floor_with_hole({0.04, 0.04, 0}, HoleShape::circle, hole),
              testing::plane({0, 0, -0.25}, {0, 0, 1}),
              testing::plane({0, 0, 0}, {1, 0, 0}),
              testing::plane({0.08, 0, 0}, {-1, 0, 0}),

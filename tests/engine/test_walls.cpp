@@ -114,15 +114,7 @@ TEST(WallContact, GrainRestsOnSlotRimWithForcesNormalToEdges) {
   s.gravity = {0, 0, -g};
   s.domain.min = {-0.05, -0.05, -0.05};
   s.domain.max = {0.05, 0.05, 0.05};
-  WallSpec w;
-  w.type = WallType::floor_with_hole;
-  w.name = "floor";
-  w.point = {0, 0, 0};
-  w.normal = {0, 0, 1};
-  w.hole = HoleShape::slot;
-  w.hole_diameter = 2 * a;
-  w.axis_u = {0, 1, 0};
-  s.walls = {w};
+  s.walls = {testing::floor_with_hole({0, 0, 0}, HoleShape::slot, 2 * a)};
   s.grains = {grain(1, d, {0, 0, std::sqrt(r * r - a * a)})};
   s.timestep = 2e-6;
   Engine eng(s);
@@ -159,14 +151,7 @@ TEST(WallContact, CircularRimForceIsNormalToTheRimEdge) {
   SystemSpec s = empty_system(0.9, 0.5);
   s.domain.min = {-0.05, -0.05, -0.05};
   s.domain.max = {0.05, 0.05, 0.05};
-  WallSpec w;
-  w.type = WallType::floor_with_hole;
-  w.name = "floor";
-  w.point = {0, 0, 0};
-  w.normal = {0, 0, 1};
-  w.hole = HoleShape::circle;
-  w.hole_diameter = 2 * R;
-  s.walls = {w};
+  s.walls = {testing::floor_with_hole({0, 0, 0}, HoleShape::circle, 2 * R)};
   const double phi = 0.7;
   const double h = std::sqrt((r - overlap) * (r - overlap) - (R - rho) * (R - rho));
   s.grains = {grain(1, d, {rho * std::cos(phi), rho * std::sin(phi), h})};
@@ -192,15 +177,8 @@ TEST_P(FallThrough, GrainOverTheHoleCentreFallsFreely) {
   s.gravity = {0, 0, -g};
   s.domain.min = {-0.05, -0.05, -0.2};
   s.domain.max = {0.05, 0.05, 0.05};
-  WallSpec w;
-  w.type = WallType::floor_with_hole;
-  w.name = "floor";
-  w.point = {0, 0, 0};
-  w.normal = {0, 0, 1};
-  w.hole = GetParam();
-  w.hole_diameter = 0.015;  // D/d = 1.5, the smallest of the sweeps
-  w.axis_u = {0, 1, 0};
-  s.walls = {w};
+  // D/d = 1.5, the smallest of the sweeps
+  s.walls = {testing::floor_with_hole({0, 0, 0}, GetParam(), 0.015)};
   const double z0 = 0.02;
   s.grains = {grain(1, d, {0, 0, z0})};
   s.timestep = 1e-5;
