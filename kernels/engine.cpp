@@ -880,12 +880,21 @@ void Engine::launch_pairs(bool advance) {
 }
 
 template <bool PF, bool WF>
+GatherAndKick<PF, WF> Engine::gather_kernel(bool advance) const {
+  return {p_,       list_,  pair_buffers_, WallContacts<WF>{p_, walls_, physics_, advance, deep_},
+          physics_, advance};
+}
+
+template <bool Silo>
+KickDrift<Silo> Engine::drift_kernel(const SiloHooks& hooks) const {
+  return {p_, physics_, hooks, deep_, drift_watch_, drift_fresh_};
+}
+
+template <bool PF, bool WF>
 void Engine::launch_gather(bool advance) {
-  GatherAndKick<PF, WF> k{
-      p_,       list_,  pair_buffers_, WallContacts<WF>{p_, walls_, physics_, advance, deep_},
-      physics_, advance};
   Kokkos::parallel_for("silodem::gather_walls_kick",
-                       Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count), k);
+                       Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count),
+                       gather_kernel<PF, WF>(advance));
 }
 
 template <bool PF, bool WF, bool Silo>
@@ -893,10 +902,7 @@ void Engine::launch_gather_drift() {
   // The drift belongs to the next step: its crossings are counted as that step's.
   SiloHooks next = hooks_;
   next.step = steps_ + 2;
-  GatherKickDrift<PF, WF, Silo> k{
-      GatherAndKick<PF, WF>{p_, list_, pair_buffers_,
-                            WallContacts<WF>{p_, walls_, physics_, true, deep_}, physics_, true},
-      KickDrift<Silo>{p_, physics_, next, deep_, drift_watch_, drift_fresh_}};
+  GatherKickDrift<PF, WF, Silo> k{gather_kernel<PF, WF>(true), drift_kernel<Silo>(next)};
   Kokkos::parallel_reduce("silodem::gather_walls_kick_drift",
                           Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count), k, drift_extremes_);
   drift_fresh_ = false;
@@ -907,13 +913,11 @@ void Engine::launch_kick_drift() {
   const auto policy = Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count);
   // Into a device View: no host synchronisation, the host reads it every few steps.
   if (silo_)
-    Kokkos::parallel_reduce(
-        "silodem::kick_drift", policy,
-        KickDrift<true>{p_, physics_, hooks_, deep_, drift_watch_, drift_fresh_}, drift_extremes_);
+    Kokkos::parallel_reduce("silodem::kick_drift", policy, drift_kernel<true>(hooks_),
+                            drift_extremes_);
   else
-    Kokkos::parallel_reduce(
-        "silodem::kick_drift", policy,
-        KickDrift<false>{p_, physics_, hooks_, deep_, drift_watch_, drift_fresh_}, drift_extremes_);
+    Kokkos::parallel_reduce("silodem::kick_drift", policy, drift_kernel<false>(hooks_),
+                            drift_extremes_);
   drift_fresh_ = false;
 }
 
@@ -922,17 +926,7 @@ void Engine::finish_step(bool fuse_next_drift) {
     compute_forces(true);
     return;
   }
-  if (pair_friction_) {
-    if (periodic_)
-      launch_pairs<true, true>(true);
-    else
-      launch_pairs<true, false>(true);
-  } else {
-    if (periodic_)
-      launch_pairs<false, true>(true);
-    else
-      launch_pairs<false, false>(true);
-  }
+  pair_pass(true);
   auto with_silo = [&](auto pf, auto wf) {
     constexpr bool PF = decltype(pf)::value, WF = decltype(wf)::value;
     if (silo_)
@@ -955,7 +949,7 @@ void Engine::finish_step(bool fuse_next_drift) {
   }
 }
 
-void Engine::compute_forces(bool advance) {
+void Engine::pair_pass(bool advance) {
   if (pair_friction_) {
     if (periodic_)
       launch_pairs<true, true>(advance);
@@ -967,6 +961,10 @@ void Engine::compute_forces(bool advance) {
     else
       launch_pairs<false, false>(advance);
   }
+}
+
+void Engine::compute_forces(bool advance) {
+  pair_pass(advance);
   if (pair_friction_) {
     if (wall_friction_)
       launch_gather<true, true>(advance);

@@ -133,7 +133,8 @@ class Engine {
 
   void build_walls(const std::vector<SystemSpec>& specs);
   void setup_grid(const SystemSpec& spec);
-  void compute_forces(bool advance);
+  void compute_forces(bool advance);  // the pair pass, then the gather
+  void pair_pass(bool advance);       // the pair-force kernel variant of this scene
   void check_domain();
   // Copies the drift watch to the host; reports a deep contact, counts a late rebuild.
   void read_drift_watch();
@@ -166,6 +167,10 @@ class Engine {
   std::string replica_label(int r) const;
   template <bool F, bool P>
   void launch_pairs(bool advance);
+  template <bool PF, bool WF>
+  GatherAndKick<PF, WF> gather_kernel(bool advance) const;
+  template <bool Silo>
+  KickDrift<Silo> drift_kernel(const SiloHooks& hooks) const;
   template <bool PF, bool WF>
   void launch_gather(bool advance);
   // This step's forces, closing kick, and the next step's opening kick and drift, in one pass.
