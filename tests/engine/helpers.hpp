@@ -39,6 +39,14 @@ inline WallSpec plane(Vec3d point, Vec3d normal) {
   return plane_wall(point, normal);
 }
 
+// A square box open at the top: the floor z = 0 and four side walls at x, y = 0 and `width`,
+// in that order (the order of the wall sums).
+inline std::vector<WallSpec> open_box(double width) {
+  return {plane({0, 0, 0}, {0, 0, 1}), plane({0, 0, 0}, {1, 0, 0}),
+          plane({width, 0, 0}, {-1, 0, 0}), plane({0, 0, 0}, {0, 1, 0}),
+          plane({0, width, 0}, {0, -1, 0})};
+}
+
 // A horizontal floor at `centre` (normal up) with a circular hole of diameter `width`, or a
 // slot of that width running along y.
 inline WallSpec floor_with_hole(Vec3d centre, HoleShape hole, double width) {

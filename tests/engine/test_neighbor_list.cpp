@@ -143,9 +143,7 @@ TEST(NeighborList, LooksEveryFewStepsWithoutChangingTheTrajectory) {
     s.domain.min = {0, 0, 0};
     s.domain.max = {0.05, 0.05, 0.3};
     s.grains = testing::random_gas(150, 0.008, 0.012, {0, 0, 0}, {0.05, 0.05, 0.3}, 0.5, 4);
-    s.walls = {testing::plane({0, 0, 0}, {0, 0, 1}), testing::plane({0, 0, 0}, {1, 0, 0}),
-               testing::plane({0.05, 0, 0}, {-1, 0, 0}), testing::plane({0, 0, 0}, {0, 1, 0}),
-               testing::plane({0, 0.05, 0}, {0, -1, 0})};
+    s.walls = testing::open_box(0.05);
     s.timestep = 5e-6;
     s.skin = 0.0005;
     s.list_check_max_interval = max_interval;
@@ -197,9 +195,7 @@ TEST(NeighborList, GrowsBeyondItsFirstCapacity) {
   s.domain.min = {0, 0, 0};
   s.domain.max = {0.05, 0.05, 0.4};
   s.grains = testing::random_gas(200, 0.01, 0.01, {0, 0, 0.0}, {0.05, 0.05, 0.4}, 0.0, 9);
-  s.walls = {testing::plane({0, 0, 0}, {0, 0, 1}), testing::plane({0, 0, 0}, {1, 0, 0}),
-             testing::plane({0.05, 0, 0}, {-1, 0, 0}), testing::plane({0, 0, 0}, {0, 1, 0}),
-             testing::plane({0, 0.05, 0}, {0, -1, 0})};
+  s.walls = testing::open_box(0.05);
   s.timestep = 5e-6;
   Engine eng(s);
   const int cap0 = eng.neighbor_list().capacity();

@@ -22,9 +22,7 @@ SystemSpec frictional_pile() {
   s.domain.min = {0, 0, 0};
   s.domain.max = {0.08, 0.08, 0.3};
   s.grains = testing::random_gas(150, 0.009, 0.011, {0, 0, 0}, {0.08, 0.08, 0.12}, 0.1, 42);
-  s.walls = {testing::plane({0, 0, 0}, {0, 0, 1}), testing::plane({0, 0, 0}, {1, 0, 0}),
-             testing::plane({0.08, 0, 0}, {-1, 0, 0}), testing::plane({0, 0, 0}, {0, 1, 0}),
-             testing::plane({0, 0.08, 0}, {0, -1, 0})};
+  s.walls = testing::open_box(0.08);
   s.timestep = 5e-6;
   s.skin = 0.001;
   return s;

@@ -84,9 +84,7 @@ Engine pile_at(double factor, const StabilitySpec& watch, long list_check_max_in
   s.domain.min = {0, 0, 0};
   s.domain.max = {0.05, 0.05, 0.2};
   s.grains = testing::random_gas(150, 0.01, 0.01, {0, 0, 0}, {0.05, 0.05, 0.2}, 0.0, 3);
-  s.walls = {testing::plane({0, 0, 0}, {0, 0, 1}), testing::plane({0, 0, 0}, {1, 0, 0}),
-             testing::plane({0.05, 0, 0}, {-1, 0, 0}), testing::plane({0, 0, 0}, {0, 1, 0}),
-             testing::plane({0, 0.05, 0}, {0, -1, 0})};
+  s.walls = testing::open_box(0.05);
   s.skin = 0.002;
   s.timestep = 1e-5;
   Engine settled(s);

@@ -69,14 +69,13 @@ TEST_P(ExtremeImpacts, WithinHertzAccurateBeyondItStopped) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    SiloRanges, ExtremeImpacts,
-    ::testing::Values(Extreme{1e7, 271, 1000, "soft_fast_light"},
-                      Extreme{1e7, 271, 4000, "soft_fast_heavy"},
-                      Extreme{1e9, 1.3, 1000, "stiff_slow_light"},
-                      Extreme{1e9, 1.3, 4000, "stiff_slow_heavy"},
-                      Extreme{1e8, 9.81, 4000, "reference_heavy"}),
-    [](const auto& info) { return std::string(info.param.name); });
+INSTANTIATE_TEST_SUITE_P(SiloRanges, ExtremeImpacts,
+                         ::testing::Values(Extreme{1e7, 271, 1000, "soft_fast_light"},
+                                           Extreme{1e7, 271, 4000, "soft_fast_heavy"},
+                                           Extreme{1e9, 1.3, 1000, "stiff_slow_light"},
+                                           Extreme{1e9, 1.3, 4000, "stiff_slow_heavy"},
+                                           Extreme{1e8, 9.81, 4000, "reference_heavy"}),
+                         [](const auto& info) { return std::string(info.param.name); });
 
 TEST(ExtremePile, HundredTimesGravityStaysWithinHertz) {
   // 150 grains settled under 981 m/s^2 at the automatic step: no blow-up, and no contact
@@ -87,9 +86,7 @@ TEST(ExtremePile, HundredTimesGravityStaysWithinHertz) {
   s.domain.min = {0, 0, 0};
   s.domain.max = {0.05, 0.05, 0.2};
   s.grains = testing::random_gas(150, d, d, {0, 0, 0}, {0.05, 0.05, 0.2}, 0.0, 3);
-  s.walls = {testing::plane({0, 0, 0}, {0, 0, 1}), testing::plane({0, 0, 0}, {1, 0, 0}),
-             testing::plane({0.05, 0, 0}, {-1, 0, 0}), testing::plane({0, 0, 0}, {0, 1, 0}),
-             testing::plane({0, 0.05, 0}, {0, -1, 0})};
+  s.walls = testing::open_box(0.05);
   s.skin = 0.002;
   const TimestepReport ts = resolve_timestep(s, 0, false);
   s.timestep = ts.timestep;
