@@ -100,7 +100,8 @@ struct Member {
   bool finished_before = false, restored = false;
   long resumed_from_step = 0;
   bool done = false, aborted = false;
-  std::string error;  // why it stopped early
+  bool blown_up = false;  // frozen by the blow-up watch while the others went on
+  std::string error;      // why it stopped early
   nlohmann::json summary;
 };
 
@@ -175,6 +176,12 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     me.dir = members[k].dir;
     me.overrides = members[k].overrides;
     const fs::path dir(me.dir);
+    // Blown up in an earlier session: rerunning it would replay the same blow-up.
+    if (resume && fs::exists(dir / "blowup.json") && !fs::exists(dir / "summary.json")) {
+      me.finished_before = me.done = me.blown_up = true;
+      me.error = read_json(dir / "blowup.json").value("message", std::string("blew up"));
+      continue;
+    }
     if (resume && fs::exists(dir / "summary.json")) {
       me.finished_before = me.done = true;
       me.summary = read_json(dir / "summary.json");
@@ -199,8 +206,12 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
       throw std::invalid_argument(fmt::format("{}: {} in an ensemble of {} scenes", m[k].dir,
                                               m[k].scene.kind, m[live.front()].scene.kind));
   if (live.empty()) {
-    if (!options.base.quiet) std::fprintf(stderr, "silodem: every replica is already done\n");
-    return 0;
+    const bool any_blown =
+        std::any_of(m.begin(), m.end(), [](const Member& x) { return x.blown_up; });
+    if (!options.base.quiet)
+      std::fprintf(stderr, "silodem: every replica is already done%s\n",
+                   any_blown ? " (some blew up: see their blowup.json)" : "");
+    return any_blown ? kExitBlowUp : 0;
   }
   // Built first: what the replicas may not differ in surfaces before any file is touched.
   std::vector<SystemSpec> systems;
@@ -244,6 +255,8 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     Member& me = m[k];
     fs::create_directories(me.dir);
     fs::remove(fs::path(me.dir) / "summary.json");
+    for (const char* stale : {"blowup.json", "blowup.h5", "blowup.xdmf"})
+      fs::remove(fs::path(me.dir) / stale);
     if (!me.restored) {
       fs::remove(fs::path(me.dir) / "checkpoint.h5");
       write_text_atomically((fs::path(me.dir) / "scene.toml").string(), me.scene.resolved_toml);
@@ -253,7 +266,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     me.dev = std::make_unique<SiloDevice>(sim, me.scene.silo, r, [&, k](long steps) {
       m[k].remaining = steps;
       baton.give_back(k);
-      if (abort) throw Aborted{};
+      if (abort || m[k].blown_up) throw Aborted{};
     });
     me.dev->set_writer(me.writer.get());
     if (me.restored) me.dev->restore(meta[k].at("device"));
@@ -327,7 +340,6 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
 
   std::signal(SIGINT, on_ensemble_signal);
   std::signal(SIGTERM, on_ensemble_signal);
-  std::unique_ptr<BlowUpError> blow_up;
   std::string failure;
   auto last_report = Clock::now(), last_checkpoint = Clock::now();
   long total_target = 0;
@@ -368,16 +380,31 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
       ++wave;
     }
     const auto c0 = Clock::now();
+    std::vector<ReplicaFailure> failed;
     try {
       sim.advance(steps);
+    } catch (const ReplicaBlowUps& e) {
+      failed = e.failures;  // the others did every step
     } catch (const BlowUpError& e) {
-      blow_up = std::make_unique<BlowUpError>(e);
-      break;
+      // An ensemble of one: the engine stopped at the check, as a single run does.
+      const int r = e.replica;
+      failed.push_back(
+          {r, e.cause, e.step, e.time, e.ids, e.what(), sim.snapshot(r), sim.contacts(r)});
     } catch (const std::exception& e) {
       failure = e.what();
       break;
     }
     compute_seconds += std::chrono::duration<double>(Clock::now() - c0).count();
+    // Each replica that blew up gets its report and stops; the ensemble goes on without it.
+    for (const ReplicaFailure& f : failed) {
+      Member& me = m[live[static_cast<size_t>(f.replica)]];
+      // Its thread waits for its turn: the protocol is whole and not in use.
+      write_avalanches_so_far(me.dir, *me.proto);
+      report_replica_blow_up(me.dir, f, quiet);
+      me.blown_up = true;
+      me.error = f.message;
+      if (!me.done) baton.hand_to(live[static_cast<size_t>(f.replica)]);
+    }
     for (size_t q = 0; q < live.size(); ++q) {
       Member& me = m[live[q]];
       if (me.done) continue;
@@ -403,7 +430,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                                     {"replicas", live.size()},
                                     {"avalanches", counted},
                                     {"avalanches_target", total_target},
-                                    {"steps", sim.step_count(0)},
+                                    {"steps", sim.ensemble_step_count()},
                                     {"wall_seconds", wall()},
                                     {"compute_seconds", compute_seconds},
                                     {"particle_steps", psteps},
@@ -414,7 +441,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
         std::fprintf(stderr,
                      "  ensemble %ld/%zu done  avalanches %ld/%ld  step %ld  %.3g "
                      "particle-steps/s\n",
-                     finished, live.size(), counted, total_target, sim.step_count(0), rate);
+                     finished, live.size(), counted, total_target, sim.ensemble_step_count(), rate);
     }
   }
   // Whatever is still running is unwound: it ends at its next turn.
@@ -424,7 +451,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
   for (std::thread& t : threads) t.join();
 
   double psteps = 0;
-  bool complete = !blow_up && failure.empty();
+  bool complete = failure.empty();
   nlohmann::json listed = nlohmann::json::array();
   int exit_code = 0;
   for (int k = 0; k < n; ++k) {
@@ -433,8 +460,10 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     const bool ok = !me.aborted && me.error.empty();
     complete = complete && ok;
     if (!ok && !me.aborted && exit_code == 0) exit_code = 3;
+    if (me.blown_up) exit_code = kExitBlowUp;
     nlohmann::json j = listing[k];
     j["complete"] = ok;
+    if (me.blown_up) j["blew_up"] = true;
     if (me.restored) j["resumed_from_step"] = me.resumed_from_step;
     if (me.proto) {  // where it stands (also for one stopped before it was done)
       j["state"] = state_name(me.proto->state());
@@ -453,7 +482,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                    {"complete", complete},
                    {"backend", Runtime::backend()},
                    {"precision", Runtime::precision()},
-                   {"steps", sim.step_count(0)},
+                   {"steps", sim.ensemble_step_count()},
                    {"wall_seconds", w},
                    {"compute_seconds", compute_seconds},
                    {"particle_steps", psteps},
@@ -462,11 +491,10 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                    {"late_rebuilds", sim.late_rebuild_count()},
                    {"members", listed}};
   if (!failure.empty()) e["stop_reason"] = failure;
-  if (blow_up) e["stop_reason"] = blow_up->what();
+  e["replicas_blown_up"] =
+      std::count_if(m.begin(), m.end(), [](const Member& x) { return x.blown_up; });
   if (stopping) e["stop_reason"] = "stopped with a checkpoint of every unfinished replica";
   for (const std::string& rec : records) write_json_atomically(rec, e);
-  if (blow_up)
-    return report_blow_up(fs::path(records.front()).parent_path().string(), sim, *blow_up);
   if (!failure.empty()) {
     std::fprintf(stderr, "silodem: ensemble failed: %s\n", failure.c_str());
     return 1;
@@ -477,8 +505,10 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                  "continue with: silodem resume %s\n",
                  stop_signal ? fmt::format("interrupted (signal {})", stop_signal).c_str()
                              : "stopped as asked",
-                 sim.step_count(0), fs::path(records.front()).parent_path().c_str());
-    return stop_signal ? 128 + stop_signal : 0;
+                 sim.ensemble_step_count(), fs::path(records.front()).parent_path().c_str());
+    const bool any_blown =
+        std::any_of(m.begin(), m.end(), [](const Member& x) { return x.blown_up; });
+    return stop_signal ? 128 + stop_signal : (any_blown ? kExitBlowUp : 0);
   }
   if (!quiet) {
     for (int k = 0; k < n; ++k) {
@@ -496,8 +526,8 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     std::fprintf(stderr,
                  "silodem: %zu replicas, %ld steps in %.4g s wall (%.3g particle-steps/s over the "
                  "ensemble); %s\n",
-                 live.size(), sim.step_count(0), w, psteps / std::max(compute_seconds, 1e-12),
-                 records.front().c_str());
+                 live.size(), sim.ensemble_step_count(), w,
+                 psteps / std::max(compute_seconds, 1e-12), records.front().c_str());
   }
   return exit_code;
 }

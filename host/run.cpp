@@ -80,21 +80,44 @@ std::string format_duration(double s) {
   return fmt::format("{:.1f} h", s / 3600);
 }
 
-int report_blow_up(const std::string& dir, const Simulation& sim, const BlowUpError& e) {
+namespace {
+// blowup.h5 + .xdmf with the state and contacts, then blowup.json (last: the sweep takes it as
+// the sign of a run that failed for good).
+void write_blow_up(const std::string& dir, const GrainSnapshot& state,
+                   const std::vector<ContactRecord>& contacts, nlohmann::json info) {
   SnapshotWriter writer(dir, "blowup");
-  const std::vector<ContactRecord> contacts = sim.contacts();
-  writer.write(sim.snapshot(), &contacts);
-  write_json_atomically((fs::path(dir) / "blowup.json").string(),
-                        nlohmann::json{{"cause", to_string(e.cause)},
-                                       {"step", e.step},
-                                       {"time", e.time},
-                                       {"grain_ids", e.ids},
-                                       {"message", e.what()}});
+  writer.write(state, &contacts);
+  write_json_atomically((fs::path(dir) / "blowup.json").string(), info);
+}
+}  // namespace
+
+void report_replica_blow_up(const std::string& dir, const ReplicaFailure& f, bool quiet) {
+  write_blow_up(dir, f.state, f.contacts,
+                {{"cause", to_string(f.cause)},
+                 {"step", f.step},
+                 {"time", f.time},
+                 {"grain_ids", f.ids},
+                 {"replica", f.replica},
+                 {"message", f.message}});
+  if (!quiet)
+    std::fprintf(stderr,
+                 "silodem: %s.\nIts state at that step is in %s/blowup.h5; the other replicas go "
+                 "on.\n",
+                 f.message.c_str(), dir.c_str());
+}
+
+int report_blow_up(const std::string& dir, const Simulation& sim, const BlowUpError& e) {
+  write_blow_up(dir, sim.snapshot(), sim.contacts(),
+                {{"cause", to_string(e.cause)},
+                 {"step", e.step},
+                 {"time", e.time},
+                 {"grain_ids", e.ids},
+                 {"message", e.what()}});
   std::fprintf(stderr,
                "silodem: stopped: %s.\nThe state at step %ld is in %s (open %s in ParaView); "
                "details in %s.\n",
-               e.what(), e.step, writer.h5_path().c_str(), writer.xdmf_path().c_str(),
-               (fs::path(dir) / "blowup.json").c_str());
+               e.what(), e.step, (fs::path(dir) / "blowup.h5").c_str(),
+               (fs::path(dir) / "blowup.xdmf").c_str(), (fs::path(dir) / "blowup.json").c_str());
   return kExitBlowUp;
 }
 

@@ -44,6 +44,9 @@ constexpr int kExitBlowUp = 4;
 // contacts) to DIR/blowup.h5 + .xdmf, the cause to DIR/blowup.json, the message to stderr.
 // Returns kExitBlowUp.
 int report_blow_up(const std::string& dir, const Simulation& sim, const BlowUpError& e);
+// The same for one replica of an ensemble, frozen where it blew up while the others went on:
+// its state from the failure, into its own DIR; one line to stderr unless quiet.
+void report_replica_blow_up(const std::string& dir, const ReplicaFailure& f, bool quiet);
 
 // Runs it and writes DIR/summary.json (last), DIR/particles.h5 and DIR/particles.xdmf.
 // Returns the process exit code.

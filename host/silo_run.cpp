@@ -65,6 +65,15 @@ std::string avalanches_csv(const std::vector<Avalanche>& all) {
   return s;
 }
 
+}  // namespace
+
+void write_avalanches_so_far(const std::string& dir, const Protocol& proto) {
+  write_text_atomically((fs::path(dir) / "avalanches.csv").string(),
+                        avalanches_csv(proto.avalanches()));
+}
+
+namespace {
+
 struct DriverClock {
   double wall_before = 0;  // wall seconds of earlier sessions of this run (resume)
   Clock::time_point start = Clock::now();
@@ -180,8 +189,7 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
       error = e.what();
       more = false;
     } catch (const BlowUpError& e) {
-      write_text_atomically((fs::path(dir) / "avalanches.csv").string(),
-                            avalanches_csv(proto.avalanches()));
+      write_avalanches_so_far(dir, proto);
       return report_blow_up(dir, sim, e);
     }
     if (last_state == ProtocolState::settle && proto.state() == ProtocolState::flow)

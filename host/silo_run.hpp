@@ -37,5 +37,7 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
                                   SnapshotWriter& writer, const std::string& error, double wall,
                                   double compute_seconds, double particle_steps);
 int resume_silo(const std::string& dir, const SiloRunOptions& options);
+// DIR/avalanches.csv with the protocol's avalanches so far (also of a run that blew up).
+void write_avalanches_so_far(const std::string& dir, const Protocol& proto);
 
 }  // namespace silodem

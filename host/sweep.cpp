@@ -30,6 +30,7 @@
 #include "host/csv_table.hpp"
 #include "host/output.hpp"
 #include "host/protocol.hpp"
+#include "host/run.hpp"
 #include "host/scene.hpp"
 
 namespace fs = std::filesystem;
@@ -352,14 +353,9 @@ std::string describe_sweep(const SweepPlan& plan) {
 void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
   std::vector<std::string> header = {"point"};
   for (const SweepAxis& a : plan.axes) header.push_back(a.key);
-  const std::vector<std::string> stats = {"replicas_done",
-                                          "pi2",
-                                          "pi3",
-                                          "mean_avalanche",
-                                          "stderr_avalanche",
-                                          "n_avalanches",
-                                          "mean_flow_rate",
-                                          "wall_seconds",
+  const std::vector<std::string> stats = {"replicas_done", "replicas_failed", "pi2",
+                                          "pi3",           "mean_avalanche",  "stderr_avalanche",
+                                          "n_avalanches",  "mean_flow_rate",  "wall_seconds",
                                           "complete"};
   header.insert(header.end(), stats.begin(), stats.end());
   header.push_back("backend");
@@ -371,12 +367,14 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
   for (size_t k = 0; k < plan.points.size(); ++k) {
     std::vector<Avalanche> all;
     double wall = 0, pi2 = NAN, pi3 = NAN;
-    int done = 0;
+    int done = 0, failed = 0;
     bool complete = true;
     std::string be;
     for (int r = 0; r < plan.replicas; ++r) {
       const fs::path d = replica_dir(out, k, r);
-      if (state_of(d) != ReplicaState::finished) {
+      const ReplicaState state = state_of(d);
+      if (state != ReplicaState::finished) {
+        failed += state == ReplicaState::failed;
         complete = false;
         continue;
       }
@@ -394,6 +392,7 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
     const bool any = done > 0;
     const std::map<std::string, double> row = {{"point", static_cast<double>(k)},
                                                {"replicas_done", static_cast<double>(done)},
+                                               {"replicas_failed", static_cast<double>(failed)},
                                                {"pi2", pi2},
                                                {"pi3", pi3},
                                                {"mean_avalanche", any ? st.mean : NAN},
@@ -465,7 +464,7 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
     int replica;
     ReplicaState state;
   };
-  std::vector<Job> todo;
+  std::vector<Job> todo, failed_before;
   size_t finished_before = 0, mine_total = 0;
   for (size_t k = 0; k < plan.points.size(); ++k)
     for (int r = 0; r < plan.replicas; ++r) {
@@ -475,6 +474,8 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
       const ReplicaState s = state_of(d);
       if (s == ReplicaState::finished || s == ReplicaState::failed) {
         ++finished_before;
+        // Not run again (it would blow up the same way), and not forgotten either.
+        if (s == ReplicaState::failed) failed_before.push_back({k, r, s});
         continue;
       }
       if (s == ReplicaState::fresh) {
@@ -508,6 +509,15 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
   }
   std::map<pid_t, std::vector<Job>> running;
   std::vector<std::string> failures;
+  for (const Job& j : failed_before) {
+    const fs::path d = replica_dir(o.out_dir, j.point, j.replica);
+    const nlohmann::json b = nlohmann::json::parse(read_file((d / "blowup.json").string()));
+    failures.push_back(fmt::format(
+        "point {} replica {}: blew up at its step {} ({}) in an earlier session, not rerun; "
+        "remove {} to run it again",
+        j.point, j.replica, b.value("step", -1L), b.value("cause", std::string("?")),
+        (d / "blowup.json").string()));
+  }
   bool stopped_early = false;
   size_t next = 0, done_now = 0;
   const auto t0 = std::chrono::steady_clock::now();
@@ -571,8 +581,18 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
     for (const Job& j : task) {
       const fs::path d = replica_dir(o.out_dir, j.point, j.replica);
       int code = task_code;
-      // In an ensemble that ended, a member without a summary did not finish.
-      if (task.size() > 1 && (code == 0 || code == 3) && !fs::exists(d / "summary.json")) code = 1;
+      if (o.ensemble > 0 && code < 128) {
+        // An ensemble's status is its worst member's: judge each by what it left.
+        if (fs::exists(d / "summary.json"))
+          code = nlohmann::json::parse(read_file((d / "summary.json").string()))
+                         .value("complete", false)
+                     ? 0
+                     : 3;
+        else if (fs::exists(d / "blowup.json"))
+          code = kExitBlowUp;
+        else if (code == 0 || code == 3 || code == kExitBlowUp)
+          code = 1;  // did not finish
+      }
       std::string desc;
       for (size_t a = 0; a < plan.axes.size(); ++a)
         desc +=
@@ -595,6 +615,15 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
         }
       } else if (code == 130 || code == 143 || g_sweep_signal != 0) {
         // Interrupted: its checkpoint is there for the next run of the sweep.
+      } else if (code == kExitBlowUp && fs::exists(d / "blowup.json")) {
+        // Kept as failed: a rerun of the sweep would replay the same blow-up.
+        const nlohmann::json b = nlohmann::json::parse(read_file((d / "blowup.json").string()));
+        failures.push_back(
+            fmt::format("point {} replica {} ({}): blew up at its step {} ({}); "
+                        "state in {}",
+                        j.point, j.replica, desc, b.value("step", -1L),
+                        b.value("cause", std::string("?")), (d / "blowup.h5").string()));
+        if (!o.quiet) std::fprintf(stderr, "  %s\n", failures.back().c_str());
       } else {
         const fs::path log = replica_dir(o.out_dir, task.front().point, task.front().replica);
         failures.push_back(fmt::format("point {} replica {} ({}): exit status {}; see {}", j.point,

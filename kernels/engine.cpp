@@ -89,11 +89,14 @@ void prepare_build(const ExecSpace& exec, const Particles& p, const RebuildFlags
 }
 
 // Grains outside the non-periodic bounds, or with a NaN coordinate.
-int count_outside(const ExecSpace& exec, const Particles& p, Vec3 lo, Vec3 hi, const CellGrid& g) {
+// Frozen replicas are not looked at: one that blew up keeps the state it was stopped in.
+int count_outside(const ExecSpace& exec, const Particles& p, Vec3 lo, Vec3 hi, const CellGrid& g,
+                  const ReplicaTable& replicas) {
   int outside = 0;
   Kokkos::parallel_reduce(
       "silodem::check_domain", Kokkos::RangePolicy<ExecSpace>(exec, 0, p.count),
       KOKKOS_LAMBDA(const int i, int& c) {
+        if (!replicas(p.replica(i)).active) return;
         const Vec3 x = load(p.position, i);
         const bool bad = (!g.periodic[0] && (x.x < lo.x || x.x > hi.x)) ||
                          (!g.periodic[1] && (x.y < lo.y || x.y > hi.y)) ||
@@ -140,9 +143,11 @@ Health measure_health(const ExecSpace& exec, const Particles& p, const NeighborL
       "silodem::check_health", Kokkos::RangePolicy<ExecSpace>(exec, 0, p.count),
       KOKKOS_LAMBDA(const int i, int& bad, typename Worst::value_type& worst,
                     typename Worst::value_type& wall, real& ke, real& elastic, real& mass) {
+        const int rep = p.replica(i);
+        // Frozen: finished, or blew up and kept as it was for the report.
+        if (!replicas(rep).active) return;
         const Vec3 x = load(p.position, i), v = load(p.velocity, i),
                    w = load(p.angular_velocity, i);
-        const int rep = p.replica(i);
         const HertzMindlin<false> pair(replicas(rep).pair_law), wall_law(replicas(rep).wall_law);
         const real all = x.x + x.y + x.z + v.x + v.y + v.z + w.x + w.y + w.z;
         if (!Kokkos::isfinite(all) && i < bad) bad = i;
@@ -615,9 +620,13 @@ void Engine::upload_physics() {
 
 void Engine::set_active(int r, bool active) {
   block(r);
+  if (active && rep_[r].failed)
+    throw std::logic_error("replica " + std::to_string(r) +
+                           " blew up and stays frozen: its state is not one to go on from");
   if ((rep_[r].physics.active != 0) == active) return;
   rep_[r].physics.active = active ? 1 : 0;
   upload_physics();
+  if (active && silo_) upload_silo();  // its step offset grew while it was frozen
 }
 
 void Engine::allocate(int n) {
@@ -797,12 +806,15 @@ void Engine::setup_grid(const SystemSpec& spec) {
 void Engine::check_domain() {
   const Vec3 lo = domain_min_, hi = domain_max_;
   const CellGrid g = grid_;
-  const int outside = count_outside(exec_, p_, lo, hi, g);
+  int outside = count_outside(exec_, p_, lo, hi, g, physics_);
   if (outside == 0) return;
   // Grains thrown out of the box by an unstable step: report the blow-up, not the box.
-  check_health();
+  watch_health();
+  if (replica_count() > 1 && (outside = count_outside(exec_, p_, lo, hi, g, physics_)) == 0)
+    return;  // every one of them was in a replica that blew up, now frozen
   const GrainSnapshot s = snapshot();
   for (size_t i = 0; i < s.id.size(); ++i) {
+    if (rep_[s.replica[i]].physics.active == 0) continue;
     for (int a = 0; a < 3; ++a) {
       const double x = s.position[i][a];
       const double l = a == 0 ? lo.x : (a == 1 ? lo.y : lo.z);
@@ -810,12 +822,15 @@ void Engine::check_domain() {
       if (std::isnan(x) || (!g.periodic[a] && (x < l || x > h))) {
         std::ostringstream m;
         m << outside << " grain(s) outside the domain at t = " << time(s.replica[i]) << " s (step "
-          << steps_ << "); first: grain id " << s.id[i] << replica_label(s.replica[i]) << " at "
-          << axis_name(a) << " = " << x << " m, domain " << axis_name(a) << " in [" << l << ", "
-          << h
+          << step_count(s.replica[i]) << "); first: grain id " << s.id[i]
+          << replica_label(s.replica[i]) << " at " << axis_name(a) << " = " << x << " m, domain "
+          << axis_name(a) << " in [" << l << ", " << h
           << "] m. Enlarge domain.min/domain.max, make the axis periodic, or close the "
              "domain with walls";
-        throw SimulationError(m.str());
+        if (replica_count() == 1) throw SimulationError(m.str());
+        // In an ensemble, that replica alone stops; the scan goes on for the others.
+        fail_replica(s.replica[i], BlowUpCause::outside_domain, {s.id[i]}, m.str());
+        break;
       }
     }
   }
@@ -848,12 +863,16 @@ void Engine::rebuild() {
   rebuild_replicas(std::vector<int>(replica_count(), 1));
 }
 
-void Engine::rebuild_replicas(const std::vector<int>& due) {
+void Engine::rebuild_replicas(const std::vector<int>& asked) {
+  // Before the build positions are taken: a replica that blew up keeps its last good ones,
+  // which bin and list it (unused, as it is frozen) without a NaN or a far-away cell.
+  check_domain();
+  std::vector<int> due = asked;
+  for (int r = 0; r < replica_count(); ++r) due[r] = due[r] && !rep_[r].failed;
   // The host decides which replicas are due: their flags go down once, none come back.
   for (int r = 0; r < replica_count(); ++r) rebuild_due_host_(r) = due[r];
   Kokkos::deep_copy(exec_, rebuild_due_, rebuild_due_host_);
   prepare_build(exec_, p_, rebuild_due_, domain_min_, box_);
-  check_domain();
   bins_.bin(exec_, grid_, replica_count(), p_);
   permute_into(exec_, p_, scratch_, bins_.perm);
   std::swap(p_, scratch_);
@@ -983,10 +1002,21 @@ void Engine::read_drift_watch() {
   exec_.fence("silodem::Engine::read_drift_watch");
   drift_fresh_ = true;
   ++looks_;
-  const DriftWatch& w = drift_seen_();
+  DriftWatch& w = drift_seen_();
   if (w.latest.displacement2 == Kokkos::Experimental::infinity_v<real> ||
-      w.worst_before_latest == Kokkos::Experimental::infinity_v<real>)
-    report_deep_contact();
+      w.worst_before_latest == Kokkos::Experimental::infinity_v<real>) {
+    if (replica_count() == 1) report_deep_contact();
+    try {
+      report_deep_contact();
+    } catch (const BlowUpError& e) {
+      if (!rep_[e.replica].failed) fail_replica(e);
+    }
+    Kokkos::deep_copy(exec_, deep_.seen, DeepContactWatch::none);
+    // The others' displacements are hidden behind the flag: rebuild now, which is always
+    // safe, and count nothing as late.
+    w.latest.displacement2 = Kokkos::Experimental::infinity_v<real>;
+    w.worst_before_latest = 0;
+  }
   // The steps since the last look ran on a list no look had confirmed for them (a fixed
   // interval confirms nothing by design).
   if (rebuild_every_ == 0 && w.worst_before_latest > 0.25 * skin_ * skin_) ++late_rebuilds_;
@@ -1059,9 +1089,62 @@ void Engine::advance(long steps) {
     drifted = s + 1 < steps && (steps_ + 1) % stability_.check_every != 0;
     finish_step(drifted);
     ++steps_;
-    if (steps_ % stability_.check_every == 0) check_health();
+    // A frozen replica's clock stands still (its device copy is refreshed when it thaws);
+    // one frozen by the check below stops at this step, the state it keeps.
+    for (Replica& q : rep_)
+      if (!q.physics.active) --q.step_offset;
+    if (steps_ % stability_.check_every == 0) watch_health();
   }
   exec_.fence("silodem::Engine::advance");
+  throw_failures();
+}
+
+void Engine::watch_health() {
+  for (;;) {
+    try {
+      check_health();
+      return;
+    } catch (const BlowUpError& e) {
+      if (replica_count() == 1) throw;
+      // Frozen, so that the next check looks past it at the others.
+      fail_replica(e);
+    }
+  }
+}
+
+void Engine::fail_replica(const BlowUpError& e) {
+  fail_replica(e.replica, e.cause, e.ids, e.what());
+}
+
+void Engine::fail_replica(int r, BlowUpCause cause, const std::vector<ParticleId>& ids,
+                          const std::string& message) {
+  ReplicaFailure f;
+  f.replica = r;
+  f.cause = cause;
+  f.step = step_count(r);
+  f.time = time(r);
+  f.ids = ids;
+  f.message = replica_count() > 1 ? "replica " + std::to_string(r) + ": " + message : message;
+  f.state = snapshot(r);
+  f.contacts = contacts(r);
+  rep_[r].failed = true;
+  set_active(r, false);
+  energy_reference_stale_ = true;
+  failures_.push_back(std::move(f));
+}
+
+void Engine::refuse_if_failed(int r, const char* what) const {
+  if (rep_[r].failed)
+    throw SimulationError(std::string("cannot ") + what + " replica " + std::to_string(r) +
+                          ": it blew up at step " + std::to_string(step_count(r)) +
+                          " and is frozen");
+}
+
+void Engine::throw_failures() {
+  if (failures_.empty()) return;
+  std::vector<ReplicaFailure> f;
+  f.swap(failures_);
+  throw ReplicaBlowUps(std::move(f));
 }
 
 void Engine::enable_silo(int r, const SiloPlanes& planes) {
@@ -1176,6 +1259,7 @@ void Engine::upload_floors() {
 
 void Engine::add_grains(int r, const std::vector<GrainSpec>& grains) {
   block(r);
+  refuse_if_failed(r, "add grains to");
   if (grains.empty()) return;
   exec_.fence("silodem::Engine::add_grains");
   const int n0 = p_.count, n1 = n0 + static_cast<int>(grains.size());
@@ -1205,6 +1289,7 @@ void Engine::add_grains(int r, const std::vector<GrainSpec>& grains) {
 }
 
 void Engine::forces_now(int r) {
+  if (rep_[r].failed) return;  // frozen as it blew up: its forces stay those of that moment
   // Without advancing any spring; in an ensemble, only in replica r.
   if (replica_count() == 1) {
     compute_forces(false);
@@ -1348,6 +1433,7 @@ void Engine::throw_blow_up(BlowUpCause cause, const std::string& what,
 
 void Engine::relocate(int r, const std::vector<GrainMove>& moves) {
   const auto [b, e] = block(r);
+  refuse_if_failed(r, "move grains of");
   if (moves.empty()) return;
   const int k = static_cast<int>(moves.size());
   Kokkos::View<ParticleId*, MemSpace> ids("silodem::relocate_ids", k);

@@ -80,6 +80,9 @@ class Engine {
   }
   double kinetic_energy_in(int r, const PerturbationSpec& region) const;
 
+  // In an ensemble, a replica that blows up is frozen where the blow-up watch saw it and the
+  // others go on; after the last step this throws ReplicaBlowUps naming it. A single system
+  // throws BlowUpError at the check.
   void advance(long steps);
   // Rebuild the list and re-sort the grains now, whatever the displacement.
   void rebuild();
@@ -91,6 +94,8 @@ class Engine {
   // A replica's own step count: the ensemble's, less the steps it had not yet done when it
   // joined (restored from an earlier step than the others).
   long step_count(int r = 0) const { return steps_ + rep_[r].step_offset; }
+  // Steps the ensemble has made (those of a replica frozen all along included).
+  long ensemble_step_count() const { return steps_; }
   double time(int r = 0) const { return step_count(r) * static_cast<double>(rep_[r].physics.dt); }
   long rebuild_count(int r = 0) const { return rep_[r].rebuilds; }
   // Looks at the drift watch that found a step since the previous look had run on a list
@@ -129,6 +134,7 @@ class Engine {
     long rebuilds = 0;
     long step_offset = 0;          // its step count less the ensemble's (<= 0)
     bool rebuild_pending = false;  // grains were moved by hand (relocate), fixed interval
+    bool failed = false;           // blew up in an ensemble: frozen for good
   };
 
   void build_walls(const std::vector<SystemSpec>& specs);
@@ -145,6 +151,17 @@ class Engine {
   void check_health();
   // The force passes flagged a contact past max_overlap (deep_contact.hpp): throws.
   [[noreturn]] void report_deep_contact();
+  // check_health, and in an ensemble, the replica it names frozen and the check repeated for
+  // the others, until it passes.
+  void watch_health();
+  // Freezes replica r of an ensemble for good and keeps its state for the report.
+  void fail_replica(const BlowUpError& e);
+  void fail_replica(int r, BlowUpCause cause, const std::vector<ParticleId>& ids,
+                    const std::string& message);
+  // The failures since the last throw, as one ReplicaBlowUps (nothing if none). Only advance
+  // throws it: one found while grains are added or the list is rebuilt waits for the next call.
+  void throw_failures();
+  void refuse_if_failed(int r, const char* what) const;
   [[noreturn]] void throw_blow_up(BlowUpCause cause, const std::string& what,
                                   const std::vector<int>& grains, const GrainSnapshot& s) const;
   // The energy the next check compares with: now, after the host changed the state.
@@ -208,6 +225,7 @@ class Engine {
   Kokkos::View<DriftExtremes, MemSpace> drift_extremes_;  // the reduction's target, unread
   bool drift_fresh_ = true;                               // the watch was read after the last drift
   long list_check_max_ = 50, late_rebuilds_ = 0, looks_ = 0;
+  std::vector<ReplicaFailure> failures_;  // not yet thrown
   // Kinetic + elastic energy at the last check (none yet while the engine is being built).
   double energy_reference_ = std::numeric_limits<double>::infinity();
   bool energy_reference_stale_ = false;  // ensembles: take it at the next check

@@ -88,6 +88,9 @@ double Simulation::time(int r) const {
 long Simulation::step_count(int r) const {
   return engine_->step_count(r);
 }
+long Simulation::ensemble_step_count() const {
+  return engine_->ensemble_step_count();
+}
 long Simulation::rebuild_count(int r) const {
   return engine_->rebuild_count(r);
 }

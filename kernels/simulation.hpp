@@ -57,6 +57,7 @@ class Simulation {
 
   double time(int replica = 0) const;
   long step_count(int replica = 0) const;
+  long ensemble_step_count() const;  // Engine::ensemble_step_count
   long rebuild_count(int replica = 0) const;
   long late_rebuild_count() const;  // Engine::late_rebuild_count
   int grain_count() const;          // every grain

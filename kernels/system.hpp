@@ -140,10 +140,21 @@ struct SimulationError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-enum class BlowUpCause { non_finite, overlap, energy_jump };
+// outside_domain: only for a replica of an ensemble (a single system reports a grain outside
+// the domain as a SimulationError that names the bounds).
+enum class BlowUpCause { non_finite, overlap, energy_jump, outside_domain };
 inline const char* to_string(BlowUpCause c) {
-  return c == BlowUpCause::non_finite ? "non_finite"
-                                      : (c == BlowUpCause::overlap ? "overlap" : "energy_jump");
+  switch (c) {
+    case BlowUpCause::non_finite:
+      return "non_finite";
+    case BlowUpCause::overlap:
+      return "overlap";
+    case BlowUpCause::energy_jump:
+      return "energy_jump";
+    case BlowUpCause::outside_domain:
+      return "outside_domain";
+  }
+  return "?";
 }
 
 // The state has stopped making physical sense; the engine stops at the check that saw it.
@@ -180,6 +191,37 @@ struct ContactRecord {
   Vec3d normal_force{0, 0, 0};
   Vec3d tangential_force{0, 0, 0};
   Vec3d tangential_spring{0, 0, 0};
+};
+
+// One replica of an ensemble that blew up: frozen at the check that saw it while the others
+// went on. The state and contacts are those of that moment.
+struct ReplicaFailure {
+  int replica = 0;
+  BlowUpCause cause = BlowUpCause::non_finite;
+  long step = 0;  // the replica's own step
+  double time = 0;
+  std::vector<std::int64_t> ids;  // the grains that show it, worst first
+  std::string message;
+  GrainSnapshot state;
+  std::vector<ContactRecord> contacts;
+};
+
+// Thrown by Engine::advance of an ensemble once every step asked for is done for the healthy
+// replicas: the replicas that blew up during the call, each frozen since. Cannot be missed by
+// a caller that does not look for it, unlike a flag.
+struct ReplicaBlowUps : SimulationError {
+  explicit ReplicaBlowUps(std::vector<ReplicaFailure> f)
+      : SimulationError(summary(f)), failures(std::move(f)) {}
+  std::vector<ReplicaFailure> failures;
+
+ private:
+  static std::string summary(const std::vector<ReplicaFailure>& f) {
+    std::string m = std::to_string(f.size()) +
+                    " replica(s) of the ensemble blew up and were "
+                    "frozen; the others went on. First: " +
+                    (f.empty() ? std::string("none") : f.front().message);
+    return m;
+  }
 };
 
 // Protocol counters kept on the device (silo_hooks.hpp), as the host reads them.

@@ -435,6 +435,32 @@ def sweep():
         check(a == b, f"point {k}: avalanches differ between the serial and the ensemble sweep")
     rows = list(csv.DictReader(open(os.path.join(grouped, "points.csv"))))
     check(len(rows) == 2 and all(row["complete"] == "1" for row in rows), "ensemble points.csv")
+    # A point that blows up (forced to 1.9 Rayleigh times) in the same ensemble as a healthy
+    # one: the healthy one ends with the serial sweep's avalanches, the other is reported, kept
+    # out of the statistics, and not rerun by a rerun of the sweep.
+    bspec = os.path.join(work, "sweep_blowup.toml")
+    with open(bspec, "w") as f:
+        f.write(f'[sweep]\nbase = "{tiny_silo}"\nreplicas = 1\n[sweep.set]\n'
+                '"protocol.avalanches" = 3\n"run.force_timestep" = true\n'
+                '[[axis]]\nkey = "run.timestep"\nvalues = [1e-5, 2e-4]\n')
+    bdir = os.path.join(work, "sweep_blowup")
+    shutil.rmtree(bdir, ignore_errors=True)
+    r = run(["sweep", bspec, "--ensemble", "2"], bdir)
+    check(r.returncode == 1 and "point 1 replica 0 (run.timestep=0.0002): blew up" in r.stderr,
+          f"sweep with a blow-up: exit {r.returncode}: {r.stderr}")
+    a = open(os.path.join(full, "points", "p0000", "r0", "avalanches.csv")).read()
+    b = open(os.path.join(bdir, "points", "p0000", "r0", "avalanches.csv")).read()
+    check(a == b, "the healthy point's avalanches changed beside a replica that blew up")
+    rows = list(csv.DictReader(open(os.path.join(bdir, "points.csv"))))
+    check(rows[0]["complete"] == "1" and rows[0]["replicas_failed"] == "0", f"row 0: {rows[0]}")
+    check(rows[1]["complete"] == "0" and rows[1]["replicas_failed"] == "1" and
+          rows[1]["mean_avalanche"] == "nan", f"row 1: {rows[1]}")
+    blow = os.path.join(bdir, "points", "p0001", "r0", "blowup.json")
+    stamp = os.path.getmtime(blow)
+    r = run(["sweep", bspec, "--ensemble", "2"], bdir)
+    check(r.returncode == 1 and "2 already done, 0 to run" in r.stderr and
+          "in an earlier session, not rerun" in r.stderr, f"rerun: {r.returncode}: {r.stderr}")
+    check(os.path.getmtime(blow) == stamp, "the blown-up point was run again")
     # The ensemble sweep killed (SIGKILL) past a checkpoint wave, then rerun: it resumes.
     gcut = os.path.join(work, "sweep_ensemble_cut")
     shutil.rmtree(gcut, ignore_errors=True)
@@ -548,23 +574,46 @@ def ensemble():
         sa = json.load(open(os.path.join(alone, "summary.json")))
         check(sa["steps"] == s["steps"], f"replica {k}: steps differ from the silo alone")
     # Stopped part-way (every replica checkpoints at the end of its next chunk), then resumed:
-    # the same avalanches. One replica's checkpoint also continues alone.
+    # the same avalanches. One replica's checkpoint also continues alone. A fourth replica,
+    # forced to 1.9 Rayleigh times, blows up in its fill: it is frozen and reported in its own
+    # directory, the others go on as if it had never been there, and the resume leaves it be.
     cut = os.path.join(work, "ensemble_cut")
     shutil.rmtree(cut, ignore_errors=True)
-    args = ["run", tiny_silo, "--quiet", "--replicas", "3", "--stop-after-steps", "45000",
-            "--set", f"scene.orifice_diameter={orifice}", "--set", f"scene.gravity={gravity}"] + common
+    args = ["run", tiny_silo, "--quiet", "--replicas", "4", "--stop-after-steps", "45000",
+            "--set", f"scene.orifice_diameter={orifice + [0.025]}",
+            "--set", f"scene.gravity={gravity + [98.1]}",
+            "--set", "run.timestep=[1e-5, 1e-5, 1e-5, 2e-4]", "--set", "run.force_timestep=true"
+            ] + common
     r = run(args, cut)
-    check(r.returncode == 0, f"stopped ensemble: exit {r.returncode}: {r.stderr}")
+    check(r.returncode == 4, f"stopped ensemble with a blow-up: exit {r.returncode}, not 4: {r.stderr}")
     for k in range(3):
         check(os.path.exists(os.path.join(cut, f"replica_{k:03d}", "checkpoint.h5")),
               f"replica {k}: no checkpoint")
+    blown = os.path.join(cut, "replica_003")
+    check(not os.path.exists(os.path.join(blown, "summary.json")), "the blown-up replica wrote a summary")
+    info = json.load(open(os.path.join(blown, "blowup.json")))
+    check(info["replica"] == 3 and info["cause"] in ("non_finite", "overlap", "energy_jump"), f"{info}")
+    check(0 < info["step"] < 1000, f"blow-up at step {info['step']}: not the forced step's")
+    e = json.load(open(os.path.join(cut, "ensemble.json")))
+    check(e["replicas_blown_up"] == 1 and e["members"][3].get("blew_up") is True and
+          "numerical blow-up" in e["members"][3]["stop_reason"], f"ensemble.json: {e['members'][3]}")
+    import h5py
+    with h5py.File(os.path.join(blown, "blowup.h5"), "r") as f:
+        g = f["snapshots/0"]
+        check(g.attrs["step"] == info["step"] and "contacts" in g, "blowup.h5 is not the blow-up")
+        ids = set(g["id"][:].tolist())
+        check(all(i in ids for i in info["grain_ids"]), "named grains missing from blowup.h5")
+    stamp = os.path.getmtime(os.path.join(blown, "blowup.json"))
     alone_cut = os.path.join(work, "ensemble_cut_alone")
     shutil.rmtree(alone_cut, ignore_errors=True)
     shutil.copytree(cut, alone_cut)
     r = run(["resume", cut, "--quiet"])
-    check(r.returncode == 0, f"resumed ensemble: exit {r.returncode}: {r.stderr}")
+    check(r.returncode == 4, f"resumed ensemble: exit {r.returncode}, not 4: {r.stderr}")
     e = json.load(open(os.path.join(cut, "ensemble.json")))
-    check(e["complete"] is True, f"resumed ensemble incomplete: {e.get('stop_reason')}")
+    check(all(e["members"][k]["complete"] for k in range(3)) and e["complete"] is False,
+          f"resumed ensemble: {e.get('stop_reason')}")
+    check(os.path.getmtime(os.path.join(blown, "blowup.json")) == stamp and
+          not os.path.exists(os.path.join(blown, "summary.json")), "the blown-up replica was rerun")
     r = run(["resume", os.path.join(alone_cut, "replica_001"), "--quiet"])
     check(r.returncode == 0, f"replica 1 resumed alone: exit {r.returncode}: {r.stderr}")
     for k in range(3):

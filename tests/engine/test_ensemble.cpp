@@ -7,6 +7,8 @@
 
 #include "precision.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <map>
 #include <memory>
 
@@ -175,6 +177,82 @@ TEST(Ensemble, AFrozenReplicaDoesNotMove) {
   ensemble.advance(3000);
   expect_same(ensemble.snapshot(1), before, "frozen replica");
   EXPECT_NE(ensemble.snapshot(0).position[0][2], other.position[0][2]) << "the others go on";
+  // Its clock stood still: thawed, it goes on from its own step as it would alone.
+  EXPECT_EQ(ensemble.step_count(1), 2000);
+  EXPECT_EQ(ensemble.step_count(0), 5000);
+  ensemble.set_active(1, true);
+  ensemble.advance(1000);
+  Engine alone(three()[1]);
+  alone.advance(3000);
+  EXPECT_EQ(ensemble.step_count(1), 3000);
+  expect_same(ensemble.snapshot(1), alone.snapshot(), "thawed replica");
+}
+
+// One replica made to blow up in each way the watch knows, the others untouched: it is frozen
+// where the watch saw it, advance says so once all the steps are done, and the other two end
+// bitwise where they end alone.
+TEST(Ensemble, AReplicaThatBlowsUpIsFrozenWhileTheOthersGoOnAsAlone) {
+  struct Case {
+    const char* what;
+    BlowUpCause cause;
+    Vec3d position, velocity;  // given to one grain of replica 1
+  };
+  const double nan = std::nan("");
+  // A NaN speed; a grain put almost onto another (a contact at 0.8 of the radius, past
+  // max_overlap = 0.5); a grain sent out of the open top of the domain at 20 m/s.
+  for (const Case& c :
+       {Case{"NaN", BlowUpCause::non_finite, {0.04, 0.04, 0.2}, {nan, 0, 0}},
+        Case{"deep contact", BlowUpCause::overlap, {0, 0, 0}, {0, 0, 0}},
+        Case{"outside", BlowUpCause::outside_domain, {0.04, 0.04, 0.28}, {0, 0, 20}}}) {
+    SCOPED_TRACE(c.what);
+    const std::vector<SystemSpec> specs = three();
+    Engine ensemble(specs);
+    Engine alone0(specs[0]), alone2(specs[2]);
+    ensemble.advance(3000);
+    alone0.advance(3000);
+    alone2.advance(3000);
+    const GrainSnapshot s1 = ensemble.snapshot(1);
+    const std::int64_t victim = s1.id[7];
+    GrainMove move{victim, c.position, c.velocity};
+    if (c.cause == BlowUpCause::overlap) {
+      // Onto grain 8 of the replica, 0.2 of the smaller radius apart centre to centre.
+      const double r = std::min(s1.radius[7], s1.radius[8]);
+      move.position = {s1.position[8][0] + 0.2 * r, s1.position[8][1], s1.position[8][2]};
+    }
+    ensemble.relocate(1, {move});
+    std::vector<ReplicaFailure> failed;
+    try {
+      ensemble.advance(4000);
+    } catch (const ReplicaBlowUps& e) {
+      failed = e.failures;
+    }
+    ASSERT_EQ(failed.size(), 1u) << "one replica blew up";
+    const ReplicaFailure& f = failed[0];
+    EXPECT_EQ(f.replica, 1);
+    EXPECT_EQ(f.cause, c.cause) << f.message;
+    EXPECT_NE(std::find(f.ids.begin(), f.ids.end(), victim), f.ids.end()) << f.message;
+    EXPECT_NE(f.message.find("replica 1"), std::string::npos) << f.message;
+    EXPECT_GT(f.step, 3000);
+    EXPECT_LT(f.step, 3000 + 200) << "seen within two health checks";
+    EXPECT_EQ(f.state.id.size(), s1.id.size());
+    // Frozen where it was seen, while the others went on.
+    EXPECT_NO_THROW(ensemble.advance(2000));
+    alone0.advance(6000);
+    alone2.advance(6000);
+    expect_same(ensemble.snapshot(0), alone0.snapshot(), "replica 0");
+    expect_same(ensemble.snapshot(2), alone2.snapshot(), "replica 2");
+    const GrainSnapshot now = ensemble.snapshot(1);
+    long moved = 0;
+    for (size_t i = 0; i < now.id.size(); ++i)
+      for (int a = 0; a < 3; ++a)
+        moved += !(now.position[i][a] == f.state.position[i][a] ||
+                   (std::isnan(now.position[i][a]) && std::isnan(f.state.position[i][a])));
+    EXPECT_EQ(moved, 0) << "the failed replica moved after it was frozen";
+    EXPECT_EQ(ensemble.step_count(1), f.step) << "its clock stopped with it";
+    EXPECT_EQ(ensemble.step_count(0), 9000);
+    EXPECT_THROW(ensemble.set_active(1, true), std::logic_error);
+    EXPECT_THROW(ensemble.add_grains(1, newcomers()), SimulationError);
+  }
 }
 
 TEST(Ensemble, ReplicasMustShareWhatTheArraysShare) {
