@@ -127,6 +127,12 @@ real max_relative_overlap(const ExecSpace& exec, const Particles& p, const Neigh
   return worst;
 }
 
+// The largest squared speed a perturbation imposes (vertical and both horizontal components at
+// their bounds); zero while it is off.
+double imposed_speed2(const PerturbationSpec& q) {
+  return q.active ? q.vz * q.vz + 2.0 * q.horizontal * q.horizontal : 0.0;
+}
+
 // What the blow-up watch reads back from the device at each check.
 struct Health {
   int first_non_finite = 0;  // a grain with a NaN or Inf in its state; INT_MAX if none
@@ -1029,10 +1035,7 @@ long Engine::steps_to_next_check(double margin) const {
   for (const Replica& r : rep_) {
     dt = std::max(dt, static_cast<double>(r.physics.dt));
     g = std::max(g, norm(r.physics.gravity));
-    if (r.perturbation.active)
-      imposed =
-          std::max(imposed, std::sqrt(r.perturbation.vz * r.perturbation.vz +
-                                      2.0 * r.perturbation.horizontal * r.perturbation.horizontal));
+    imposed = std::max(imposed, std::sqrt(imposed_speed2(r.perturbation)));
   }
   const double v = 2.0 * std::sqrt(static_cast<double>(drift_seen_().latest.speed2)) + imposed;
   auto reach = [&](long m) {
@@ -1329,10 +1332,7 @@ void Engine::check_health() {
   double g_dt = 0, perturbation = 0;
   for (const Replica& r : rep_) {
     g_dt = std::max(g_dt, norm(r.physics.gravity) * r.physics.dt * stability_.check_every);
-    if (r.perturbation.active)
-      perturbation =
-          std::max(perturbation, r.perturbation.vz * r.perturbation.vz +
-                                     2.0 * r.perturbation.horizontal * r.perturbation.horizontal);
+    perturbation = std::max(perturbation, imposed_speed2(r.perturbation));
   }
   const double supply = 0.5 * h.mass * g_dt * g_dt + 0.5 * h.mass * perturbation;
   const bool non_finite = h.first_non_finite < p_.count;
