@@ -344,6 +344,28 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
   auto last_report = Clock::now(), last_checkpoint = Clock::now();
   long total_target = 0;
   for (int k : live) total_target += m[k].scene.silo.protocol.avalanches;
+  // Where the ensemble stands, over the replicas of this session.
+  const fs::path progress_path = fs::path(records.front()).parent_path() / "progress.json";
+  auto progress = [&] {
+    long counted = 0, finished = 0, blown = 0;
+    double psteps = 0;
+    for (int k : live) {
+      counted += m[k].proto->counted();
+      finished += m[k].done ? 1 : 0;
+      blown += m[k].blown_up ? 1 : 0;
+      psteps += m[k].particle_steps;
+    }
+    return nlohmann::json{{"replicas_done", finished},
+                          {"replicas", live.size()},
+                          {"replicas_blown_up", blown},
+                          {"avalanches", counted},
+                          {"avalanches_target", total_target},
+                          {"steps", sim.ensemble_step_count()},
+                          {"wall_seconds", wall()},
+                          {"compute_seconds", compute_seconds},
+                          {"particle_steps", psteps},
+                          {"particle_steps_per_second", psteps / std::max(compute_seconds, 1e-12)}};
+  };
   // Stopping (a signal, or --stop-after-steps): a last checkpoint wave, then the end.
   bool stopping = false;
   int stop_signal = 0;
@@ -413,37 +435,23 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     }
     for (int k : live)
       if (!m[k].done && m[k].remaining == 0) baton.hand_to(k);
-    if (!quiet && std::chrono::duration<double>(Clock::now() - last_report).count() >=
-                      options.base.progress_interval) {
+    if (std::chrono::duration<double>(Clock::now() - last_report).count() >=
+        options.base.progress_interval) {
       last_report = Clock::now();
-      long counted = 0, finished = 0;
-      double psteps = 0;
-      for (int k : live) {
-        counted += m[k].proto->counted();
-        finished += m[k].done ? 1 : 0;
-        psteps += m[k].particle_steps;
-      }
-      const double rate = psteps / std::max(compute_seconds, 1e-12);
-      if (json_progress)
-        std::fprintf(stderr, "%s\n",
-                     nlohmann::json{{"replicas_done", finished},
-                                    {"replicas", live.size()},
-                                    {"avalanches", counted},
-                                    {"avalanches_target", total_target},
-                                    {"steps", sim.ensemble_step_count()},
-                                    {"wall_seconds", wall()},
-                                    {"compute_seconds", compute_seconds},
-                                    {"particle_steps", psteps},
-                                    {"particle_steps_per_second", rate}}
-                         .dump()
-                         .c_str());
-      else
+      const nlohmann::json p = progress();
+      // Also when quiet: a sweep driver reads it to report on an ensemble that runs for hours.
+      write_json_atomically(progress_path.string(), p);
+      if (!quiet && json_progress) std::fprintf(stderr, "%s\n", p.dump().c_str());
+      if (!quiet && !json_progress)
         std::fprintf(stderr,
                      "  ensemble %ld/%zu done  avalanches %ld/%ld  step %ld  %.3g "
                      "particle-steps/s\n",
-                     finished, live.size(), counted, total_target, sim.ensemble_step_count(), rate);
+                     p["replicas_done"].get<long>(), live.size(), p["avalanches"].get<long>(),
+                     total_target, sim.ensemble_step_count(),
+                     p["particle_steps_per_second"].get<double>());
     }
   }
+  write_json_atomically(progress_path.string(), progress());
   // Whatever is still running is unwound: it ends at its next turn.
   abort = true;
   for (int k : live)

@@ -109,6 +109,11 @@ int main(int argc, char** argv) {
                    "Run up to N runs together as one ensemble per child process (one set "
                    "of device arrays: for a GPU; use with --jobs 1)")
       ->check(CLI::Range(1, 1 << 20));
+  sweep
+      ->add_option("--progress-every", sweep_options.progress_every,
+                   "Wall seconds between the progress lines of a running ensemble")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str();
   sweep->add_flag("--quiet,-q", sweep_options.quiet, "No progress output");
   bool sweep_dry = false;
   sweep->add_flag("--dry-run", sweep_dry,

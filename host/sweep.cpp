@@ -521,7 +521,31 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
   bool stopped_early = false;
   size_t next = 0, done_now = 0;
   const auto t0 = std::chrono::steady_clock::now();
+  auto last_progress = t0;
+  bool forwarded = false;  // SIGTERM sent on to the running children
   const pid_t parent = getpid();
+  // One line on a running ensemble, from the progress.json it keeps beside its first member.
+  auto report_ensemble = [&](const std::vector<Job>& task) {
+    const fs::path f =
+        replica_dir(o.out_dir, task.front().point, task.front().replica) / "progress.json";
+    if (!fs::exists(f)) return;
+    nlohmann::json p;
+    try {
+      p = nlohmann::json::parse(read_file(f.string()));
+    } catch (const std::exception&) {
+      return;  // being replaced: the next report reads it
+    }
+    const long counted = p.value("avalanches", 0L), target = p.value("avalanches_target", 0L);
+    const double w = p.value("wall_seconds", 0.0);
+    const double eta = counted > 0 ? w / counted * (target - counted) : kNaN;
+    std::fprintf(stderr,
+                 "  %sensemble of %zu runs (points %zu-%zu): %ld done, %ld blown up, avalanches "
+                 "%ld/%ld, %.3g particle-steps/s, %s so far, ETA by avalanches %s\n",
+                 who.c_str(), task.size(), task.front().point, task.back().point,
+                 p.value("replicas_done", 0L), p.value("replicas_blown_up", 0L), counted, target,
+                 p.value("particle_steps_per_second", 0.0), format_duration(w).c_str(),
+                 format_duration(eta).c_str());
+  };
   auto start = [&](const std::vector<Job>& task) {
     const Job& j = task.front();
     const fs::path d = replica_dir(o.out_dir, j.point, j.replica);
@@ -565,13 +589,22 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
       start(tasks[next++]);
     if (running.empty()) break;
     int status = 0;
-    const pid_t pid = waitpid(-1, &status, 0);
-    if (pid < 0) {
-      if (errno == EINTR) {
-        for (const auto& [p, j] : running) kill(p, SIGTERM);  // they checkpoint and stop
-        continue;
+    // Polled, so that a long ensemble's progress can be reported meanwhile.
+    const pid_t pid = waitpid(-1, &status, WNOHANG);
+    if (pid < 0 && errno != EINTR) throw std::runtime_error("waitpid failed");
+    if (g_sweep_signal != 0 && !forwarded) {
+      forwarded = true;
+      for (const auto& [p, j] : running) kill(p, SIGTERM);  // they checkpoint and stop
+    }
+    if (pid <= 0) {
+      if (!o.quiet && o.ensemble > 0 &&
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - last_progress).count() >=
+              o.progress_every) {
+        last_progress = std::chrono::steady_clock::now();
+        for (const auto& [p, task] : running) report_ensemble(task);
       }
-      throw std::runtime_error("waitpid failed");
+      usleep(200000);
+      continue;
     }
     const auto it = running.find(pid);
     if (it == running.end()) continue;

@@ -45,6 +45,8 @@ struct SweepOptions {
   // process and one set of device arrays for many runs, for a GPU. Its members checkpoint and
   // resume as single runs do.
   int ensemble = 0;
+  // Wall seconds between the lines on how each running ensemble stands (its progress.json).
+  double progress_every = 30;
   std::string self;  // the silodem executable
 };
 

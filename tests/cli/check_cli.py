@@ -425,8 +425,13 @@ def sweep():
     # Both points as one ensemble (one child, one set of arrays): the same avalanches.
     grouped = os.path.join(work, "sweep_ensemble")
     shutil.rmtree(grouped, ignore_errors=True)
-    r = run(["sweep", spec, "--ensemble", "2"], grouped)
+    r = run(["sweep", spec, "--ensemble", "2", "--progress-every", "1"], grouped)
     check(r.returncode == 0, f"ensemble sweep failed ({r.returncode}): {r.stderr}")
+    check("ensemble of 2 runs (points 0-1)" in r.stderr and "avalanches" in r.stderr,
+          f"no progress line on the running ensemble: {r.stderr}")
+    prog = json.load(open(os.path.join(grouped, "points", "p0000", "r0", "progress.json")))
+    check(prog["replicas_done"] == 2 and prog["avalanches"] == prog["avalanches_target"] == 6,
+          f"progress.json at the end: {prog}")
     check(os.path.exists(os.path.join(grouped, "points", "p0000", "r0", "ensemble.json")),
           "the points did not run as an ensemble")
     for k in (0, 1):
