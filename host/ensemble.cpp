@@ -105,6 +105,10 @@ struct Member {
   nlohmann::json summary;
 };
 
+long blown_up_count(const std::vector<Member>& m) {
+  return std::count_if(m.begin(), m.end(), [](const Member& x) { return x.blown_up; });
+}
+
 nlohmann::json read_json(const fs::path& p) {
   std::ifstream in(p);
   std::stringstream ss;
@@ -206,8 +210,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
       throw std::invalid_argument(fmt::format("{}: {} in an ensemble of {} scenes", m[k].dir,
                                               m[k].scene.kind, m[live.front()].scene.kind));
   if (live.empty()) {
-    const bool any_blown =
-        std::any_of(m.begin(), m.end(), [](const Member& x) { return x.blown_up; });
+    const bool any_blown = blown_up_count(m) > 0;
     if (!options.base.quiet)
       std::fprintf(stderr, "silodem: every replica is already done%s\n",
                    any_blown ? " (some blew up: see their blowup.json)" : "");
@@ -409,9 +412,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
       failed = e.failures;  // the others did every step
     } catch (const BlowUpError& e) {
       // An ensemble of one: the engine stopped at the check, as a single run does.
-      const int r = e.replica;
-      failed.push_back(
-          {r, e.cause, e.step, e.time, e.ids, e.what(), sim.snapshot(r), sim.contacts(r)});
+      failed.push_back(failure_of(sim, e));
     } catch (const std::exception& e) {
       failure = e.what();
       break;
@@ -419,13 +420,14 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     compute_seconds += std::chrono::duration<double>(Clock::now() - c0).count();
     // Each replica that blew up gets its report and stops; the ensemble goes on without it.
     for (const ReplicaFailure& f : failed) {
-      Member& me = m[live[static_cast<size_t>(f.replica)]];
+      const int k = live[static_cast<size_t>(f.replica)];
+      Member& me = m[k];
       // Its thread waits for its turn: the protocol is whole and not in use.
       write_avalanches_so_far(me.dir, *me.proto);
       report_replica_blow_up(me.dir, f, quiet);
       me.blown_up = true;
       me.error = f.message;
-      if (!me.done) baton.hand_to(live[static_cast<size_t>(f.replica)]);
+      if (!me.done) baton.hand_to(k);
     }
     for (size_t q = 0; q < live.size(); ++q) {
       Member& me = m[live[q]];
@@ -499,8 +501,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                    {"late_rebuilds", sim.late_rebuild_count()},
                    {"members", listed}};
   if (!failure.empty()) e["stop_reason"] = failure;
-  e["replicas_blown_up"] =
-      std::count_if(m.begin(), m.end(), [](const Member& x) { return x.blown_up; });
+  e["replicas_blown_up"] = blown_up_count(m);
   if (stopping) e["stop_reason"] = "stopped with a checkpoint of every unfinished replica";
   for (const std::string& rec : records) write_json_atomically(rec, e);
   if (!failure.empty()) {
@@ -514,9 +515,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                  stop_signal ? fmt::format("interrupted (signal {})", stop_signal).c_str()
                              : "stopped as asked",
                  sim.ensemble_step_count(), fs::path(records.front()).parent_path().c_str());
-    const bool any_blown =
-        std::any_of(m.begin(), m.end(), [](const Member& x) { return x.blown_up; });
-    return stop_signal ? 128 + stop_signal : (any_blown ? kExitBlowUp : 0);
+    return stop_signal ? 128 + stop_signal : (blown_up_count(m) > 0 ? kExitBlowUp : 0);
   }
   if (!quiet) {
     for (int k = 0; k < n; ++k) {

@@ -83,22 +83,27 @@ std::string format_duration(double s) {
 namespace {
 // blowup.h5 + .xdmf with the state and contacts, then blowup.json (last: the sweep takes it as
 // the sign of a run that failed for good).
-void write_blow_up(const std::string& dir, const GrainSnapshot& state,
-                   const std::vector<ContactRecord>& contacts, nlohmann::json info) {
+// An ensemble's replica also names its replica.
+void write_blow_up(const std::string& dir, const ReplicaFailure& f, bool of_ensemble) {
   SnapshotWriter writer(dir, "blowup");
-  writer.write(state, &contacts);
+  writer.write(f.state, &f.contacts);
+  nlohmann::json info{{"cause", to_string(f.cause)},
+                      {"step", f.step},
+                      {"time", f.time},
+                      {"grain_ids", f.ids},
+                      {"message", f.message}};
+  if (of_ensemble) info["replica"] = f.replica;
   write_json_atomically((fs::path(dir) / "blowup.json").string(), info);
 }
 }  // namespace
 
+ReplicaFailure failure_of(const Simulation& sim, const BlowUpError& e) {
+  const int r = e.replica;
+  return {r, e.cause, e.step, e.time, e.ids, e.what(), sim.snapshot(r), sim.contacts(r)};
+}
+
 void report_replica_blow_up(const std::string& dir, const ReplicaFailure& f, bool quiet) {
-  write_blow_up(dir, f.state, f.contacts,
-                {{"cause", to_string(f.cause)},
-                 {"step", f.step},
-                 {"time", f.time},
-                 {"grain_ids", f.ids},
-                 {"replica", f.replica},
-                 {"message", f.message}});
+  write_blow_up(dir, f, true);
   if (!quiet)
     std::fprintf(stderr,
                  "silodem: %s.\nIts state at that step is in %s/blowup.h5; the other replicas go "
@@ -107,12 +112,7 @@ void report_replica_blow_up(const std::string& dir, const ReplicaFailure& f, boo
 }
 
 int report_blow_up(const std::string& dir, const Simulation& sim, const BlowUpError& e) {
-  write_blow_up(dir, sim.snapshot(), sim.contacts(),
-                {{"cause", to_string(e.cause)},
-                 {"step", e.step},
-                 {"time", e.time},
-                 {"grain_ids", e.ids},
-                 {"message", e.what()}});
+  write_blow_up(dir, failure_of(sim, e), false);
   std::fprintf(stderr,
                "silodem: stopped: %s.\nThe state at step %ld is in %s (open %s in ParaView); "
                "details in %s.\n",

@@ -47,6 +47,8 @@ int report_blow_up(const std::string& dir, const Simulation& sim, const BlowUpEr
 // The same for one replica of an ensemble, frozen where it blew up while the others went on:
 // its state from the failure, into its own DIR; one line to stderr unless quiet.
 void report_replica_blow_up(const std::string& dir, const ReplicaFailure& f, bool quiet);
+// The report of a blow-up the engine threw: replica e.replica's state and contacts now.
+ReplicaFailure failure_of(const Simulation& sim, const BlowUpError& e);
 
 // Runs it and writes DIR/summary.json (last), DIR/particles.h5 and DIR/particles.xdmf.
 // Returns the process exit code.

@@ -166,6 +166,13 @@ void on_sweep_signal(int s) {
 
 enum class ReplicaState { fresh, resumable, finished, failed };
 
+// "blew up at its step N (cause)", from the run's blowup.json.
+std::string blow_up_summary(const fs::path& dir) {
+  const nlohmann::json b = nlohmann::json::parse(read_file((dir / "blowup.json").string()));
+  return fmt::format("blew up at its step {} ({})", b.value("step", -1L),
+                     b.value("cause", std::string("?")));
+}
+
 ReplicaState state_of(const fs::path& dir) {
   if (fs::exists(dir / "summary.json")) return ReplicaState::finished;
   if (fs::exists(dir / "blowup.json")) return ReplicaState::failed;
@@ -511,12 +518,10 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
   std::vector<std::string> failures;
   for (const Job& j : failed_before) {
     const fs::path d = replica_dir(o.out_dir, j.point, j.replica);
-    const nlohmann::json b = nlohmann::json::parse(read_file((d / "blowup.json").string()));
-    failures.push_back(fmt::format(
-        "point {} replica {}: blew up at its step {} ({}) in an earlier session, not rerun; "
-        "remove {} to run it again",
-        j.point, j.replica, b.value("step", -1L), b.value("cause", std::string("?")),
-        (d / "blowup.json").string()));
+    failures.push_back(
+        fmt::format("point {} replica {}: {} in an earlier session, not rerun; remove {} to run "
+                    "it again",
+                    j.point, j.replica, blow_up_summary(d), (d / "blowup.json").string()));
   }
   bool stopped_early = false;
   size_t next = 0, done_now = 0;
@@ -650,12 +655,9 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
         // Interrupted: its checkpoint is there for the next run of the sweep.
       } else if (code == kExitBlowUp && fs::exists(d / "blowup.json")) {
         // Kept as failed: a rerun of the sweep would replay the same blow-up.
-        const nlohmann::json b = nlohmann::json::parse(read_file((d / "blowup.json").string()));
-        failures.push_back(
-            fmt::format("point {} replica {} ({}): blew up at its step {} ({}); "
-                        "state in {}",
-                        j.point, j.replica, desc, b.value("step", -1L),
-                        b.value("cause", std::string("?")), (d / "blowup.h5").string()));
+        failures.push_back(fmt::format("point {} replica {} ({}): {}; state in {}", j.point,
+                                       j.replica, desc, blow_up_summary(d),
+                                       (d / "blowup.h5").string()));
         if (!o.quiet) std::fprintf(stderr, "  %s\n", failures.back().c_str());
       } else {
         const fs::path log = replica_dir(o.out_dir, task.front().point, task.front().replica);

@@ -630,9 +630,13 @@ void Engine::set_active(int r, bool active) {
     throw std::logic_error("replica " + std::to_string(r) +
                            " blew up and stays frozen: its state is not one to go on from");
   if ((rep_[r].physics.active != 0) == active) return;
+  if (active)
+    rep_[r].step_offset -= steps_ - rep_[r].frozen_since;  // the steps it sat out
+  else
+    rep_[r].frozen_since = steps_;
   rep_[r].physics.active = active ? 1 : 0;
   upload_physics();
-  if (active && silo_) upload_silo();  // its step offset grew while it was frozen
+  if (active && silo_) upload_silo();  // its step offset changed
 }
 
 void Engine::allocate(int n) {
@@ -1092,10 +1096,6 @@ void Engine::advance(long steps) {
     drifted = s + 1 < steps && (steps_ + 1) % stability_.check_every != 0;
     finish_step(drifted);
     ++steps_;
-    // A frozen replica's clock stands still (its device copy is refreshed when it thaws);
-    // one frozen by the check below stops at this step, the state it keeps.
-    for (Replica& q : rep_)
-      if (!q.physics.active) --q.step_offset;
     if (steps_ % stability_.check_every == 0) watch_health();
   }
   exec_.fence("silodem::Engine::advance");
@@ -1127,7 +1127,7 @@ void Engine::fail_replica(int r, BlowUpCause cause, const std::vector<ParticleId
   f.step = step_count(r);
   f.time = time(r);
   f.ids = ids;
-  f.message = replica_count() > 1 ? "replica " + std::to_string(r) + ": " + message : message;
+  f.message = "replica " + std::to_string(r) + ": " + message;
   f.state = snapshot(r);
   f.contacts = contacts(r);
   rep_[r].failed = true;

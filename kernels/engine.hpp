@@ -93,7 +93,9 @@ class Engine {
 
   // A replica's own step count: the ensemble's, less the steps it had not yet done when it
   // joined (restored from an earlier step than the others).
-  long step_count(int r = 0) const { return steps_ + rep_[r].step_offset; }
+  long step_count(int r = 0) const {
+    return (rep_[r].physics.active ? steps_ : rep_[r].frozen_since) + rep_[r].step_offset;
+  }
   // Steps the ensemble has made (those of a replica frozen all along included).
   long ensemble_step_count() const { return steps_; }
   double time(int r = 0) const { return step_count(r) * static_cast<double>(rep_[r].physics.dt); }
@@ -132,7 +134,8 @@ class Engine {
     int count = 0;  // grains
     int begin = 0;  // its first grain: replicas are contiguous blocks after every sort
     long rebuilds = 0;
-    long step_offset = 0;          // its step count less the ensemble's (<= 0)
+    long step_offset = 0;          // its step count less the ensemble's (<= 0), while active
+    long frozen_since = 0;         // the ensemble's step when it was frozen: its clock stood still
     bool rebuild_pending = false;  // grains were moved by hand (relocate), fixed interval
     bool failed = false;           // blew up in an ensemble: frozen for good
   };

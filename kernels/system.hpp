@@ -216,11 +216,9 @@ struct ReplicaBlowUps : SimulationError {
 
  private:
   static std::string summary(const std::vector<ReplicaFailure>& f) {
-    std::string m = std::to_string(f.size()) +
-                    " replica(s) of the ensemble blew up and were "
-                    "frozen; the others went on. First: " +
-                    (f.empty() ? std::string("none") : f.front().message);
-    return m;
+    return std::to_string(f.size()) +
+           " replica(s) of the ensemble blew up and were frozen; the others went on. First: " +
+           (f.empty() ? std::string("none") : f.front().message);
   }
 };
 
