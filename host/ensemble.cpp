@@ -298,6 +298,23 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
   const auto t_start = Clock::now();
   auto wall = [&] { return std::chrono::duration<double>(Clock::now() - t_start).count(); };
   double compute_seconds = 0;
+  // Where the wall time outside the engine goes: the members' turns (their protocols between
+  // two chunks) against the rest of the coordinator.
+  long advance_calls = 0, member_turns = 0;
+  double turn_seconds = 0;
+  auto serve = [&](int k) {
+    const auto t0 = Clock::now();
+    baton.hand_to(k);
+    turn_seconds += std::chrono::duration<double>(Clock::now() - t0).count();
+    ++member_turns;
+  };
+  auto host_accounting = [&] {
+    return nlohmann::json{{"advance_calls", advance_calls},
+                          {"member_turns", member_turns},
+                          {"turn_seconds", turn_seconds},
+                          {"list_builds", sim.list_build_count()},
+                          {"drift_looks", sim.look_count()}};
+  };
   // The protocol of member k, in its own thread; it touches the engine only on its turn.
   auto body = [&](int k) {
     Member& me = m[k];
@@ -367,7 +384,8 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                           {"wall_seconds", wall()},
                           {"compute_seconds", compute_seconds},
                           {"particle_steps", psteps},
-                          {"particle_steps_per_second", psteps / std::max(compute_seconds, 1e-12)}};
+                          {"particle_steps_per_second", psteps / std::max(compute_seconds, 1e-12)},
+                          {"host", host_accounting()}};
   };
   // Stopping (a signal, or --stop-after-steps): a last checkpoint wave, then the end.
   bool stopping = false;
@@ -407,6 +425,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     const auto c0 = Clock::now();
     std::vector<ReplicaFailure> failed;
     try {
+      ++advance_calls;
       sim.advance(steps);
     } catch (const ReplicaBlowUps& e) {
       failed = e.failures;  // the others did every step
@@ -436,7 +455,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
       me.particle_steps += static_cast<double>(steps) * sim.grain_count(static_cast<int>(q));
     }
     for (int k : live)
-      if (!m[k].done && m[k].remaining == 0) baton.hand_to(k);
+      if (!m[k].done && m[k].remaining == 0) serve(k);
     if (std::chrono::duration<double>(Clock::now() - last_report).count() >=
         options.base.progress_interval) {
       last_report = Clock::now();
@@ -499,6 +518,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                    {"particle_steps_per_second", psteps / std::max(compute_seconds, 1e-12)},
                    {"neighbour_rebuilds", sim.rebuild_count(0)},
                    {"late_rebuilds", sim.late_rebuild_count()},
+                   {"host", host_accounting()},
                    {"members", listed}};
   if (!failure.empty()) e["stop_reason"] = failure;
   e["replicas_blown_up"] = blown_up_count(m);

@@ -47,6 +47,13 @@ long Protocol::steps_of(double seconds) const {
   return std::max(1L, static_cast<long>(std::ceil(seconds / dev_.timestep() - 1e-9)));
 }
 
+void Protocol::advance_to(long target) {
+  const long now = dev_.step();
+  const long a = p_.align_steps;
+  const long t = std::max(target, now + 1);
+  dev_.advance((t + a - 1) / a * a - now);
+}
+
 long Protocol::counted() const {
   return std::count_if(avalanches_.begin(), avalanches_.end(),
                        [](const Avalanche& a) { return a.counted; });
@@ -98,7 +105,7 @@ long Protocol::clog_deadline() const {
 
 SiloCounters Protocol::watch(long limit) {
   const long now = dev_.step();
-  dev_.advance(std::max(1L, std::min({check_steps_, clog_deadline() - now, limit - now})));
+  advance_to(std::min({now + check_steps_, clog_deadline(), limit}));
   dev_.reinject();
   const SiloCounters c = dev_.counters();
   if (c.last_crossing_step > std::max(window_start_, last_activity_))
@@ -142,12 +149,12 @@ bool Protocol::advance() {
         enter(ProtocolState::done);
         throw ProtocolError(stop_reason_);
       }
-      dev_.advance(std::max(1L, next_insert_ - now));
+      advance_to(next_insert_);
       dev_.reinject();
       return true;
     }
     case ProtocolState::settle: {
-      dev_.advance(steps_of(p_.settle_check_interval));
+      advance_to(now + steps_of(p_.settle_check_interval));
       dev_.reinject();
       now = dev_.step();
       const double ke = dev_.kinetic_energy();
@@ -188,7 +195,7 @@ bool Protocol::advance() {
     }
     case ProtocolState::perturb: {
       const long end = state_start_ + pert_steps_;
-      dev_.advance(std::max(1L, std::min(check_steps_, end - now)));
+      advance_to(std::min(now + check_steps_, end));
       dev_.reinject();
       if (dev_.step() >= end) {
         dev_.set_perturbation(false);

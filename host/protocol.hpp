@@ -46,6 +46,12 @@ struct ProtocolParams {
   // scene's gravity before it settles. 0: the scene's gravity throughout.
   double fill_gravity = 0;
   double gravity = 9.81;  // the scene's, m/s^2
+  // The protocol acts only at steps (the silo's own count) that are multiples of this: every
+  // chunk ends on one, so each wait (t_wait, t_pert, t_relax, the fill and check intervals)
+  // ends on the first such step at or after its time. 1: at the exact step. In an ensemble,
+  // silos started together then end their chunks at the same steps, and one stop of the
+  // ensemble serves all of them instead of one each (perf/RESULTS.md).
+  long align_steps = 1;
 };
 
 struct Avalanche {
@@ -111,6 +117,8 @@ class Protocol {
   void enter(ProtocolState s);
   void record(long size, long start_step, long clog_step, long detected_step);
   long steps_of(double seconds) const;
+  // Advances to the first multiple of align_steps at or after `target`, at least one step.
+  void advance_to(long target);
   // No crossing since this step means a clog (FLOW and RELAX watch for it).
   long clog_deadline() const;
   // One chunk of watching the detection plane, up to `limit` and never past the clog

@@ -630,12 +630,27 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
   sc.silo.perturb_width = 20 * d;
   sc.silo.perturb_height = 6 * d;
   if (const toml::table* pt = top.table("protocol")) {
-    const Section pr(
-        *pt, "protocol",
-        {"avalanches", "count_first", "t_wait", "t_pert", "t_relax", "seed",
-         "settle_kinetic_energy", "settle_max_time", "fill_interval", "fill_batch", "fill_velocity",
-         "fill_max_time", "max_avalanche_time", "perturb_width", "perturb_height",
-         "perturb_velocity", "check_interval", "early_clog_kinetic_energy", "fill_gravity"});
+    const Section pr(*pt, "protocol",
+                     {"avalanches",
+                      "count_first",
+                      "t_wait",
+                      "t_pert",
+                      "t_relax",
+                      "seed",
+                      "settle_kinetic_energy",
+                      "settle_max_time",
+                      "fill_interval",
+                      "fill_batch",
+                      "fill_velocity",
+                      "fill_max_time",
+                      "max_avalanche_time",
+                      "perturb_width",
+                      "perturb_height",
+                      "perturb_velocity",
+                      "check_interval",
+                      "early_clog_kinetic_energy",
+                      "fill_gravity",
+                      "align_steps"});
     if (pr.has("avalanches")) {
       const double a = pr.number("avalanches");
       require(a >= 1 && a == std::floor(a), "protocol.avalanches", a,
@@ -676,6 +691,13 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
     if (pr.has("perturb_velocity"))
       sc.silo.perturb_velocity = positive(pr, "perturb_velocity", 0.0, "m/s, upwards");
     pp.check_interval = positive(pr, "check_interval", pp.check_interval, "s");
+    if (pr.has("align_steps")) {
+      const double a = pr.number("align_steps");
+      require(a >= 1 && a <= 1e6 && a == std::floor(a), "protocol.align_steps", a,
+              "must be a whole number of steps in [1, 1e6] (1: the protocol acts at the exact "
+              "step)");
+      pp.align_steps = static_cast<long>(a);
+    }
     pp.fill_gravity = pr.number("fill_gravity", pp.fill_gravity);
     require(pp.fill_gravity >= 0 && pp.fill_gravity <= 1e5, "protocol.fill_gravity",
             pp.fill_gravity,

@@ -49,6 +49,16 @@ PreparedSilo prepare_silo(const Scene& scene) {
   p.timestep = resolve_timestep(probe, scene.run.timestep, scene.run.force_timestep,
                                 timestep_policy(scene.run));
   p.system.timestep = p.timestep.timestep;
+  // Rounding each wait up to the grid must stay a small change of the protocol.
+  const ProtocolParams& pp = scene.silo.protocol;
+  const double shortest = std::min({pp.t_wait, pp.t_pert, pp.t_relax});
+  const double grid = static_cast<double>(pp.align_steps) * p.timestep.timestep;
+  if (pp.align_steps > 1 && grid > 0.1 * shortest)
+    throw std::invalid_argument(fmt::format(
+        "protocol.align_steps = {} is {:.3g} s at the time step of {:.3g} s; at most a tenth of "
+        "the shortest of t_wait, t_pert and t_relax ({:.3g} s) is allowed: {} steps here",
+        pp.align_steps, grid, p.timestep.timestep, shortest,
+        std::max(1L, static_cast<long>(0.1 * shortest / p.timestep.timestep))));
   p.system.skin = scene.run.skin * g.grain_diameter;
   p.system.rebuild_every = scene.run.rebuild_every;
   p.system.list_check_max_interval = scene.run.list_check_max_interval;
@@ -139,6 +149,7 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
   j["t_wait"] = scene.silo.protocol.t_wait;
   j["t_pert"] = scene.silo.protocol.t_pert;
   j["t_relax"] = scene.silo.protocol.t_relax;
+  j["align_steps"] = scene.silo.protocol.align_steps;
   j["early_clog_kinetic_energy"] = scene.silo.protocol.early_clog_kinetic_energy;
   j["early_clogs"] = proto.early_clogs();
   j["reinjected"] = dev.reinjected();

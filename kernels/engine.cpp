@@ -207,18 +207,18 @@ double kinetic_energy_of(const ExecSpace& exec, const Particles& p, int b, int e
   return sum;
 }
 
-// Moves the grains of [b, e) whose id is listed.
+// Moves the grains of [b, e) whose id is among the first k listed (state: position, then
+// velocity).
 void move_grains(const ExecSpace& exec, const Particles& p, int b, int e,
-                 const Kokkos::View<ParticleId*, MemSpace>& ids, const StateView& x,
-                 const StateView& v) {
-  const int k = static_cast<int>(ids.extent(0));
+                 const Kokkos::View<ParticleId*, MemSpace>& ids,
+                 const Kokkos::View<double* [6], Kokkos::LayoutRight, MemSpace>& state, int k) {
   Kokkos::parallel_for(
       "silodem::relocate", Kokkos::RangePolicy<ExecSpace>(exec, b, e), KOKKOS_LAMBDA(const int i) {
         for (int q = 0; q < k; ++q) {
           if (p.id(i) != ids(q)) continue;
           for (int a = 0; a < 3; ++a) {
-            p.position(i, a) = x(q, a);
-            p.velocity(i, a) = v(q, a);
+            p.position(i, a) = state(q, a);
+            p.velocity(i, a) = state(q, 3 + a);
           }
           for (int f = 0; f < static_cast<int>(p.wall_spring.extent(1)); ++f)
             for (int a = 0; a < 3; ++a) p.wall_spring(i, f, a) = 0;
@@ -410,6 +410,7 @@ EngineState Engine::save_state(int r) const {
 }
 
 void Engine::restore(const std::vector<EngineState>& states) {
+  look_soon();
   const int nr = replica_count();
   if (static_cast<int>(states.size()) != nr)
     throw std::invalid_argument(std::to_string(states.size()) + " saved states for " +
@@ -650,6 +651,7 @@ void Engine::set_active(int r, bool active) {
     throw std::logic_error("replica " + std::to_string(r) +
                            " blew up and stays frozen: its state is not one to go on from");
   if ((rep_[r].physics.active != 0) == active) return;
+  look_soon();
   if (active)
     rep_[r].step_offset -= steps_ - rep_[r].frozen_since;  // the steps it sat out
   else
@@ -890,6 +892,7 @@ void Engine::check_initial_overlaps(double tolerance) const {
 }
 
 void Engine::rebuild() {
+  look_soon();
   rebuild_replicas(std::vector<int>(replica_count(), 1));
 }
 
@@ -918,6 +921,7 @@ void Engine::rebuild_replicas(const std::vector<int>& asked) {
 }
 
 void Engine::shift_cell_grid(const Vec3d& offset) {
+  look_soon();
   grid_.origin += to_vec(offset);
 }
 
@@ -1092,9 +1096,7 @@ void Engine::advance(long steps) {
   const real half_skin2 = 0.25 * skin_ * skin_;
   const int nr = replica_count();
   std::vector<int> flag(nr, 1);
-  // The first step of a call is always looked at: between calls the host may have added,
-  // moved or perturbed grains.
-  long until_check = 1;
+  long& until_check = until_look_;
   bool drifted = false;  // this step's kick-drift was fused into the last step's gather
   for (long s = 0; s < steps; ++s) {
     if (!drifted) launch_kick_drift();
@@ -1187,6 +1189,7 @@ void Engine::throw_failures() {
 }
 
 void Engine::enable_silo(int r, const SiloPlanes& planes) {
+  look_soon();
   block(r);
   silo_ = true;
   counters_seen_valid_ = false;
@@ -1267,6 +1270,7 @@ std::vector<ParticleId> Engine::take_reinjected(int r) {
 }
 
 void Engine::set_perturbation(int r, const PerturbationSpec& q) {
+  look_soon();
   block(r);
   rep_[r].perturbation = q;
   reset_energy_reference();
@@ -1274,6 +1278,7 @@ void Engine::set_perturbation(int r, const PerturbationSpec& q) {
 }
 
 void Engine::set_orifice_open(int r, bool open) {
+  look_soon();
   block(r);
   if (rep_[r].floors.empty()) return;
   for (FloorWithHoleWall& f : rep_[r].floors) f.open = open ? 1 : 0;
@@ -1282,6 +1287,7 @@ void Engine::set_orifice_open(int r, bool open) {
 }
 
 void Engine::set_gravity(int r, const Vec3d& g) {
+  look_soon();
   block(r);
   const Vec3 now = to_vec(g);
   const Vec3 was = rep_[r].physics.gravity;
@@ -1303,6 +1309,7 @@ void Engine::upload_floors() {
 }
 
 void Engine::add_grains(int r, const std::vector<GrainSpec>& grains) {
+  look_soon();
   block(r);
   refuse_if_failed(r, "add grains to");
   if (grains.empty()) return;
@@ -1477,24 +1484,32 @@ void Engine::relocate(int r, const std::vector<GrainMove>& moves) {
   const auto [b, e] = block(r);
   refuse_if_failed(r, "move grains of");
   if (moves.empty()) return;
+  look_soon();
   const int k = static_cast<int>(moves.size());
-  Kokkos::View<ParticleId*, MemSpace> ids("silodem::relocate_ids", k);
-  StateView x("silodem::relocate_position", k);
-  StateView v("silodem::relocate_velocity", k);
-  auto hid = Kokkos::create_mirror_view(ids);
-  auto hx = Kokkos::create_mirror_view(x);
-  auto hv = Kokkos::create_mirror_view(v);
+  if (static_cast<int>(relocation_ids_.extent(0)) < k) {
+    const int room = k + k / 2 + 16;
+    relocation_ids_ = decltype(relocation_ids_)(
+        Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::relocation_ids"), room);
+    relocation_state_ = decltype(relocation_state_)(
+        Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::relocation_state"), room);
+    relocation_ids_staged_ = Kokkos::create_mirror_view(relocation_ids_);
+    relocation_state_staged_ = Kokkos::create_mirror_view(relocation_state_);
+  }
+  // The staged rows may still feed an earlier move's copy.
+  exec_.fence("silodem::Engine::relocate");
   for (int q = 0; q < k; ++q) {
-    hid(q) = moves[q].id;
+    relocation_ids_staged_(q) = moves[q].id;
     for (int a = 0; a < 3; ++a) {
-      hx(q, a) = moves[q].position[a];
-      hv(q, a) = moves[q].velocity[a];
+      relocation_state_staged_(q, a) = moves[q].position[a];
+      relocation_state_staged_(q, 3 + a) = moves[q].velocity[a];
     }
   }
-  Kokkos::deep_copy(exec_, ids, hid);
-  Kokkos::deep_copy(exec_, x, hx);
-  Kokkos::deep_copy(exec_, v, hv);
-  move_grains(exec_, p_, b, e, ids, x, v);
+  const auto rows = Kokkos::make_pair(0, k);
+  Kokkos::deep_copy(exec_, Kokkos::subview(relocation_ids_, rows),
+                    Kokkos::subview(relocation_ids_staged_, rows));
+  Kokkos::deep_copy(exec_, Kokkos::subview(relocation_state_, rows, Kokkos::ALL),
+                    Kokkos::subview(relocation_state_staged_, rows, Kokkos::ALL));
+  move_grains(exec_, p_, b, e, relocation_ids_, relocation_state_, k);
   // A jump beyond the skin rebuilds the list at the next step before any force is computed:
   // through the displacement check, or, on a fixed interval, through this flag.
   rep_[r].rebuild_pending = rebuild_every_ > 0;

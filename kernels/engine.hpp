@@ -101,6 +101,8 @@ class Engine {
   long ensemble_step_count() const { return steps_; }
   double time(int r = 0) const { return step_count(r) * static_cast<double>(rep_[r].physics.dt); }
   long rebuild_count(int r = 0) const { return rep_[r].rebuilds; }
+  // Passes of the list build over the whole ensemble (one may serve several replicas).
+  long list_build_count() const { return rebuilds_; }
   // Looks at the drift watch that found a step since the previous look had run on a list
   // past half its skin (contacts may have been missed). Zero unless grains accelerate far
   // beyond what the look-ahead allows (SystemSpec::list_check_max_interval).
@@ -212,6 +214,13 @@ class Engine {
   mutable Kokkos::View<ParticleId*, MemSpace>::host_mirror_type motion_ids_seen_;
   mutable Kokkos::View<double* [6], Kokkos::LayoutRight, MemSpace>::host_mirror_type
       motion_state_seen_;
+  // The grains relocate() moves: ids, and positions and velocities side by side; kept, since
+  // an ensemble re-injects at most chunk ends, and an allocation there costs a device sync.
+  Kokkos::View<ParticleId*, MemSpace> relocation_ids_;
+  Kokkos::View<double* [6], Kokkos::LayoutRight, MemSpace> relocation_state_;
+  Kokkos::View<ParticleId*, MemSpace>::host_mirror_type relocation_ids_staged_;
+  Kokkos::View<double* [6], Kokkos::LayoutRight, MemSpace>::host_mirror_type
+      relocation_state_staged_;
   NeighborList list_, old_list_;
   PairForceBuffers pair_buffers_;
   CellBins bins_;
@@ -237,6 +246,11 @@ class Engine {
   Kokkos::View<DriftExtremes, MemSpace> drift_extremes_;  // the reduction's target, unread
   bool drift_fresh_ = true;                               // the watch was read after the last drift
   long list_check_max_ = 50, late_rebuilds_ = 0, looks_ = 0;
+  // Steps to the next look at the drift watch, carried from one advance() to the next: a call
+  // that follows only reads needs no look of its own. Whatever moves grains or changes how
+  // fast they may go (look_soon) sets it to the coming step.
+  long until_look_ = 1;
+  void look_soon() { until_look_ = 1; }
   LaunchShape shape_;  // of the pair and gather passes
   // Every replica's silo counters as last read back. A protocol's look reads them twice
   // (re-injection, then the crossings), and the protocols whose chunks end at the same step

@@ -97,6 +97,12 @@ long Simulation::rebuild_count(int r) const {
 long Simulation::late_rebuild_count() const {
   return engine_->late_rebuild_count();
 }
+long Simulation::list_build_count() const {
+  return engine_->list_build_count();
+}
+long Simulation::look_count() const {
+  return engine_->look_count();
+}
 int Simulation::device_block() const {
   return engine_->launch_shape().block;
 }

@@ -60,6 +60,8 @@ class Simulation {
   long ensemble_step_count() const;  // Engine::ensemble_step_count
   long rebuild_count(int replica = 0) const;
   long late_rebuild_count() const;  // Engine::late_rebuild_count
+  long list_build_count() const;    // Engine::list_build_count
+  long look_count() const;          // Engine::look_count
   // The layout of the force passes as resolved (SystemSpec::device_block, gather_lanes; a
   // block of 0 is Kokkos' own choice).
   int device_block() const;

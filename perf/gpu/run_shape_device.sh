@@ -3,7 +3,7 @@
 # run.gather_lanes = vector lanes per grain in the gather) on one quasi-2D reference silo and
 # on an ensemble of 64. Every run is capped in wall time and reports particle-steps/s over its
 # compute time; the default layout (0:1) runs first and last, so a drift of the card shows.
-# Then a fenced per-kernel profile of the default and of PROFILE_SHAPE.
+# Then a fenced per-kernel profile of the default and of PROFILE_SHAPE (none: no profile).
 # usage (device): [SHAPES="0:1 64:4 ..."] [SHAPES64="0:1 128:4"] [CAP_S=20] [CAP64_S=40]
 #                 [PROFILE_SHAPE=64:4] perf/gpu/run_shape_device.sh
 . "$(dirname "$0")/device_env.sh"
@@ -25,6 +25,7 @@ for s in ${SHAPES64:-0:1 128:4 0:1}; do
   one 64 "${s%:*}" "${s#*:}" "${CAP64_S:-40}"
 done
 pack shape_device
+[ "${PROFILE_SHAPE:-}" = none ] && exit 0
 for s in 0:1 ${PROFILE_SHAPE:-64:4}; do
   one 1 "${s%:*}" "${s#*:}" "${CAP_S:-20}" --profile
   grep -A8 "time per kernel" "$out/n1_b${s%:*}_l${s#*:}_prof.txt"

@@ -578,6 +578,32 @@ def ensemble():
         check(a == b, f"replica {k}: the ensemble's avalanches differ from the silo alone:\n{b}\n{a}")
         sa = json.load(open(os.path.join(alone, "summary.json")))
         check(sa["steps"] == s["steps"], f"replica {k}: steps differ from the silo alone")
+    # On a grid of 20 steps (protocol.align_steps) every replica still gives its avalanches
+    # alone on that grid, and the ensemble stops only on grid steps: at most one advance call
+    # per 20 steps, where the exact protocol needs one for each replica's chunk end.
+    grid = os.path.join(work, "ensemble_grid")
+    shutil.rmtree(grid, ignore_errors=True)
+    aligned = common + ["--set", "protocol.align_steps=20"]
+    r = run(["run", tiny_silo, "--quiet", "--replicas", "3",
+             "--set", f"scene.orifice_diameter={orifice}", "--set", f"scene.gravity={gravity}"]
+            + aligned, grid)
+    check(r.returncode == 0, f"aligned ensemble failed ({r.returncode}): {r.stderr}")
+    g = json.load(open(os.path.join(grid, "ensemble.json")))
+    calls, exact_calls = g["host"]["advance_calls"], e["host"]["advance_calls"]
+    check(calls <= g["steps"] // 20 + 1, f"aligned ensemble: {calls} advance calls in {g['steps']} steps")
+    check(calls < exact_calls, f"aligned ensemble: {calls} advance calls, not fewer than {exact_calls}")
+    check(g["host"]["member_turns"] >= calls, f"aligned ensemble: {g['host']}")
+    k = 2
+    alone = os.path.join(work, "ensemble_grid_alone")
+    shutil.rmtree(alone, ignore_errors=True)
+    r = run(["run", tiny_silo, "--quiet", "--set", f"scene.orifice_diameter={orifice[k]}",
+             "--set", f"scene.gravity={gravity[k]}", "--set", f"protocol.seed={7 + k}"] + aligned, alone)
+    check(r.returncode == 0, f"replica {k} alone on the grid failed: {r.stderr}")
+    a = open(os.path.join(alone, "avalanches.csv")).read()
+    b = open(os.path.join(grid, f"replica_{k:03d}", "avalanches.csv")).read()
+    check(a == b, f"replica {k} on the grid: the ensemble's avalanches differ from alone:\n{b}\n{a}")
+    s = json.load(open(os.path.join(alone, "summary.json")))
+    check(s["align_steps"] == 20 and s["steps"] % 20 == 0, f"alone on the grid: {s['steps']} steps")
     # Stopped part-way (every replica checkpoints at the end of its next chunk), then resumed:
     # the same avalanches. One replica's checkpoint also continues alone. A fourth replica,
     # forced to 1.9 Rayleigh times, blows up in its fill: it is frozen and reported in its own

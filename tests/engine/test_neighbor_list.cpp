@@ -188,6 +188,59 @@ TEST(NeighborList, TheWatchCountsALookAheadThatWasFooled) {
   EXPECT_EQ(late(1), 0);  // a look at every step cannot be late
 }
 
+// The look-ahead is carried from one advance() to the next: calls between which the host only
+// reads look exactly where one long call does, and end in the same state, bit for bit.
+TEST(NeighborList, CallsWithOnlyReadsBetweenThemLookAsOneCallDoes) {
+  SystemSpec s = testing::empty_system(0.5, 0.5);
+  s.gravity = {0, 0, -50};
+  s.domain.min = {0, 0, 0};
+  s.domain.max = {0.05, 0.05, 0.3};
+  s.grains = testing::random_gas(150, 0.008, 0.012, {0, 0, 0}, {0.05, 0.05, 0.3}, 0.5, 4);
+  s.walls = testing::open_box(0.05);
+  s.timestep = 5e-6;
+  s.skin = 0.0005;
+  Engine whole(s), chunked(s);
+  whole.advance(12000);
+  long read_sum = 0;
+  for (int k = 0; k < 1200; ++k) {
+    chunked.advance(k % 2 == 0 ? 7 : 13);
+    if (k % 100 == 0) read_sum += static_cast<long>(chunked.snapshot().id.size());
+  }
+  EXPECT_EQ(read_sum, 12 * 150);
+  ASSERT_EQ(chunked.ensemble_step_count(), whole.ensemble_step_count());
+  EXPECT_EQ(chunked.look_count(), whole.look_count());
+  EXPECT_LT(whole.look_count(), 12000 / 3);  // the look-ahead did span several steps
+  EXPECT_EQ(chunked.rebuild_count(), whole.rebuild_count());
+  const GrainSnapshot a = whole.snapshot(), b = chunked.snapshot();
+  ASSERT_EQ(a.id, b.id);
+  for (size_t i = 0; i < a.id.size(); ++i)
+    for (int k = 0; k < 3; ++k) {
+      ASSERT_EQ(a.position[i][k], b.position[i][k]) << "grain " << a.id[i];
+      ASSERT_EQ(a.velocity[i][k], b.velocity[i][k]) << "grain " << a.id[i];
+    }
+}
+
+// What moves grains, or changes how fast they may go, brings the next look to the next step.
+TEST(NeighborList, MovesAndNewGravityBringTheNextLookForward) {
+  SystemSpec s = testing::empty_system(0.9, 0.5);
+  const double d = 0.01;
+  s.grains = {testing::grain(1, d, {-d, 0, 0}), testing::grain(2, d, {d, 0, 0})};
+  s.list_check_max_interval = 50;
+  Engine eng(s);
+  eng.advance(1);
+  ASSERT_EQ(eng.look_count(), 1);  // the first step of an engine is looked at
+  for (int k = 0; k < 10; ++k) eng.advance(1);
+  EXPECT_EQ(eng.look_count(), 1);  // at rest: the look-ahead is the longest allowed
+  eng.relocate({GrainMove{1, {-1.5 * d, 0, 0}, {0, 0, 0}}});
+  eng.advance(1);
+  EXPECT_EQ(eng.look_count(), 2);
+  eng.set_gravity(0, {0, 0, -9.81});
+  eng.advance(1);
+  EXPECT_EQ(eng.look_count(), 3);
+  eng.advance(1);
+  EXPECT_EQ(eng.look_count(), 3);  // grains at rest under g: the next look is steps away
+}
+
 TEST(NeighborList, GrowsBeyondItsFirstCapacity) {
   // Start dilute, then compress by gravity into a corner: the list must grow, not drop pairs.
   SystemSpec s = testing::empty_system(0.3, 0.5);

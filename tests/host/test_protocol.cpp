@@ -25,6 +25,7 @@ class FakeDevice : public ProtocolDevice {
   std::vector<std::pair<long, bool>> perturb_log;  // (step, active)
   long open_step = -1;
   long advanced_chunks = 0;
+  long align = 1;  // every chunk must end on a multiple of this
   std::vector<Avalanche> clogs;
 
   long step() const override { return now; }
@@ -33,6 +34,7 @@ class FakeDevice : public ProtocolDevice {
     ASSERT_GT(n, 0);
     now += n;
     ++advanced_chunks;
+    ASSERT_EQ(now % align, 0) << "a chunk ended off the grid";
   }
   SiloCounters counters() const override {
     SiloCounters c;
@@ -193,6 +195,46 @@ TEST(Protocol, FullCycleThroughEveryState) {
   EXPECT_NEAR(t[static_cast<int>(ProtocolState::clog)], 4 * 0.1, 1e-12);
   EXPECT_NEAR(t[static_cast<int>(ProtocolState::perturb)], 3 * 0.05, 1e-12);
   EXPECT_NEAR(t[static_cast<int>(ProtocolState::relax)], 3 * 0.02, 1e-12);
+}
+
+// On a grid of 8 steps every chunk ends on the grid and each wait ends at the first grid step
+// at or after its time; the avalanches are those of the exact protocol, since no grain
+// crosses while a clog waits to be confirmed.
+TEST(Protocol, OnAGridEveryWaitEndsAtTheNextGridStep) {
+  auto grid = [](long s) { return (s + 7) / 8 * 8; };
+  FakeDevice dev;
+  dev.align = 8;
+  dev.ke = [](long s) { return s < 200 ? 1.0 : 1e-12; };
+  ProtocolParams p = params();
+  p.align_steps = 8;
+  Protocol proto(p, dev);
+  while (proto.state() == ProtocolState::fill) proto.advance();
+  EXPECT_EQ(dev.grains, 100);
+  while (proto.state() == ProtocolState::settle) proto.advance();
+  const long t0 = dev.open_step;
+  EXPECT_GE(t0, 200);
+  dev.flow(t0 + 10, t0 + 70, 5);  // 12 crossings, last at t0 + 65
+  while (dev.clogs.empty()) proto.advance();
+  EXPECT_EQ(dev.clogs[0].size, 12);
+  EXPECT_DOUBLE_EQ(dev.clogs[0].t_clog, (t0 + 65) * dev.dt);
+  EXPECT_EQ(dev.now, grid(t0 + 65 + 100));  // t_wait, rounded up to the grid
+  const long p0 = dev.now;
+  while (proto.state() == ProtocolState::perturb) proto.advance();
+  EXPECT_EQ(dev.now, grid(p0 + 50));  // t_pert
+  const long r0 = dev.now;
+  while (proto.state() == ProtocolState::relax) proto.advance();
+  EXPECT_EQ(dev.now, grid(r0 + 20));  // t_relax
+  const long f1 = dev.now;
+  dev.flow(f1 + 1, f1 + 31, 3);  // 10 crossings
+  while (dev.clogs.size() < 2) proto.advance();
+  EXPECT_EQ(dev.clogs[1].size, 10);
+  EXPECT_DOUBLE_EQ(dev.clogs[1].t_start, f1 * dev.dt);
+  EXPECT_EQ(dev.now, grid(f1 + 28 + 100));
+  // The time by state still adds up to the whole run.
+  const auto t = proto.state_time();
+  double sum = 0;
+  for (double v : t) sum += v;
+  EXPECT_NEAR(sum, dev.now * dev.dt, 1e-12);
 }
 
 TEST(Protocol, ClogDuringRelaxationRecordsAnEmptyAvalanche) {

@@ -80,6 +80,32 @@ TEST(SiloScene, BadInputIsRefusedBeforeAnythingRuns) {
             std::string::npos);
   EXPECT_NE(with("height = 0.3", "height = 0.3\nduration = 1").find("unknown key 'scene.duration'"),
             std::string::npos);
+  for (const char* a : {"align_steps = 0", "align_steps = 2.5", "align_steps = 2e6"})
+    EXPECT_NE(with("t_pert = 0.1", std::string("t_pert = 0.1\n") + a).find("protocol.align_steps"),
+              std::string::npos)
+        << a;
+}
+
+// A grid coarser than a tenth of the shortest wait would change the protocol, not round it:
+// refused once the time step is known, with the largest grid that would do.
+TEST(SiloScene, AnAlignmentGridAsLongAsAWaitIsRefused) {
+  Scene sc = parse_scene(kTiny, "tiny.toml", ".");
+  const ProtocolParams& pp = sc.silo.protocol;
+  const double shortest = std::min({pp.t_wait, pp.t_pert, pp.t_relax});
+  const double dt = prepare_silo(sc).timestep.timestep;
+  const long most = static_cast<long>(0.1 * shortest / dt);
+  ASSERT_GT(most, 2);
+  sc.silo.protocol.align_steps = most;
+  EXPECT_NO_THROW(prepare_silo(sc));
+  sc.silo.protocol.align_steps = most + 2;
+  try {
+    prepare_silo(sc);
+    ADD_FAILURE() << "a grid of " << most + 2 << " steps was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("protocol.align_steps"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(std::to_string(most) + " steps"), std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(SiloGeometry, InsertionSpotsDoNotOverlap) {
