@@ -1,0 +1,88 @@
+#!/usr/bin/env python3
+"""Compares two runs of run_backend_ensemble.sh (e.g. OpenMP and CUDA): per orifice, the mean
+avalanche size <s> pooled over the replicas' counted avalanches with its standard error, and
+the discharge rate (grains per second of flow, pooled: all grains over all flow time of the
+avalanches of at least MIN_SIZE grains) with its standard error from the scatter between
+replicas. Prints the differences in units of their combined error and in percent.
+
+usage: compare_backends.py DIR_A DIR_B [--min-size 50] [--json]
+"""
+import argparse
+import csv
+import glob
+import json
+import math
+import os
+
+
+def load(d):
+    groups = {}
+    for rep in sorted(glob.glob(os.path.join(d, "replica_*"))):
+        s = json.load(open(os.path.join(rep, "summary.json")))
+        rows = [r for r in csv.DictReader(open(os.path.join(rep, "avalanches.csv")))
+                if r["counted"] == "true"]
+        g = groups.setdefault(round(s["pi2"], 6), {"sizes": [], "flows": [], "backend": s["backend"]})
+        g["sizes"] += [int(r["size"]) for r in rows]
+        g["flows"].append([(int(r["size"]), float(r["duration"])) for r in rows])
+    return groups
+
+
+def mean_err(x):
+    n = len(x)
+    m = sum(x) / n
+    sd = math.sqrt(sum((v - m) ** 2 for v in x) / (n - 1)) if n > 1 else float("nan")
+    return m, sd / math.sqrt(n), n
+
+
+def rate(flows, min_size):
+    # One rate per replica (its grains over its flow time), then their mean and scatter.
+    per = []
+    for f in flows:
+        g = sum(s for s, t in f if s >= min_size)
+        t = sum(t for s, t in f if s >= min_size)
+        if t > 0:
+            per.append(g / t)
+    return mean_err(per) if len(per) > 1 else (float("nan"), float("nan"), len(per))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("a")
+    ap.add_argument("b")
+    ap.add_argument("--min-size", type=int, default=50)
+    ap.add_argument("--json", action="store_true")
+    o = ap.parse_args()
+    A, B = load(o.a), load(o.b)
+    out = []
+    for pi2 in sorted(set(A) & set(B)):
+        a, b = A[pi2], B[pi2]
+        sa, sb = mean_err(a["sizes"]), mean_err(b["sizes"])
+        ra, rb = rate(a["flows"], o.min_size), rate(b["flows"], o.min_size)
+        row = {"pi2": pi2, "backends": [a["backend"], b["backend"]],
+               "mean_avalanche": [sa[0], sb[0]], "stderr_avalanche": [sa[1], sb[1]],
+               "n_avalanches": [sa[2], sb[2]],
+               "mean_avalanche_diff_sigma": (sb[0] - sa[0]) / math.hypot(sa[1], sb[1]),
+               "discharge_rate": [ra[0], rb[0]], "discharge_rate_stderr": [ra[1], rb[1]],
+               "discharge_rate_replicas": [ra[2], rb[2]]}
+        if ra[2] > 1 and rb[2] > 1:
+            row["discharge_rate_diff_percent"] = 100 * (rb[0] - ra[0]) / ra[0]
+            row["discharge_rate_diff_sigma"] = (rb[0] - ra[0]) / math.hypot(ra[1], rb[1])
+        out.append(row)
+    if o.json:
+        print(json.dumps(out, indent=1))
+        return
+    for r in out:
+        print(f"D/d = {r['pi2']:g} ({r['backends'][0]} / {r['backends'][1]})")
+        print(f"  <s> = {r['mean_avalanche'][0]:.3g} ± {r['stderr_avalanche'][0]:.2g} "
+              f"({r['n_avalanches'][0]}) / {r['mean_avalanche'][1]:.3g} ± {r['stderr_avalanche'][1]:.2g} "
+              f"({r['n_avalanches'][1]}): {r['mean_avalanche_diff_sigma']:+.2f} sigma")
+        if "discharge_rate_diff_percent" in r:
+            print(f"  discharge rate (avalanches >= {o.min_size} grains) = "
+                  f"{r['discharge_rate'][0]:.4g} ± {r['discharge_rate_stderr'][0]:.2g} / "
+                  f"{r['discharge_rate'][1]:.4g} ± {r['discharge_rate_stderr'][1]:.2g} grains/s "
+                  f"({r['discharge_rate_replicas'][0]} / {r['discharge_rate_replicas'][1]} replicas): "
+                  f"{r['discharge_rate_diff_percent']:+.2f} % = {r['discharge_rate_diff_sigma']:+.2f} sigma")
+
+
+if __name__ == "__main__":
+    main()
