@@ -294,6 +294,11 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                      : (any_restored ? " (resumed)" : ""),
                  first.silo.protocol.grain_count, first.silo.protocol.avalanches,
                  Runtime::backend().c_str());
+  if (!quiet && !json_progress && live.size() > 1 && first.silo.protocol.align_steps == 1)
+    std::fprintf(stderr,
+                 "silodem: with protocol.align_steps = 1 each replica's protocol acts at steps of "
+                 "its own and the ensemble stops for each; a grid of about a millisecond of "
+                 "steps lets them share their stops (README, Grid)\n");
 
   const auto t_start = Clock::now();
   auto wall = [&] { return std::chrono::duration<double>(Clock::now() - t_start).count(); };
