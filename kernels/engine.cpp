@@ -1486,30 +1486,22 @@ void Engine::relocate(int r, const std::vector<GrainMove>& moves) {
   if (moves.empty()) return;
   look_soon();
   const int k = static_cast<int>(moves.size());
-  if (static_cast<int>(relocation_ids_.extent(0)) < k) {
-    const int room = k + k / 2 + 16;
-    relocation_ids_ = decltype(relocation_ids_)(
-        Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::relocation_ids"), room);
-    relocation_state_ = decltype(relocation_state_)(
-        Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::relocation_state"), room);
-    relocation_ids_staged_ = Kokkos::create_mirror_view(relocation_ids_);
-    relocation_state_staged_ = Kokkos::create_mirror_view(relocation_state_);
-  }
+  GrainRows& m = relocation_rows_;
+  m.reserve(k);
   // The staged rows may still feed an earlier move's copy.
   exec_.fence("silodem::Engine::relocate");
   for (int q = 0; q < k; ++q) {
-    relocation_ids_staged_(q) = moves[q].id;
+    m.ids_staged(q) = moves[q].id;
     for (int a = 0; a < 3; ++a) {
-      relocation_state_staged_(q, a) = moves[q].position[a];
-      relocation_state_staged_(q, 3 + a) = moves[q].velocity[a];
+      m.state_staged(q, a) = moves[q].position[a];
+      m.state_staged(q, 3 + a) = moves[q].velocity[a];
     }
   }
   const auto rows = Kokkos::make_pair(0, k);
-  Kokkos::deep_copy(exec_, Kokkos::subview(relocation_ids_, rows),
-                    Kokkos::subview(relocation_ids_staged_, rows));
-  Kokkos::deep_copy(exec_, Kokkos::subview(relocation_state_, rows, Kokkos::ALL),
-                    Kokkos::subview(relocation_state_staged_, rows, Kokkos::ALL));
-  move_grains(exec_, p_, b, e, relocation_ids_, relocation_state_, k);
+  Kokkos::deep_copy(exec_, Kokkos::subview(m.ids, rows), Kokkos::subview(m.ids_staged, rows));
+  Kokkos::deep_copy(exec_, Kokkos::subview(m.state, rows, Kokkos::ALL),
+                    Kokkos::subview(m.state_staged, rows, Kokkos::ALL));
+  move_grains(exec_, p_, b, e, m.ids, m.state, k);
   // A jump beyond the skin rebuilds the list at the next step before any force is computed:
   // through the displacement check, or, on a fixed interval, through this flag.
   rep_[r].rebuild_pending = rebuild_every_ > 0;
@@ -1612,18 +1604,11 @@ GrainSnapshot Engine::snapshot(int r) const {
 GrainKinematics Engine::motion(int r) const {
   const auto [b, e] = block(r);
   const int n = e - b;
-  if (static_cast<int>(motion_ids_.extent(0)) < n) {
-    const int room = n + n / 2 + 64;
-    motion_ids_ = decltype(motion_ids_)(
-        Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::motion_ids"), room);
-    motion_state_ = decltype(motion_state_)(
-        Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::motion_state"), room);
-    motion_ids_seen_ = Kokkos::create_mirror_view(motion_ids_);
-    motion_state_seen_ = Kokkos::create_mirror_view(motion_state_);
-  }
+  GrainRows& staged = motion_rows_;
+  staged.reserve(n);
   const Particles all = p_;
-  const auto ids = motion_ids_;
-  const auto st = motion_state_;
+  const auto ids = staged.ids;
+  const auto st = staged.state;
   Kokkos::parallel_for(
       "silodem::motion_block", Kokkos::RangePolicy<ExecSpace>(exec_, 0, n),
       KOKKOS_LAMBDA(const int i) {
@@ -1634,8 +1619,8 @@ GrainKinematics Engine::motion(int r) const {
         }
       });
   const auto rows = Kokkos::make_pair(0, n);
-  Kokkos::deep_copy(Kokkos::subview(motion_ids_seen_, rows), Kokkos::subview(ids, rows));
-  Kokkos::deep_copy(Kokkos::subview(motion_state_seen_, rows, Kokkos::ALL),
+  Kokkos::deep_copy(Kokkos::subview(staged.ids_staged, rows), Kokkos::subview(ids, rows));
+  Kokkos::deep_copy(Kokkos::subview(staged.state_staged, rows, Kokkos::ALL),
                     Kokkos::subview(st, rows, Kokkos::ALL));
   GrainKinematics m;
   m.time = time(r);
@@ -1643,10 +1628,10 @@ GrainKinematics Engine::motion(int r) const {
   m.position.resize(n);
   m.velocity.resize(n);
   for (int i = 0; i < n; ++i) {
-    m.id[i] = motion_ids_seen_(i);
+    m.id[i] = staged.ids_staged(i);
     for (int a = 0; a < 3; ++a) {
-      m.position[i][a] = motion_state_seen_(i, a);
-      m.velocity[i][a] = motion_state_seen_(i, 3 + a);
+      m.position[i][a] = staged.state_staged(i, a);
+      m.velocity[i][a] = staged.state_staged(i, 3 + a);
     }
   }
   return m;

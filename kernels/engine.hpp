@@ -5,6 +5,7 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "cell_grid.hpp"
@@ -20,6 +21,27 @@
 #include "wall_forces.hpp"
 
 namespace silodem {
+
+// Rows of grains that travel between host and device: ids, and positions and velocities side
+// by side (3 + 3), with their host staging. Kept, and grown with room to spare.
+struct GrainRows {
+  std::string label;
+  Kokkos::View<ParticleId*, MemSpace> ids;
+  Kokkos::View<double* [6], Kokkos::LayoutRight, MemSpace> state;
+  Kokkos::View<ParticleId*, MemSpace>::host_mirror_type ids_staged;
+  Kokkos::View<double* [6], Kokkos::LayoutRight, MemSpace>::host_mirror_type state_staged;
+
+  explicit GrainRows(std::string name) : label(std::move(name)) {}
+  void reserve(int n) {
+    if (static_cast<int>(ids.extent(0)) >= n) return;
+    const int room = n + n / 2 + 64;
+    ids = decltype(ids)(Kokkos::view_alloc(Kokkos::WithoutInitializing, label + "_ids"), room);
+    state =
+        decltype(state)(Kokkos::view_alloc(Kokkos::WithoutInitializing, label + "_state"), room);
+    ids_staged = Kokkos::create_mirror_view(ids);
+    state_staged = Kokkos::create_mirror_view(state);
+  }
+};
 
 ContactConstants grain_grain_constants(const Material& g);
 ContactConstants grain_wall_constants(const Material& g, const Material& w);
@@ -209,18 +231,10 @@ class Engine {
   Particles p_, scratch_;
   mutable Particles snapshot_stage_;  // one replica's block, for its snapshot
   // One replica's ids, and positions and velocities side by side, for motion(); kept.
-  mutable Kokkos::View<ParticleId*, MemSpace> motion_ids_;
-  mutable Kokkos::View<double* [6], Kokkos::LayoutRight, MemSpace> motion_state_;
-  mutable Kokkos::View<ParticleId*, MemSpace>::host_mirror_type motion_ids_seen_;
-  mutable Kokkos::View<double* [6], Kokkos::LayoutRight, MemSpace>::host_mirror_type
-      motion_state_seen_;
-  // The grains relocate() moves: ids, and positions and velocities side by side; kept, since
-  // an ensemble re-injects at most chunk ends, and an allocation there costs a device sync.
-  Kokkos::View<ParticleId*, MemSpace> relocation_ids_;
-  Kokkos::View<double* [6], Kokkos::LayoutRight, MemSpace> relocation_state_;
-  Kokkos::View<ParticleId*, MemSpace>::host_mirror_type relocation_ids_staged_;
-  Kokkos::View<double* [6], Kokkos::LayoutRight, MemSpace>::host_mirror_type
-      relocation_state_staged_;
+  mutable GrainRows motion_rows_{"silodem::motion"};
+  // The grains relocate() moves; kept, since an ensemble re-injects at most chunk ends, and an
+  // allocation there costs a device sync.
+  GrainRows relocation_rows_{"silodem::relocation"};
   NeighborList list_, old_list_;
   PairForceBuffers pair_buffers_;
   CellBins bins_;

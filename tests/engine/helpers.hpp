@@ -1,6 +1,8 @@
 // Small builders shared by the engine tests.
 #pragma once
 
+#include <gtest/gtest.h>
+
 #include <cmath>
 #include <map>
 #include <random>
@@ -108,6 +110,24 @@ inline std::map<std::pair<std::int64_t, std::int64_t>, Vec3d> pair_springs(const
   for (const ContactRecord& c : e.contacts())
     if (c.id_b >= 0) m[{std::min(c.id_a, c.id_b), std::max(c.id_a, c.id_b)}] = c.tangential_spring;
   return m;
+}
+
+// The same grains in the same order with bitwise the same motion (and forces, if asked).
+inline ::testing::AssertionResult same_grains(const GrainSnapshot& a, const GrainSnapshot& b,
+                                              bool forces = false) {
+  if (a.id != b.id) return ::testing::AssertionFailure() << "not the same grains in the same order";
+  for (size_t i = 0; i < a.id.size(); ++i)
+    for (int k = 0; k < 3; ++k) {
+      const char* what = a.position[i][k] != b.position[i][k]                   ? "position"
+                         : a.velocity[i][k] != b.velocity[i][k]                 ? "velocity"
+                         : a.angular_velocity[i][k] != b.angular_velocity[i][k] ? "angular velocity"
+                         : forces && a.force[i][k] != b.force[i][k]             ? "force"
+                                                                                : nullptr;
+      if (what)
+        return ::testing::AssertionFailure()
+               << what << " of grain " << a.id[i] << ", component " << k << ", differs";
+    }
+  return ::testing::AssertionSuccess();
 }
 
 }  // namespace silodem::testing

@@ -132,34 +132,34 @@ TEST(NeighborList, FixedIntervalRebuildsOnScheduleAndMissesWhatFormsBetween) {
   EXPECT_EQ(never, 0);
 }
 
+// 150 grains falling at 50 m/s^2 into an open box, with friction: they collide and compress
+// against the walls, and the quarter-millimetre half skin is crossed every few steps.
+SystemSpec falling_pile() {
+  SystemSpec s = testing::empty_system(0.5, 0.5);
+  s.gravity = {0, 0, -50};
+  s.domain.min = {0, 0, 0};
+  s.domain.max = {0.05, 0.05, 0.3};
+  s.grains = testing::random_gas(150, 0.008, 0.012, {0, 0, 0}, {0.05, 0.05, 0.3}, 0.5, 4);
+  s.walls = testing::open_box(0.05);
+  s.timestep = 5e-6;
+  s.skin = 0.0005;
+  return s;
+}
+
 // The host looks at the device's displacement watch every few steps (SystemSpec::
 // list_check_max_interval), not every step. The list is rebuilt at the same steps as with a
 // look at every step, so the trajectory is the same to the bit, in a pile that falls, collides
 // and compresses against walls with friction.
 TEST(NeighborList, LooksEveryFewStepsWithoutChangingTheTrajectory) {
   auto run = [](long max_interval) {
-    SystemSpec s = testing::empty_system(0.5, 0.5);
-    s.gravity = {0, 0, -50};
-    s.domain.min = {0, 0, 0};
-    s.domain.max = {0.05, 0.05, 0.3};
-    s.grains = testing::random_gas(150, 0.008, 0.012, {0, 0, 0}, {0.05, 0.05, 0.3}, 0.5, 4);
-    s.walls = testing::open_box(0.05);
-    s.timestep = 5e-6;
-    s.skin = 0.0005;
+    SystemSpec s = falling_pile();
     s.list_check_max_interval = max_interval;
     auto e = std::make_unique<Engine>(s);
     for (int k = 0; k < 6; ++k) e->advance(5000);
     return e;
   };
   const auto every = run(1), few = run(50);
-  const GrainSnapshot a = every->snapshot(), b = few->snapshot();
-  ASSERT_EQ(a.id, b.id);
-  for (size_t i = 0; i < a.id.size(); ++i)
-    for (int k = 0; k < 3; ++k) {
-      ASSERT_EQ(a.position[i][k], b.position[i][k]) << "grain " << a.id[i];
-      ASSERT_EQ(a.velocity[i][k], b.velocity[i][k]) << "grain " << a.id[i];
-      ASSERT_EQ(a.angular_velocity[i][k], b.angular_velocity[i][k]) << "grain " << a.id[i];
-    }
+  ASSERT_TRUE(testing::same_grains(every->snapshot(), few->snapshot()));
   EXPECT_GT(every->rebuild_count(), 50);
   EXPECT_EQ(few->rebuild_count(), every->rebuild_count());
   EXPECT_EQ(few->late_rebuild_count(), 0);
@@ -191,14 +191,7 @@ TEST(NeighborList, TheWatchCountsALookAheadThatWasFooled) {
 // The look-ahead is carried from one advance() to the next: calls between which the host only
 // reads look exactly where one long call does, and end in the same state, bit for bit.
 TEST(NeighborList, CallsWithOnlyReadsBetweenThemLookAsOneCallDoes) {
-  SystemSpec s = testing::empty_system(0.5, 0.5);
-  s.gravity = {0, 0, -50};
-  s.domain.min = {0, 0, 0};
-  s.domain.max = {0.05, 0.05, 0.3};
-  s.grains = testing::random_gas(150, 0.008, 0.012, {0, 0, 0}, {0.05, 0.05, 0.3}, 0.5, 4);
-  s.walls = testing::open_box(0.05);
-  s.timestep = 5e-6;
-  s.skin = 0.0005;
+  const SystemSpec s = falling_pile();
   Engine whole(s), chunked(s);
   whole.advance(12000);
   long read_sum = 0;
@@ -211,13 +204,7 @@ TEST(NeighborList, CallsWithOnlyReadsBetweenThemLookAsOneCallDoes) {
   EXPECT_EQ(chunked.look_count(), whole.look_count());
   EXPECT_LT(whole.look_count(), 12000 / 3);  // the look-ahead did span several steps
   EXPECT_EQ(chunked.rebuild_count(), whole.rebuild_count());
-  const GrainSnapshot a = whole.snapshot(), b = chunked.snapshot();
-  ASSERT_EQ(a.id, b.id);
-  for (size_t i = 0; i < a.id.size(); ++i)
-    for (int k = 0; k < 3; ++k) {
-      ASSERT_EQ(a.position[i][k], b.position[i][k]) << "grain " << a.id[i];
-      ASSERT_EQ(a.velocity[i][k], b.velocity[i][k]) << "grain " << a.id[i];
-    }
+  EXPECT_TRUE(testing::same_grains(whole.snapshot(), chunked.snapshot()));
 }
 
 // What moves grains, or changes how fast they may go, brings the next look to the next step.

@@ -96,15 +96,7 @@ TEST(TangentialSprings, OnePassForTwoKicksChangesNothing) {
   Engine fused(frictional_pile()), apart(frictional_pile());
   fused.advance(20000);  // 0.1 s: falling, landing, the first contacts with walls
   for (int k = 0; k < 20000; ++k) apart.advance(1);
-  const GrainSnapshot a = fused.snapshot(), b = apart.snapshot();
-  ASSERT_EQ(a.id, b.id);
-  for (size_t i = 0; i < a.id.size(); ++i)
-    for (int k = 0; k < 3; ++k) {
-      ASSERT_EQ(a.position[i][k], b.position[i][k]) << "grain " << a.id[i];
-      ASSERT_EQ(a.velocity[i][k], b.velocity[i][k]) << "grain " << a.id[i];
-      ASSERT_EQ(a.angular_velocity[i][k], b.angular_velocity[i][k]) << "grain " << a.id[i];
-      ASSERT_EQ(a.force[i][k], b.force[i][k]) << "grain " << a.id[i];
-    }
+  ASSERT_TRUE(testing::same_grains(fused.snapshot(), apart.snapshot(), /*forces=*/true));
   EXPECT_EQ(testing::pair_springs(fused), testing::pair_springs(apart));
   EXPECT_EQ(wall_springs(fused), wall_springs(apart));
   EXPECT_GT(fused.rebuild_count(), 0);
