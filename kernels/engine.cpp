@@ -1023,6 +1023,13 @@ void Engine::shift_cell_grid(const Vec3d& offset) {
 
 template <bool F, bool P>
 void Engine::launch_pairs(bool advance) {
+  if (pairs_by_owner()) {
+    pair_buffers_.reserve_owned(p_.count, F);
+    Kokkos::parallel_for(
+        "silodem::pair_forces", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count),
+        PairForcesByOwner<F, P>{{p_, list_, pair_buffers_, physics_, box_, advance, deep_}});
+    return;
+  }
   PairForces<F, P> k{p_, list_, pair_buffers_, physics_, box_, advance, deep_};
   // A host backend has no thread blocks: there the block size means nothing.
   if (shape_.block == 0 || !LaunchShape::on_device())
@@ -1036,8 +1043,9 @@ void Engine::launch_pairs(bool advance) {
 
 template <bool PF, bool WF>
 GatherAndKick<PF, WF> Engine::gather_kernel(bool advance) const {
-  return {p_,       list_,  pair_buffers_, WallContacts<WF>{p_, walls_, physics_, advance, deep_},
-          physics_, advance};
+  return {
+      p_,       list_,   pair_buffers_,   WallContacts<WF>{p_, walls_, physics_, advance, deep_},
+      physics_, advance, pairs_by_owner()};
 }
 
 template <bool Silo>

@@ -221,6 +221,10 @@ class Engine {
   std::string replica_label(int r) const;
   template <bool F, bool P>
   void launch_pairs(bool advance);
+  // On a host backend with the default layout, the pair pass takes one owner per work item
+  // and sums each owner's share itself (PairForcesByOwner): fewer bytes per slot and the
+  // owner read once. A device keeps one slot per thread.
+  bool pairs_by_owner() const { return shape_.ranged() && !LaunchShape::on_device(); }
   template <bool PF, bool WF>
   GatherAndKick<PF, WF> gather_kernel(bool advance) const;
   template <bool Silo>

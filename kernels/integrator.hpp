@@ -102,6 +102,9 @@ struct GatherAndKick {
   WallContacts<WallFriction> walls;
   ReplicaTable replicas;
   bool kick;  // false: a force evaluation without the closing half-kick
+  // The pair pass ran by owner (PairForcesByOwner): a grain's weight and own slots are summed
+  // already, in pairs.owned_force and owned_torque.
+  bool owned_sums = false;
 
   // What the gather reads of grain i itself, read once.
   struct Grain {
@@ -119,10 +122,16 @@ struct GatherAndKick {
     const ReplicaPhysics& rp = replicas(p.replica(i));
     if (!rp.active) return;
     const Grain g = grain(i);
-    Vec3 f = g.m * rp.gravity, t{0, 0, 0};
-    for (int s = list.offsets(i); s < list.offsets(i + 1); ++s) {
-      f += load(pairs.force, s);
-      if constexpr (PairFriction) t += load(pairs.owner_torque, s);
+    Vec3 f, t{0, 0, 0};
+    if (owned_sums) {
+      f = load(pairs.owned_force, i);
+      if constexpr (PairFriction) t = load(pairs.owned_torque, i);
+    } else {
+      f = g.m * rp.gravity;
+      for (int s = list.offsets(i); s < list.offsets(i + 1); ++s) {
+        f += load(pairs.force, s);
+        if constexpr (PairFriction) t += load(pairs.owner_torque, s);
+      }
     }
     for (int k = list.reverse_offsets(i); k < list.reverse_offsets(i + 1); ++k) {
       const int s = list.reverse_slots(k);

@@ -16,8 +16,20 @@ namespace silodem {
 // What each listed pair exerts, per slot (zero for a pair that does not touch).
 struct PairForceBuffers {
   VectorView force;           // on the owner; the partner gets the opposite
-  VectorView owner_torque;    // empty without friction
+  VectorView owner_torque;    // empty without friction; unused by the pass by owner
   VectorView partner_torque;  // empty without friction
+  // The pass by owner (host backends): per grain, its weight plus what its own slots exert,
+  // summed as the gather would sum them (in `real`, each slot rounded to its storage first).
+  Kokkos::View<real*[3], MemSpace> owned_force, owned_torque;
+
+  void reserve_owned(int grains, bool friction) {
+    if (static_cast<int>(owned_force.extent(0)) < grains)
+      owned_force = Kokkos::View<real* [3], MemSpace>(
+          Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::owned_force"), grains);
+    if (friction && static_cast<int>(owned_torque.extent(0)) < grains)
+      owned_torque = Kokkos::View<real* [3], MemSpace>(
+          Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::owned_torque"), grains);
+  }
 
   void reserve(int capacity, bool friction) {
     if (static_cast<int>(force.extent(0)) < capacity)
@@ -59,6 +71,11 @@ KOKKOS_FORCEINLINE_FUNCTION bool pair_contact(const PeriodicBox& box, Vec3 xi, V
   return true;
 }
 
+// What one touching slot gives its owner, as the gather reads it back from storage.
+struct OwnerShare {
+  Vec3 force, torque;
+};
+
 template <bool Friction, bool Periodic>
 struct PairForces {
   Particles p;
@@ -69,18 +86,35 @@ struct PairForces {
   bool advance_springs;  // false: forces at this instant, no spring moves (dt = 0)
   DeepContactWatch deep;
 
-  KOKKOS_INLINE_FUNCTION void operator()(const int s) const {
-    const int i = list.owners(s), j = list.partners(s);
-    const ReplicaPhysics& rp = replicas(p.replica(i));
-    if (!rp.active) return;  // its gather is skipped too: the slot is not read
-    const real ri = p.radius(i), rj = p.radius(j);
+  // Grain i's side of its slots, read once per owner in the pass by owner.
+  struct Owner {
+    int i;
+    real r;
+    stored_real inv_m;  // as stored: m_eff adds the two in their storage type, as before
+    Vec3 x, v, w;
+  };
+  KOKKOS_FORCEINLINE_FUNCTION Owner owner(const int i) const {
+    return {i,
+            static_cast<real>(p.radius(i)),
+            p.inv_mass(i),
+            load(p.position, i),
+            load(p.velocity, i),
+            load(p.angular_velocity, i)};
+  }
+
+  // Slot s of owner o: stores the force and the partner's torque, keeps the spring, and
+  // returns the owner's share as stored (the owner's torque is stored too unless ByOwner).
+  template <bool ByOwner>
+  KOKKOS_FORCEINLINE_FUNCTION OwnerShare slot(const int s, const Owner& o,
+                                              const ReplicaPhysics& rp) const {
+    const int j = list.partners(s);
+    const real rj = p.radius(j);
     PairContact c;
-    if (!pair_contact<Periodic>(box, load(p.position, i), load(p.position, j), ri, rj,
-                                load(p.velocity, i), load(p.velocity, j),
-                                load(p.angular_velocity, i), load(p.angular_velocity, j), c)) {
+    if (!pair_contact<Periodic>(box, o.x, load(p.position, j), o.r, rj, o.v, load(p.velocity, j),
+                                o.w, load(p.angular_velocity, j), c)) {
       store(out.force, s, Vec3{0, 0, 0});
       if constexpr (Friction) {
-        store(out.owner_torque, s, Vec3{0, 0, 0});
+        if constexpr (!ByOwner) store(out.owner_torque, s, Vec3{0, 0, 0});
         store(out.partner_torque, s, Vec3{0, 0, 0});
         // The contact has opened (or never closed): its history is gone. Written only when
         // there is something to erase: most listed pairs that do not touch never did.
@@ -88,23 +122,67 @@ struct PairForces {
             list.tangential_spring(s, 2) != 0)
           store(list.tangential_spring, s, Vec3{0, 0, 0});
       }
-      return;
+      return {{0, 0, 0}, {0, 0, 0}};
     }
-    deep.check(c.overlap, ri < rj ? ri : rj, i, j);
-    const real r_eff = ri * rj / (ri + rj);
-    const real m_eff = 1.0 / (p.inv_mass(i) + p.inv_mass(j));
+    deep.check(c.overlap, o.r < rj ? o.r : rj, o.i, j);
+    const real r_eff = o.r * rj / (o.r + rj);
+    const real m_eff = 1.0 / (o.inv_m + p.inv_mass(j));
     Vec3 spring{0, 0, 0};
     if constexpr (Friction) spring = load(list.tangential_spring, s);
     const HertzMindlin<Friction> law(rp.pair_law);
     const ContactForce cf =
         law(c.overlap, c.n, c.v_rel, r_eff, m_eff, spring, advance_springs ? rp.dt : real(0));
+    OwnerShare share;
     store(out.force, s, cf.normal + cf.tangential);
+    share.force = load(out.force, s);
+    share.torque = {0, 0, 0};
     if constexpr (Friction) {
       store(list.tangential_spring, s, spring);
       const Vec3 nxt = cross(c.n, cf.tangential);
-      store(out.owner_torque, s, -c.arm_i * nxt);
       store(out.partner_torque, s, -c.arm_j * nxt);
+      if constexpr (ByOwner) {
+        // Rounded through storage, as the gather would read it.
+        const Vec3 t = -c.arm_i * nxt;
+        share.torque = {static_cast<real>(static_cast<stored_real>(t.x)),
+                        static_cast<real>(static_cast<stored_real>(t.y)),
+                        static_cast<real>(static_cast<stored_real>(t.z))};
+      } else {
+        store(out.owner_torque, s, -c.arm_i * nxt);
+      }
     }
+    return share;
+  }
+
+  // One slot per work item: the device's layout (each slot its own thread).
+  KOKKOS_INLINE_FUNCTION void operator()(const int s) const {
+    const int i = list.owners(s);
+    const ReplicaPhysics& rp = replicas(p.replica(i));
+    if (!rp.active) return;  // its gather is skipped too: the slot is not read
+    slot<false>(s, owner(i), rp);
+  }
+};
+
+// The same pass with one owner per work item (host backends): the owner's side is read once,
+// and its share is summed here, from its weight and in slot order, exactly as the gather sums
+// the slots (GatherAndKick then starts from the sum), so the owner's force and torque never
+// go through per-slot storage.
+template <bool Friction, bool Periodic>
+struct PairForcesByOwner {
+  PairForces<Friction, Periodic> k;
+
+  KOKKOS_INLINE_FUNCTION void operator()(const int i) const {
+    const ReplicaPhysics& rp = k.replicas(k.p.replica(i));
+    if (!rp.active) return;
+    const auto o = k.owner(i);
+    const real inv_m = o.inv_m;
+    Vec3 f = real(1.0 / inv_m) * rp.gravity, t{0, 0, 0};
+    for (int s = k.list.offsets(i); s < k.list.offsets(i + 1); ++s) {
+      const OwnerShare share = k.template slot<true>(s, o, rp);
+      f += share.force;
+      if constexpr (Friction) t += share.torque;
+    }
+    store(k.out.owned_force, i, f);
+    if constexpr (Friction) store(k.out.owned_torque, i, t);
   }
 };
 

@@ -319,7 +319,9 @@ TEST(Ensemble, ReplicasMustShareWhatTheArraysShare) {
 // owned slots, reverse slots and wall features in another order: the same forces and wall
 // springs to round-off (three steps on, the states differ by the round-off of the first
 // step's sums; on the H200 the springs differed in their last digits). On a host backend the
-// lanes run one after the other, on a GPU in parallel.
+// lanes run one after the other, on a GPU in parallel. A host backend's default layout also
+// runs the pair pass by owner (PairForcesByOwner), so there block 64 with one lane checks that
+// pass against the one with a slot per work item.
 TEST(LaunchShape, LanesSumTheForcesOfOneThreadPerGrain) {
   const SystemSpec base = hopper(0.03, 9.81, 1e8, 5e-6, 1);
   Engine flowing(base);
