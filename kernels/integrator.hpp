@@ -103,7 +103,7 @@ struct GatherAndKick {
   ReplicaTable replicas;
   bool kick;  // false: a force evaluation without the closing half-kick
   // The pair pass ran by owner (PairForcesByOwner): a grain's weight and own slots are summed
-  // already, in pairs.owned_force and owned_torque.
+  // already, in pairs.owned_force and owned_torque, and its reverse slots lie in a row.
   bool owned_sums = false;
 
   // What the gather reads of grain i itself, read once.
@@ -134,7 +134,8 @@ struct GatherAndKick {
       }
     }
     for (int k = list.reverse_offsets(i); k < list.reverse_offsets(i + 1); ++k) {
-      const int s = list.reverse_slots(k);
+      // The pass by owner stored them in reverse order: read in a row.
+      const int s = owned_sums ? k : list.reverse_slots(k);
       f -= load(pairs.force, s);
       if constexpr (PairFriction) t += load(pairs.partner_torque, s);
     }

@@ -220,9 +220,10 @@ struct NeighborList {
   IndexView offsets;   // n + 1: slots of owner i are offsets(i) .. offsets(i+1), by partner id
   IndexView owners;    // capacity
   IndexView partners;  // capacity
-  IndexView reverse_offsets;  // n + 1
-  IndexView reverse_slots;    // capacity: slots whose partner is j, by owner id
-  IndexView reverse_cursor;   // n, workspace of the build
+  IndexView reverse_offsets;   // n + 1
+  IndexView reverse_slots;     // capacity: slots whose partner is j, by owner id
+  IndexView reverse_position;  // capacity: slot s is reverse_slots(reverse_position(s))
+  IndexView reverse_cursor;    // n, workspace of the build
   static constexpr int kStaged = 16;
   Kokkos::View<int* [kStaged], MemSpace> staged;  // n, workspace of the build
   VectorView tangential_spring;                   // capacity, or empty without friction
@@ -247,6 +248,7 @@ struct NeighborList {
       owners = IndexView("silodem::nl_owners", grown);
       partners = IndexView("silodem::nl_partners", grown);
       reverse_slots = IndexView("silodem::nl_reverse_slots", grown);
+      reverse_position = IndexView("silodem::nl_reverse_position", grown);
       if (with_springs) tangential_spring = VectorView("silodem::nl_tangential_spring", grown);
     }
   }
@@ -341,10 +343,12 @@ struct NeighborList {
           const int j = part(s);
           rslot(roff(j) + Kokkos::atomic_fetch_add(&cursor(j), 1)) = s;
         });
+    auto rpos = reverse_position;
     Kokkos::parallel_for(
         "silodem::nl_reverse_order", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
         KOKKOS_LAMBDA(const int j) {
           insertion_sort(rslot, roff(j), roff(j + 1), [&](int v) { return ids(own(v)); });
+          for (int k = roff(j); k < roff(j + 1); ++k) rpos(rslot(k)) = k;
         });
   }
 

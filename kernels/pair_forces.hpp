@@ -15,6 +15,8 @@ namespace silodem {
 
 // What each listed pair exerts, per slot (zero for a pair that does not touch).
 struct PairForceBuffers {
+  // Per slot, or with the pass by owner per reverse position (the partner's gather then reads
+  // its slots in a row, not scattered over the owners' slots).
   VectorView force;           // on the owner; the partner gets the opposite
   VectorView owner_torque;    // empty without friction; unused by the pass by owner
   VectorView partner_torque;  // empty without friction
@@ -110,12 +112,14 @@ struct PairForces {
     const int j = list.partners(s);
     const real rj = p.radius(j);
     PairContact c;
+    // Where the partner's gather reads this slot.
+    const int k = ByOwner ? list.reverse_position(s) : s;
     if (!pair_contact<Periodic>(box, o.x, load(p.position, j), o.r, rj, o.v, load(p.velocity, j),
                                 o.w, load(p.angular_velocity, j), c)) {
-      store(out.force, s, Vec3{0, 0, 0});
+      store(out.force, k, Vec3{0, 0, 0});
       if constexpr (Friction) {
         if constexpr (!ByOwner) store(out.owner_torque, s, Vec3{0, 0, 0});
-        store(out.partner_torque, s, Vec3{0, 0, 0});
+        store(out.partner_torque, k, Vec3{0, 0, 0});
         // The contact has opened (or never closed): its history is gone. Written only when
         // there is something to erase: most listed pairs that do not touch never did.
         if (list.tangential_spring(s, 0) != 0 || list.tangential_spring(s, 1) != 0 ||
@@ -133,13 +137,13 @@ struct PairForces {
     const ContactForce cf =
         law(c.overlap, c.n, c.v_rel, r_eff, m_eff, spring, advance_springs ? rp.dt : real(0));
     OwnerShare share;
-    store(out.force, s, cf.normal + cf.tangential);
-    share.force = load(out.force, s);
+    store(out.force, k, cf.normal + cf.tangential);
+    share.force = load(out.force, k);
     share.torque = {0, 0, 0};
     if constexpr (Friction) {
       store(list.tangential_spring, s, spring);
       const Vec3 nxt = cross(c.n, cf.tangential);
-      store(out.partner_torque, s, -c.arm_j * nxt);
+      store(out.partner_torque, k, -c.arm_j * nxt);
       if constexpr (ByOwner) {
         // Rounded through storage, as the gather would read it.
         const Vec3 t = -c.arm_i * nxt;
