@@ -55,21 +55,42 @@ struct PairContact {
   Vec3 v_rel;         // contact point of i relative to that of j
 };
 
+// The separation of a listed pair, and whether it touches.
+struct PairSeparation {
+  Vec3 d;  // from j to i, minimum image
+  real r2, reach;
+  KOKKOS_FORCEINLINE_FUNCTION bool touching() const { return r2 < reach * reach; }
+};
+
+template <bool Periodic>
+KOKKOS_FORCEINLINE_FUNCTION PairSeparation pair_separation(const PeriodicBox& box, Vec3 xi, Vec3 xj,
+                                                           real ri, real rj) {
+  PairSeparation q;
+  q.d = xi - xj;
+  if constexpr (Periodic) q.d = box.minimum_image(q.d);
+  q.r2 = norm2(q.d);
+  q.reach = ri + rj;
+  return q;
+}
+
+// The contact of a touching pair; the velocities are read only once it is known to touch.
+KOKKOS_FORCEINLINE_FUNCTION void pair_kinematics(const PairSeparation& q, real ri, real rj, Vec3 vi,
+                                                 Vec3 vj, Vec3 wi, Vec3 wj, PairContact& c) {
+  const real dist = Kokkos::sqrt(q.r2);
+  c.n = (1.0 / dist) * q.d;
+  c.overlap = q.reach - dist;
+  c.arm_i = ri - 0.5 * c.overlap;
+  c.arm_j = rj - 0.5 * c.overlap;
+  c.v_rel = vi - vj - cross(c.arm_i * wi + c.arm_j * wj, c.n);
+}
+
 template <bool Periodic>
 KOKKOS_FORCEINLINE_FUNCTION bool pair_contact(const PeriodicBox& box, Vec3 xi, Vec3 xj, real ri,
                                               real rj, Vec3 vi, Vec3 vj, Vec3 wi, Vec3 wj,
                                               PairContact& c) {
-  Vec3 d = xi - xj;
-  if constexpr (Periodic) d = box.minimum_image(d);
-  const real r2 = norm2(d);
-  const real rs = ri + rj;
-  if (r2 >= rs * rs) return false;
-  const real dist = Kokkos::sqrt(r2);
-  c.n = (1.0 / dist) * d;
-  c.overlap = rs - dist;
-  c.arm_i = ri - 0.5 * c.overlap;
-  c.arm_j = rj - 0.5 * c.overlap;
-  c.v_rel = vi - vj - cross(c.arm_i * wi + c.arm_j * wj, c.n);
+  const PairSeparation q = pair_separation<Periodic>(box, xi, xj, ri, rj);
+  if (!q.touching()) return false;
+  pair_kinematics(q, ri, rj, vi, vj, wi, wj, c);
   return true;
 }
 
@@ -114,8 +135,8 @@ struct PairForces {
     PairContact c;
     // Where the partner's gather reads this slot.
     const int k = ByOwner ? list.reverse_position(s) : s;
-    if (!pair_contact<Periodic>(box, o.x, load(p.position, j), o.r, rj, o.v, load(p.velocity, j),
-                                o.w, load(p.angular_velocity, j), c)) {
+    const PairSeparation q = pair_separation<Periodic>(box, o.x, load(p.position, j), o.r, rj);
+    if (!q.touching()) {
       store(out.force, k, Vec3{0, 0, 0});
       if constexpr (Friction) {
         if constexpr (!ByOwner) store(out.owner_torque, s, Vec3{0, 0, 0});
@@ -128,6 +149,7 @@ struct PairForces {
       }
       return {{0, 0, 0}, {0, 0, 0}};
     }
+    pair_kinematics(q, o.r, rj, o.v, load(p.velocity, j), o.w, load(p.angular_velocity, j), c);
     deep.check(c.overlap, o.r < rj ? o.r : rj, o.i, j);
     const real r_eff = o.r * rj / (o.r + rj);
     const real m_eff = 1.0 / (o.inv_m + p.inv_mass(j));
