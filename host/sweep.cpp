@@ -340,19 +340,19 @@ SweepPlan load_sweep(const std::string& path, const std::vector<std::string>& ex
     for (size_t i = 0; i < arr->size(); ++i)
       plan.axes.push_back(parse_axis(*arr->get(i)->as_table(), fmt::format("axis[{}]", i)));
   }
-  int replica_axis = -1;
+  int replicas_axis_index = -1;
   for (size_t i = 0; i < plan.axes.size(); ++i) {
     if (plan.axes[i].replicas.empty()) continue;
-    if (replica_axis >= 0)
+    if (replicas_axis_index >= 0)
       throw SweepError(fmt::format(
           "axis[{}].replicas ({}): only one axis may give replicas per value; axis[{}] ({}) does",
-          i, plan.axes[i].key, replica_axis, plan.axes[replica_axis].key));
-    replica_axis = static_cast<int>(i);
+          i, plan.axes[i].key, replicas_axis_index, plan.axes[replicas_axis_index].key));
+    replicas_axis_index = static_cast<int>(i);
   }
-  if (replica_axis >= 0 && sw->contains("replicas"))
+  if (replicas_axis_index >= 0 && sw->contains("replicas"))
     throw SweepError(fmt::format(
         "sweep.replicas and axis[{}].replicas ({}) both give the replicas of a point: keep one",
-        replica_axis, plan.axes[replica_axis].key));
+        replicas_axis_index, plan.axes[replicas_axis_index].key));
   if (plan.avalanches_per_point > 0) {
     // Two sources for one number would leave the reader to guess which one counts.
     auto sets_avalanches = [](const std::string& o) {
@@ -393,8 +393,9 @@ SweepPlan load_sweep(const std::string& path, const std::vector<std::string>& ex
       p.values.push_back(plan.axes[a].values[idx[a]]);
       p.overrides.push_back(plan.axes[a].key + "=" + p.values.back());
     }
-    p.replicas =
-        replica_axis >= 0 ? plan.axes[replica_axis].replicas[idx[replica_axis]] : plan.replicas;
+    p.replicas = replicas_axis_index >= 0
+                     ? plan.axes[replicas_axis_index].replicas[idx[replicas_axis_index]]
+                     : plan.replicas;
     plan.points.push_back(p);
     size_t a = plan.axes.size();
     while (a > 0 && ++idx[a - 1] == plan.axes[a - 1].values.size()) idx[--a] = 0;
@@ -529,8 +530,9 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
       ++done;
       complete = complete && s.value("complete", false);
       wall += s.value("wall_seconds", 0.0);
-      simulated += s.value("simulated_time", 0.0);
-      longest = std::max(longest, s.value("simulated_time", 0.0));
+      const double own = s.value("simulated_time", 0.0);
+      simulated += own;
+      longest = std::max(longest, own);
       pi2 = s.value("pi2", kNaN);
       pi3 = s.value("pi3", kNaN);
       be = s.value("backend", "");

@@ -8,20 +8,19 @@ namespace silodem {
 // Minimum image along periodic axes. Coordinates are wrapped at every list build and move
 // less than half a skin before the next, so a separation is off by at most one period: a
 // compare and a subtraction do, with no rounding call. A non-periodic axis has an infinite
-// half-length, where the correction would vanish; it is skipped instead (the silos are
-// periodic along z alone), by a branch that takes the same way for every pair.
+// half-length and a zero length, where the correction would vanish; it is skipped instead
+// (the silos are periodic along z alone), by a branch that takes the same way for every pair.
 struct PeriodicBox {
   Vec3 length{0, 0, 0};
   Vec3 half_length{Kokkos::Experimental::infinity_v<real>, Kokkos::Experimental::infinity_v<real>,
                    Kokkos::Experimental::infinity_v<real>};
-  bool periodic_x = false, periodic_y = false, periodic_z = false;
   KOKKOS_FORCEINLINE_FUNCTION static real image(real d, real l, real h) {
     return d - l * (static_cast<real>(d > h) - static_cast<real>(d < -h));
   }
   KOKKOS_FORCEINLINE_FUNCTION Vec3 minimum_image(Vec3 d) const {
-    if (periodic_x) d.x = image(d.x, length.x, half_length.x);
-    if (periodic_y) d.y = image(d.y, length.y, half_length.y);
-    if (periodic_z) d.z = image(d.z, length.z, half_length.z);
+    if (length.x > 0) d.x = image(d.x, length.x, half_length.x);
+    if (length.y > 0) d.y = image(d.y, length.y, half_length.y);
+    if (length.z > 0) d.z = image(d.z, length.z, half_length.z);
     return d;
   }
 };

@@ -886,7 +886,6 @@ void Engine::setup_grid(const SystemSpec& spec) {
     (a == 0   ? box_.half_length.x
      : a == 1 ? box_.half_length.y
               : box_.half_length.z) = l > 0 ? 0.5 * l : Kokkos::Experimental::infinity_v<real>;
-    (a == 0 ? box_.periodic_x : a == 1 ? box_.periodic_y : box_.periodic_z) = l > 0;
     periodic_ = periodic_ || grid_.periodic[a];
   }
 }

@@ -158,23 +158,17 @@ struct PairForces {
     const HertzMindlin<Friction> law(rp.pair_law);
     const ContactForce cf =
         law(c.overlap, c.n, c.v_rel, r_eff, m_eff, spring, advance_springs ? rp.dt : real(0));
-    OwnerShare share;
+    // The owner's share rounded through storage, as the gather would read it.
+    OwnerShare share{as_stored(cf.normal + cf.tangential), {0, 0, 0}};
     store(out.force, k, cf.normal + cf.tangential);
-    share.force = load(out.force, k);
-    share.torque = {0, 0, 0};
     if constexpr (Friction) {
       store(list.tangential_spring, s, spring);
       const Vec3 nxt = cross(c.n, cf.tangential);
       store(out.partner_torque, k, -c.arm_j * nxt);
-      if constexpr (ByOwner) {
-        // Rounded through storage, as the gather would read it.
-        const Vec3 t = -c.arm_i * nxt;
-        share.torque = {static_cast<real>(static_cast<stored_real>(t.x)),
-                        static_cast<real>(static_cast<stored_real>(t.y)),
-                        static_cast<real>(static_cast<stored_real>(t.z))};
-      } else {
+      if constexpr (ByOwner)
+        share.torque = as_stored(-c.arm_i * nxt);
+      else
         store(out.owner_torque, s, -c.arm_i * nxt);
-      }
     }
     return share;
   }

@@ -104,4 +104,11 @@ KOKKOS_FORCEINLINE_FUNCTION void store(const V& v, int i, Vec3 a) {
   v(i, 2) = static_cast<S>(a.z);
 }
 
+// A value as a store and a load would bring it back: rounded to the storage scalar.
+KOKKOS_FORCEINLINE_FUNCTION Vec3 as_stored(Vec3 a) {
+  return {static_cast<real>(static_cast<stored_real>(a.x)),
+          static_cast<real>(static_cast<stored_real>(a.y)),
+          static_cast<real>(static_cast<stored_real>(a.z))};
+}
+
 }  // namespace silodem
