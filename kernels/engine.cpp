@@ -1025,9 +1025,14 @@ template <bool F, bool P>
 void Engine::launch_pairs(bool advance) {
   if (pairs_by_owner()) {
     pair_buffers_.reserve_owned(p_.count, F);
-    Kokkos::parallel_for(
-        "silodem::pair_forces", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count),
-        PairForcesByOwner<F, P>{{p_, list_, pair_buffers_, physics_, box_, advance, deep_}});
+    const PairForcesByOwner<F, P> k{{p_, list_, pair_buffers_, physics_, box_, advance, deep_}};
+    if constexpr (host_backend) {
+      const auto policy = thread_range_policy(exec_, pair_ranges_, p_.count);
+      Kokkos::parallel_for("silodem::pair_forces", policy,
+                           OverThreadRanges<decltype(k)>{k, pair_ranges_});
+    } else
+      Kokkos::parallel_for("silodem::pair_forces",
+                           Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count), k);
     return;
   }
   PairForces<F, P> k{p_, list_, pair_buffers_, physics_, box_, advance, deep_};
@@ -1055,6 +1060,15 @@ KickDrift<Silo> Engine::drift_kernel(const SiloHooks& hooks) const {
 
 template <bool PF, bool WF>
 void Engine::launch_gather(bool advance) {
+  if constexpr (host_backend) {
+    if (shape_.ranged()) {
+      const auto k = gather_kernel<PF, WF>(advance);
+      const auto policy = thread_range_policy(exec_, gather_ranges_, p_.count);
+      Kokkos::parallel_for("silodem::gather_walls_kick", policy,
+                           OverThreadRanges<decltype(k)>{k, gather_ranges_});
+      return;
+    }
+  }
   if (shape_.ranged())
     Kokkos::parallel_for("silodem::gather_walls_kick",
                          Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count),
@@ -1070,6 +1084,16 @@ void Engine::launch_gather_drift() {
   SiloHooks next = hooks_;
   next.step = steps_ + 2;
   GatherKickDrift<PF, WF, Silo> k{gather_kernel<PF, WF>(true), drift_kernel<Silo>(next)};
+  if constexpr (host_backend) {
+    if (shape_.ranged()) {
+      const auto policy = thread_range_policy(exec_, gather_ranges_, p_.count);
+      Kokkos::parallel_reduce("silodem::gather_walls_kick_drift", policy,
+                              OverThreadRangesReduce<decltype(k)>{{k, gather_ranges_}},
+                              drift_extremes_);
+      drift_fresh_ = false;
+      return;
+    }
+  }
   if (shape_.ranged())
     Kokkos::parallel_reduce("silodem::gather_walls_kick_drift",
                             Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count), k, drift_extremes_);

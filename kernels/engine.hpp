@@ -18,6 +18,7 @@
 #include "replicas.hpp"
 #include "silo_hooks.hpp"
 #include "system.hpp"
+#include "thread_ranges.hpp"
 #include "wall_forces.hpp"
 
 namespace silodem {
@@ -284,6 +285,8 @@ class Engine {
   long until_look_ = 1;
   void look_soon() { until_look_ = 1; }
   LaunchShape shape_;  // of the pair and gather passes
+  // Host backends: each thread's grains in the pair pass and in the gather, balanced by time.
+  ThreadRanges pair_ranges_, gather_ranges_;
   // Every replica's silo counters as last read back. A protocol's look reads them twice
   // (re-injection, then the crossings), and the protocols whose chunks end at the same step
   // all look: one copy serves them. Stale once the device may have changed them (a step, a

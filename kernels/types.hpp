@@ -35,6 +35,9 @@ using state_real = double;
 using ExecSpace = Kokkos::DefaultExecutionSpace;
 using MemSpace = ExecSpace::memory_space;
 using DeviceType = Kokkos::Device<ExecSpace, MemSpace>;
+// The execution space runs on the host's threads (OpenMP, Serial): no device memory.
+inline constexpr bool host_backend =
+    Kokkos::SpaceAccessibility<Kokkos::HostSpace, MemSpace>::accessible;
 
 using ParticleId = std::int64_t;
 

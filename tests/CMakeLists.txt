@@ -10,7 +10,8 @@ add_executable(silodem_engine_tests
   engine/test_springs.cpp
   engine/test_walls.cpp
   engine/test_conservation.cpp
-  engine/test_ensemble.cpp)
+  engine/test_ensemble.cpp
+  engine/test_thread_ranges.cpp)
 target_link_libraries(silodem_engine_tests PRIVATE silodem_engine silodem_host GTest::gtest)
 gtest_discover_tests(silodem_engine_tests DISCOVERY_MODE PRE_TEST
   PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
