@@ -513,7 +513,7 @@ void Engine::restore(const std::vector<EngineState>& states) {
             "build; the checkpoint is inconsistent");
   }
   list_.build(exec_, grid_, box_, p_, bins_.cell_start, skin_);
-  pair_buffers_.reserve(list_.capacity(), pair_friction_);
+  pair_buffers_.reserve(list_.capacity(), pair_friction_, pairs_by_owner());
   {
     auto off = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.offsets);
     auto hp = Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), list_.partners);
@@ -671,6 +671,7 @@ void Engine::init_common(const std::vector<SystemSpec>& specs) {
     R.physics.active = 1;
   }
   list_.with_springs = old_list_.with_springs = pair_friction_;
+  list_.with_reverse_positions = old_list_.with_reverse_positions = pairs_by_owner();
   build_walls(specs);
   setup_grid(spec);
   for (int r = 1; r < nr; ++r) {
@@ -974,7 +975,7 @@ void Engine::rebuild_replicas(const std::vector<int>& asked) {
   std::swap(p_, scratch_);
   std::swap(list_, old_list_);
   list_.build(exec_, grid_, box_, p_, bins_.cell_start, skin_);
-  pair_buffers_.reserve(list_.capacity(), pair_friction_);
+  pair_buffers_.reserve(list_.capacity(), pair_friction_, pairs_by_owner());
   // old_list_ indexes the grains as they were before the sort, i.e. scratch_.
   list_.transfer_springs(exec_, old_list_, scratch_, p_, bins_.perm);
   for (int r = 0; r < replica_count(); ++r)
@@ -1001,7 +1002,7 @@ void Engine::rebuild_due_replicas(const std::vector<int>& due) {
   }
   std::swap(list_, old_list_);
   list_.build(exec_, grid_, box_, p_, bins_.cell_start, skin_, &old_list_, rebuild_due_);
-  pair_buffers_.reserve(list_.capacity(), pair_friction_);
+  pair_buffers_.reserve(list_.capacity(), pair_friction_, pairs_by_owner());
   list_.transfer_springs(exec_, old_list_, scratch_, p_, bins_.perm, rebuild_due_);
   for (int r = 0; r < nr; ++r)
     if (due[r]) ++rep_[r].rebuilds;

@@ -230,6 +230,9 @@ struct NeighborList {
   int pairs = 0;
   int grains = 0;  // grains it was built for
   bool with_springs = true;
+  // reverse_position is read only by the pass by owner (host backends): without it the build
+  // neither allocates nor fills it.
+  bool with_reverse_positions = true;
 
   int capacity() const { return static_cast<int>(partners.extent(0)); }
 
@@ -248,7 +251,8 @@ struct NeighborList {
       owners = IndexView("silodem::nl_owners", grown);
       partners = IndexView("silodem::nl_partners", grown);
       reverse_slots = IndexView("silodem::nl_reverse_slots", grown);
-      reverse_position = IndexView("silodem::nl_reverse_position", grown);
+      if (with_reverse_positions)
+        reverse_position = IndexView("silodem::nl_reverse_position", grown);
       if (with_springs) tangential_spring = VectorView("silodem::nl_tangential_spring", grown);
     }
   }
@@ -344,11 +348,13 @@ struct NeighborList {
           rslot(roff(j) + Kokkos::atomic_fetch_add(&cursor(j), 1)) = s;
         });
     auto rpos = reverse_position;
+    const bool positions = with_reverse_positions;
     Kokkos::parallel_for(
         "silodem::nl_reverse_order", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
         KOKKOS_LAMBDA(const int j) {
           insertion_sort(rslot, roff(j), roff(j + 1), [&](int v) { return ids(own(v)); });
-          for (int k = roff(j); k < roff(j + 1); ++k) rpos(rslot(k)) = k;
+          if (positions)
+            for (int k = roff(j); k < roff(j + 1); ++k) rpos(rslot(k)) = k;
         });
   }
 

@@ -18,7 +18,7 @@ struct PairForceBuffers {
   // Per slot, or with the pass by owner per reverse position (the partner's gather then reads
   // its slots in a row, not scattered over the owners' slots).
   VectorView force;           // on the owner; the partner gets the opposite
-  VectorView owner_torque;    // empty without friction; unused by the pass by owner
+  VectorView owner_torque;    // empty without friction or with the pass by owner
   VectorView partner_torque;  // empty without friction
   // The pass by owner (host backends): per grain, its weight plus what its own slots exert,
   // summed as the gather would sum them (in `real`, each slot rounded to its storage first).
@@ -33,13 +33,16 @@ struct PairForceBuffers {
           Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::owned_torque"), grains);
   }
 
-  void reserve(int capacity, bool friction) {
+  // by_owner: the pass by owner, which sums the owner's torque itself and stores none.
+  void reserve(int capacity, bool friction, bool by_owner) {
     if (static_cast<int>(force.extent(0)) < capacity)
       force = VectorView(Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::pair_force"),
                          capacity);
-    if (friction && static_cast<int>(owner_torque.extent(0)) < capacity) {
-      owner_torque = VectorView(
-          Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::pair_owner_torque"), capacity);
+    if (friction && static_cast<int>(partner_torque.extent(0)) < capacity) {
+      if (!by_owner)
+        owner_torque = VectorView(
+            Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::pair_owner_torque"),
+            capacity);
       partner_torque = VectorView(
           Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::pair_partner_torque"),
           capacity);
