@@ -1030,7 +1030,7 @@ void Engine::launch_pairs(bool advance) {
     if constexpr (host_backend) {
       const auto policy = thread_range_policy(exec_, pair_ranges_, p_.count);
       Kokkos::parallel_for("silodem::pair_forces", policy,
-                           OverThreadRanges<decltype(k)>{k, pair_ranges_});
+                           OverThreadRanges<decltype(k)>(k, pair_ranges_));
     } else
       Kokkos::parallel_for("silodem::pair_forces",
                            Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count), k);
@@ -1066,7 +1066,7 @@ void Engine::launch_gather(bool advance) {
       const auto k = gather_kernel<PF, WF>(advance);
       const auto policy = thread_range_policy(exec_, gather_ranges_, p_.count);
       Kokkos::parallel_for("silodem::gather_walls_kick", policy,
-                           OverThreadRanges<decltype(k)>{k, gather_ranges_});
+                           OverThreadRanges<decltype(k)>(k, gather_ranges_));
       return;
     }
   }
@@ -1089,7 +1089,7 @@ void Engine::launch_gather_drift() {
     if (shape_.ranged()) {
       const auto policy = thread_range_policy(exec_, gather_ranges_, p_.count);
       Kokkos::parallel_reduce("silodem::gather_walls_kick_drift", policy,
-                              OverThreadRangesReduce<decltype(k)>{{k, gather_ranges_}},
+                              OverThreadRangesReduce<decltype(k)>(k, gather_ranges_),
                               drift_extremes_);
       drift_fresh_ = false;
       return;

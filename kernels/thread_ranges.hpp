@@ -43,11 +43,14 @@ struct ThreadRanges {
   }
 
  private:
+  std::vector<int> target_;  // workspace of rebalance, kept so that a pass allocates nothing
+
   void rebalance(int threads) {
     double total = 0;
     for (int t = 0; t < threads; ++t) total += seconds(t);
     if (!(total > 0)) return;
-    std::vector<int> target(threads + 1);
+    std::vector<int>& target = target_;
+    target.resize(threads + 1);
     target[0] = 0;
     target[threads] = count;
     // Walk the cumulative cost, linear within each range, to each multiple of total/threads.
@@ -75,14 +78,16 @@ struct ThreadRanges {
 template <class F>
 struct OverThreadRanges {
   F f;
-  ThreadRanges ranges;
+  Kokkos::View<const int*, Kokkos::HostSpace> ends;  // of the ThreadRanges
+  Kokkos::View<double*, Kokkos::HostSpace> seconds;
+
+  OverThreadRanges(const F& f_, const ThreadRanges& r) : f(f_), ends(r.ends), seconds(r.seconds) {}
 
   template <class... Value>
   void run(const int t, Value&... v) const {
     const auto start = std::chrono::steady_clock::now();
-    for (int i = ranges.ends(t); i < ranges.ends(t + 1); ++i) f(i, v...);
-    ranges.seconds(t) =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    for (int i = ends(t); i < ends(t + 1); ++i) f(i, v...);
+    seconds(t) = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   }
   void operator()(const int t) const { run(t); }
 };
@@ -92,6 +97,7 @@ template <class F>
 struct OverThreadRangesReduce {
   using value_type = typename F::value_type;
   OverThreadRanges<F> over;
+  OverThreadRangesReduce(const F& f, const ThreadRanges& r) : over(f, r) {}
   void init(value_type& v) const { over.f.init(v); }
   void join(value_type& v, const value_type& o) const { over.f.join(v, o); }
   void final(value_type& v) const { over.f.final(v); }
