@@ -1024,17 +1024,15 @@ void Engine::shift_cell_grid(const Vec3d& offset) {
 
 template <bool F, bool P>
 void Engine::launch_pairs(bool advance) {
-  if (pairs_by_owner()) {
-    pair_buffers_.reserve_owned(p_.count, F);
-    const PairForcesByOwner<F, P> k{{p_, list_, pair_buffers_, physics_, box_, advance, deep_}};
-    if constexpr (host_backend) {
+  if constexpr (host_backend) {
+    if (pairs_by_owner()) {
+      pair_buffers_.reserve_owned(p_.count, F);
+      const PairForcesByOwner<F, P> k{{p_, list_, pair_buffers_, physics_, box_, advance, deep_}};
       const auto policy = thread_range_policy(exec_, pair_ranges_, p_.count);
       Kokkos::parallel_for("silodem::pair_forces", policy,
                            OverThreadRanges<decltype(k)>(k, pair_ranges_));
-    } else
-      Kokkos::parallel_for("silodem::pair_forces",
-                           Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count), k);
-    return;
+      return;
+    }
   }
   PairForces<F, P> k{p_, list_, pair_buffers_, physics_, box_, advance, deep_};
   // A host backend has no thread blocks: there the block size means nothing.

@@ -19,9 +19,7 @@ struct LaunchShape {
     if (!on_device()) return 1;
     return (block > 0 ? block : 128) / lanes;
   }
-  static bool on_device() {
-    return !Kokkos::SpaceAccessibility<Kokkos::HostSpace, MemSpace>::accessible;
-  }
+  static constexpr bool on_device() { return !host_backend; }
 };
 
 using TeamMember = Kokkos::TeamPolicy<ExecSpace>::member_type;
