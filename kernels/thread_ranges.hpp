@@ -2,13 +2,17 @@
 // time of each range. An even split of the grains leaves a thread waiting whenever the two
 // halves differ in cost (walls along one side, a denser part of the pile); a dynamic schedule
 // interleaves the ranges and pays for it in cache lines shared between threads (measured:
-// twice as slow). A grain's result does not depend on which thread computes it, so the
-// trajectory is the same bitwise whatever the split.
+// twice as slow). Balanced on average, the threads still wait for each other at every pass's
+// end, because a pass's time jitters on a shared machine: a thread that is done takes what
+// is left of another's range from its far end, chunk by chunk, away from where the owner
+// works. A grain's result does not depend on which thread computes it, so the trajectory is
+// the same bitwise whatever the split.
 #pragma once
 
 #include <Kokkos_Core.hpp>
 #include <algorithm>
 #include <chrono>
+#include <cstdint>
 #include <vector>
 
 #include "types.hpp"
@@ -16,9 +20,16 @@
 namespace silodem {
 
 struct ThreadRanges {
-  // ends[t] .. ends[t+1] is thread t's range; seconds[t] what it took the last time.
+  // ends[t] .. ends[t+1] is thread t's range; seconds[t] what it took the last time, as
+  // though thread t had done all of it (negative: unknown, the others took all of it).
   Kokkos::View<int*, Kokkos::HostSpace> ends;
   Kokkos::View<double*, Kokkos::HostSpace> seconds;
+  // During a pass, what is still unclaimed of range t: its front in the low and its back in
+  // the high 32 bits, so that the owner (from the front) and a thread that has run out (from
+  // the back) claim with one compare-and-swap and never the same grain. One cache line each.
+  Kokkos::View<std::uint64_t* [8], Kokkos::HostSpace> unclaimed;
+  // Grains thread t took from other ranges in the last pass.
+  Kokkos::View<int*, Kokkos::HostSpace> taken;
   int count = -1;
 
   // Even split on first use or when the thread count changes; rescaled when grains come or
@@ -28,6 +39,9 @@ struct ThreadRanges {
     if (static_cast<int>(seconds.extent(0)) != threads) {
       ends = Kokkos::View<int*, Kokkos::HostSpace>("silodem::thread_range_ends", threads + 1);
       seconds = Kokkos::View<double*, Kokkos::HostSpace>("silodem::thread_range_seconds", threads);
+      unclaimed = Kokkos::View<std::uint64_t* [8], Kokkos::HostSpace>(
+          "silodem::thread_range_unclaimed", threads);
+      taken = Kokkos::View<int*, Kokkos::HostSpace>("silodem::thread_range_taken", threads);
       count = -1;
     }
     if (grains != count) {
@@ -37,17 +51,28 @@ struct ThreadRanges {
       ends(threads) = grains;
       for (int t = 0; t < threads; ++t) seconds(t) = 0;
       count = grains;
-      return;
+    } else {
+      rebalance(threads);
     }
-    rebalance(threads);
+    for (int t = 0; t < threads; ++t) unclaimed(t, 0) = pack(ends(t), ends(t + 1));
   }
+
+  static std::uint64_t pack(int front, int back) {
+    return static_cast<std::uint32_t>(front) |
+           (static_cast<std::uint64_t>(static_cast<std::uint32_t>(back)) << 32);
+  }
+  static int front_of(std::uint64_t u) { return static_cast<int>(u & 0xffffffffu); }
+  static int back_of(std::uint64_t u) { return static_cast<int>(u >> 32); }
 
  private:
   std::vector<int> target_;  // workspace of rebalance, kept so that a pass allocates nothing
 
   void rebalance(int threads) {
     double total = 0;
-    for (int t = 0; t < threads; ++t) total += seconds(t);
+    for (int t = 0; t < threads; ++t) {
+      if (seconds(t) < 0) return;
+      total += seconds(t);
+    }
     if (!(total > 0)) return;
     std::vector<int>& target = target_;
     target.resize(threads + 1);
@@ -74,20 +99,63 @@ struct ThreadRanges {
   }
 };
 
-// f(i) for every grain, thread t taking the range of ThreadRanges t and timing it. Host only.
+// f(i) for every grain: thread t works through range t from its front, timing it, then
+// takes chunks of the other ranges from their backs. Host only.
 template <class F>
 struct OverThreadRanges {
+  // Claims of a few microseconds: the compare-and-swap costs nothing beside them, and what a
+  // thread is left waiting for at the end is at most one of them.
+  static constexpr int chunk = 32;
+
   F f;
   Kokkos::View<const int*, Kokkos::HostSpace> ends;  // of the ThreadRanges
   Kokkos::View<double*, Kokkos::HostSpace> seconds;
+  Kokkos::View<std::uint64_t* [8], Kokkos::HostSpace> unclaimed;
+  Kokkos::View<int*, Kokkos::HostSpace> taken;
 
-  OverThreadRanges(const F& f_, const ThreadRanges& r) : f(f_), ends(r.ends), seconds(r.seconds) {}
+  OverThreadRanges(const F& f_, const ThreadRanges& r)
+      : f(f_), ends(r.ends), seconds(r.seconds), unclaimed(r.unclaimed), taken(r.taken) {}
+
+  // The next chunk of range t, from its front or its back; false once none is left.
+  bool claim(const int t, const bool from_front, int& begin, int& end) const {
+    std::uint64_t* const u = &unclaimed(t, 0);
+    std::uint64_t seen = Kokkos::atomic_load(u);
+    for (;;) {
+      const int front = ThreadRanges::front_of(seen), back = ThreadRanges::back_of(seen);
+      if (front >= back) return false;
+      begin = from_front ? front : std::max(front, back - chunk);
+      end = from_front ? std::min(back, front + chunk) : back;
+      const std::uint64_t next =
+          from_front ? ThreadRanges::pack(end, back) : ThreadRanges::pack(front, begin);
+      const std::uint64_t was = Kokkos::atomic_compare_exchange(u, seen, next);
+      if (was == seen) return true;
+      seen = was;
+    }
+  }
 
   template <class... Value>
   void run(const int t, Value&... v) const {
     const auto start = std::chrono::steady_clock::now();
-    for (int i = ends(t); i < ends(t + 1); ++i) f(i, v...);
-    seconds(t) = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    int begin, end, own = 0;
+    while (claim(t, true, begin, end)) {
+      for (int i = begin; i < end; ++i) f(i, v...);
+      own += end - begin;
+    }
+    const double s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const int n = ends(t + 1) - ends(t);
+    // The part the others took would have cost as much per grain as the part this thread did.
+    seconds(t) = own == n ? s : (own > 0 ? s * n / own : -1.0);
+    const int threads = static_cast<int>(ends.extent(0)) - 1;
+    int took = 0;
+    for (int k = 1; k < threads; ++k) {
+      const int other = (t + k) % threads;
+      while (claim(other, false, begin, end)) {
+        for (int i = begin; i < end; ++i) f(i, v...);
+        took += end - begin;
+      }
+    }
+    taken(t) = took;
   }
   void operator()(const int t) const { run(t); }
 };

@@ -1,10 +1,13 @@
 // The host backends' split of grains over threads (thread_ranges.hpp): the ranges always cover
 // every grain once, in order; their ends move to where the measured times are equal; one pass
-// disturbed by the machine moves them by a bounded step only.
+// disturbed by the machine moves them by a bounded step only; a thread that is done takes
+// chunks from another's range, and every grain is still done exactly once.
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
 #include <numeric>
+#include <set>
 #include <vector>
 
 #include "kernels/thread_ranges.hpp"
@@ -93,6 +96,83 @@ TEST(ThreadRanges, FollowsTheGrainCountAndTheThreadCount) {
   r.prepare(4, 10);
   expect_cover(r, 4, 10);
   EXPECT_EQ(r.ends(2), 5);
+}
+
+// Claims from the front and the back of one range, in any interleaving, never overlap and
+// leave nothing out.
+TEST(ThreadRanges, ClaimsFromBothEndsCoverARangeOnce) {
+  ThreadRanges r;
+  r.prepare(2, 1000);
+  const OverThreadRanges<int> over(0, r);
+  std::vector<int> seen(1000, 0);
+  int begin, end, claims = 0;
+  for (bool front = true;; front = !front) {
+    if (!over.claim(0, front, begin, end)) break;
+    ASSERT_LT(begin, end);
+    EXPECT_LE(end - begin, OverThreadRanges<int>::chunk);
+    for (int i = begin; i < end; ++i) ++seen[i];
+    ++claims;
+  }
+  for (int i = 0; i < 1000; ++i) EXPECT_EQ(seen[i], i < 500 ? 1 : 0) << "grain " << i;
+  EXPECT_EQ(claims, (500 + OverThreadRanges<int>::chunk - 1) / OverThreadRanges<int>::chunk);
+  EXPECT_FALSE(over.claim(0, false, begin, end));
+  // The next pass starts from the whole range again.
+  r.prepare(2, 1000);
+  EXPECT_TRUE(over.claim(0, true, begin, end));
+  EXPECT_EQ(begin, 0);
+}
+
+// Counts how often each grain is done; the first range's grains are slow.
+struct CountVisits {
+  Kokkos::View<int*, Kokkos::HostSpace> visits;
+  int slow_below;
+  void operator()(const int i) const {
+    Kokkos::atomic_inc(&visits(i));
+    if (i < slow_below) {
+      const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(50);
+      while (std::chrono::steady_clock::now() < until) {
+      }
+    }
+  }
+};
+
+// A range that costs far more than the others is partly done by the other threads, each grain
+// exactly once, and the split still moves towards balance (the share the others took is
+// counted as the owner's time).
+TEST(ThreadRanges, IdleThreadsTakeFromAnotherRangeAndDoEachGrainOnce) {
+  using Host = Kokkos::DefaultHostExecutionSpace;
+  const int threads = Host().concurrency();
+  if (threads < 2) GTEST_SKIP() << "one host thread: nothing to take from";
+  const int grains = 1000 * threads;
+  ThreadRanges r;
+  r.prepare(threads, grains);
+  const CountVisits count{Kokkos::View<int*, Kokkos::HostSpace>("visits", grains), 1000};
+  const int before = r.ends(1);
+  for (int pass = 1; pass <= 3; ++pass) {
+    Kokkos::parallel_for("test::over_thread_ranges",
+                         Kokkos::RangePolicy<Host>(Host(), 0, threads, Kokkos::ChunkSize(1)),
+                         OverThreadRanges<CountVisits>(count, r));
+    Host().fence();
+    for (int i = 0; i < grains; ++i) ASSERT_EQ(count.visits(i), pass) << "grain " << i;
+    int taken = 0;
+    for (int t = 1; t < threads; ++t) taken += r.taken(t);
+    // Thread 0 alone would need 50 ms for its range; the others finish theirs at once.
+    EXPECT_GT(taken, 100) << "pass " << pass;
+    EXPECT_GT(r.seconds(0), 0);
+    r.prepare(threads, grains);
+    expect_cover(r, threads, grains);
+  }
+  EXPECT_LT(r.ends(1), before);
+}
+
+// A range the others took entirely says nothing of its cost: the split stays.
+TEST(ThreadRanges, ARangeWithUnknownCostLeavesTheSplit) {
+  ThreadRanges r;
+  r.prepare(2, 1000);
+  r.seconds(0) = -1;
+  r.seconds(1) = 2.0;
+  r.prepare(2, 1000);
+  EXPECT_EQ(r.ends(1), 500);
 }
 
 }  // namespace
