@@ -45,6 +45,9 @@ add_library(silodem_engine STATIC
 target_include_directories(silodem_engine PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(silodem_engine PUBLIC Kokkos::kokkos)
 target_compile_options(silodem_engine PRIVATE $<$<CXX_COMPILER_ID:GNU>:-Wall -Wextra>)
+# Nothing reads errno: without this, g++ guards every square root of the force passes with a
+# test and a branch to libm for a negative argument. Results are the same to the bit.
+target_compile_options(silodem_engine PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-fno-math-errno>)
 # The device scalar (kernels/types.hpp): one per build; `silodem info` and summary.json say
 # which. The accuracy study runs each (perf/accuracy/precision.sh).
 set(SILODEM_PRECISION "double" CACHE STRING "device scalars: double, mixed or float")
