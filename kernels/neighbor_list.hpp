@@ -183,6 +183,19 @@ struct CellStencil {
 
   template <class F>
   KOKKOS_INLINE_FUNCTION void operator()(const int i, F&& f) const {
+    walk<false>(i, f);
+  }
+
+  // f(j, partner) for every grain j of the 27 cells, with no branch on `partner`: the id test
+  // is true for half the candidates, in no order a predictor can learn (host backends).
+  template <class F>
+  KOKKOS_INLINE_FUNCTION void every_candidate(const int i, F&& f) const {
+    walk<true>(i, f);
+  }
+
+ private:
+  template <bool AllCandidates, class F>
+  KOKKOS_INLINE_FUNCTION void walk(const int i, F&& f) const {
     const Vec3 xi = load(x, i);
     const int cx = grid.axis_cell(xi.x, 0), cy = grid.axis_cell(xi.y, 1),
               cz = grid.axis_cell(xi.z, 2);
@@ -200,10 +213,16 @@ struct CellStencil {
           if (sx < 0) continue;
           const int c = base + grid.linear(sx, sy, sz);
           for (int j = start(c); j < start(c + 1); ++j) {
-            if (ids(j) <= idi) continue;
-            const Vec3 d = box.minimum_image(xi - load(x, j));
-            const real cut = ri + rad(j) + skin;
-            if (norm2(d) < cut * cut) f(j);
+            if constexpr (AllCandidates) {
+              const Vec3 d = box.minimum_image(xi - load(x, j));
+              const real cut = ri + rad(j) + skin;
+              f(j, static_cast<bool>((ids(j) > idi) & (norm2(d) < cut * cut)));
+            } else {
+              if (ids(j) <= idi) continue;
+              const Vec3 d = box.minimum_image(xi - load(x, j));
+              const real cut = ri + rad(j) + skin;
+              if (norm2(d) < cut * cut) f(j);
+            }
           }
         }
       }
@@ -225,8 +244,9 @@ struct NeighborList {
   IndexView reverse_position;  // capacity: slot s is reverse_slots(reverse_position(s))
   IndexView reverse_cursor;    // n, workspace of the build
   static constexpr int kStaged = 16;
-  Kokkos::View<int* [kStaged], MemSpace> staged;  // n, workspace of the build
-  VectorView tangential_spring;                   // capacity, or empty without friction
+  // n, workspace of the build; the last column takes the host count's stores past kStaged.
+  Kokkos::View<int * [kStaged + 1], MemSpace> staged;
+  VectorView tangential_spring;  // capacity, or empty without friction
   int pairs = 0;
   int grains = 0;  // grains it was built for
   bool with_springs = true;
@@ -280,7 +300,7 @@ struct NeighborList {
     // One stencil pass counts and keeps the first kStaged partners of each grain; the fill
     // then copies them, and walks the stencil again only for grains that had more.
     if (static_cast<int>(staged.extent(0)) < n)
-      staged = Kokkos::View<int* [kStaged], MemSpace>(
+      staged = Kokkos::View<int * [kStaged + 1], MemSpace>(
           Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::nl_staged_partners"), n);
     auto stage = staged;
     Kokkos::parallel_for(
@@ -291,10 +311,20 @@ struct NeighborList {
             return;
           }
           int c = 0;
-          visit(i, [&](int j) {
-            if (c < kStaged) stage(i, c) = j;
-            ++c;
-          });
+          // A plain `if` on a constant: nvcc refuses a lambda's first capture inside
+          // `if constexpr`.
+          if (host_backend) {
+            // Every candidate is stored at the next free entry, and kept if it is a partner.
+            visit.every_candidate(i, [&](int j, bool partner) {
+              stage(i, c < kStaged ? c : kStaged) = j;
+              c += partner;
+            });
+          } else {
+            visit(i, [&](int j) {
+              if (c < kStaged) stage(i, c) = j;
+              ++c;
+            });
+          }
           off(i) = c;
         });
     int total = 0;

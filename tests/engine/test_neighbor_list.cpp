@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <map>
 #include <memory>
 #include <set>
 
@@ -250,6 +251,30 @@ TEST(NeighborList, MovesAndNewGravityBringTheNextLookForward) {
   EXPECT_EQ(eng.look_count(), 3);
   eng.advance(1);
   EXPECT_EQ(eng.look_count(), 3);  // grains at rest under g: the next look is steps away
+}
+
+// The build keeps the first 16 partners of a grain from its counting walk and walks again for a
+// grain with more: with a skin of 1.2 diameters, grains on both sides of that count, and both
+// paths give the brute-force list.
+TEST(NeighborList, GrainsWithMoreAndFewerPartnersThanTheBuildKeeps) {
+  for (unsigned seed : {4u, 5u}) {
+    SystemSpec s = testing::empty_system();
+    s.domain.min = {-0.06, -0.05, -0.04};
+    s.domain.max = {0.06, 0.05, 0.04};
+    s.domain.periodic = {true, false, true};
+    s.grains = testing::random_gas(400, 0.008, 0.01, s.domain.min, s.domain.max, 0.0, seed,
+                                   s.domain.periodic);
+    s.skin = 0.012;
+    Engine eng(s);
+    const std::set<Pair> listed = listed_pairs(eng);
+    EXPECT_EQ(listed, brute_force(eng.snapshot(), s.domain, s.skin)) << "seed " << seed;
+    std::map<std::int64_t, int> owned;  // a pair belongs to its smaller id
+    for (const Pair& p : listed) ++owned[p.first];
+    int above = 0, at_most = 0;
+    for (const auto& [id, n] : owned) (n > NeighborList::kStaged ? above : at_most) += 1;
+    EXPECT_GT(above, 10) << "seed " << seed;
+    EXPECT_GT(at_most, 10) << "seed " << seed;
+  }
 }
 
 TEST(NeighborList, GrowsBeyondItsFirstCapacity) {
