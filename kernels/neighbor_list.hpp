@@ -208,11 +208,8 @@ struct CellStencil {
       for (int dy = -1; dy <= 1; ++dy) {
         const int sy = grid.shift(cy, dy, 1);
         if (sy < 0) continue;
-        for (int dx = -1; dx <= 1; ++dx) {
-          const int sx = grid.shift(cx, dx, 0);
-          if (sx < 0) continue;
-          const int c = base + grid.linear(sx, sy, sz);
-          for (int j = start(c); j < start(c + 1); ++j) {
+        const auto candidates = [&](const int begin, const int end) {
+          for (int j = begin; j < end; ++j) {
             if constexpr (AllCandidates) {
               const Vec3 d = box.minimum_image(xi - load(x, j));
               const real cut = ri + rad(j) + skin;
@@ -223,6 +220,18 @@ struct CellStencil {
               const real cut = ri + rad(j) + skin;
               if (norm2(d) < cut * cut) f(j);
             }
+          }
+        };
+        // The three cells along x are consecutive in the cell order, so their grains are too:
+        // one run, unless a periodic x wraps around.
+        const int row = base + grid.linear(0, sy, sz);
+        const int lo = cx > 0 ? cx - 1 : 0, hi = cx + 1 < grid.dims[0] ? cx + 1 : cx;
+        if (!grid.periodic[0] || (cx > 0 && cx + 1 < grid.dims[0])) {
+          candidates(start(row + lo), start(row + hi + 1));
+        } else {
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int c = row + grid.shift(cx, dx, 0);
+            candidates(start(c), start(c + 1));
           }
         }
       }
