@@ -210,16 +210,15 @@ struct CellStencil {
         if (sy < 0) continue;
         const auto candidates = [&](const int begin, const int end) {
           for (int j = begin; j < end; ++j) {
-            if constexpr (AllCandidates) {
-              const Vec3 d = box.minimum_image(xi - load(x, j));
-              const real cut = ri + rad(j) + skin;
-              f(j, static_cast<bool>((ids(j) > idi) & (norm2(d) < cut * cut)));
-            } else {
+            if constexpr (!AllCandidates)
               if (ids(j) <= idi) continue;
-              const Vec3 d = box.minimum_image(xi - load(x, j));
-              const real cut = ri + rad(j) + skin;
-              if (norm2(d) < cut * cut) f(j);
-            }
+            const Vec3 d = box.minimum_image(xi - load(x, j));
+            const real cut = ri + rad(j) + skin;
+            const bool near = norm2(d) < cut * cut;
+            if constexpr (AllCandidates)
+              f(j, static_cast<bool>((ids(j) > idi) & near));
+            else if (near)
+              f(j);
           }
         };
         // The three cells along x are consecutive in the cell order, so their grains are too:

@@ -135,12 +135,17 @@ struct OverThreadRanges {
 
   template <class... Value>
   void run(const int t, Value&... v) const {
+    // Every chunk left of `range` from one end; how many grains that was.
+    const auto work_through = [&](const int range, const bool from_front) {
+      int begin, end, done = 0;
+      while (claim(range, from_front, begin, end)) {
+        for (int i = begin; i < end; ++i) f(i, v...);
+        done += end - begin;
+      }
+      return done;
+    };
     const auto start = std::chrono::steady_clock::now();
-    int begin, end, own = 0;
-    while (claim(t, true, begin, end)) {
-      for (int i = begin; i < end; ++i) f(i, v...);
-      own += end - begin;
-    }
+    const int own = work_through(t, true);
     const double s =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     const int n = ends(t + 1) - ends(t);
@@ -148,13 +153,7 @@ struct OverThreadRanges {
     seconds(t) = own == n ? s : (own > 0 ? s * n / own : -1.0);
     const int threads = static_cast<int>(ends.extent(0)) - 1;
     int took = 0;
-    for (int k = 1; k < threads; ++k) {
-      const int other = (t + k) % threads;
-      while (claim(other, false, begin, end)) {
-        for (int i = begin; i < end; ++i) f(i, v...);
-        took += end - begin;
-      }
-    }
+    for (int k = 1; k < threads; ++k) took += work_through((t + k) % threads, false);
     taken(t) = took;
   }
   void operator()(const int t) const { run(t); }

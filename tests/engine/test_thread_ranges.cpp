@@ -7,7 +7,6 @@
 #include <algorithm>
 #include <chrono>
 #include <numeric>
-#include <set>
 #include <vector>
 
 #include "kernels/thread_ranges.hpp"
