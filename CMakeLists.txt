@@ -11,9 +11,18 @@ endif()
 
 option(SILODEM_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(SILODEM_BUILD_PERF "Build the benchmarks in perf/" ON)
-# Host instruction set for the CPU kernels: x86-64-v3 (AVX2 + FMA, CPUs since 2013) by
-# default; "native" for this machine only, "" for the compiler's baseline.
-set(SILODEM_CPU_ARCH "x86-64-v3" CACHE STRING "value of -march= for host code ('' for none)")
+# Host instruction set for the CPU kernels (cmake/HostArch.cmake): "auto" (default) takes the
+# highest x86-64 level the build machine runs (x86-64-v4 = AVX-512 where there is one, else
+# x86-64-v3 = AVX2 + FMA, ...); or name a level or a CPU ("native" for this machine only), or
+# "" for the compiler's baseline.
+set(SILODEM_CPU_ARCH "auto" CACHE STRING "-march= for host code: auto, a level, a CPU, or ''")
+include(cmake/HostArch.cmake)
+silodem_resolve_cpu_arch("${SILODEM_CPU_ARCH}" SILODEM_HOST_MARCH)
+if(SILODEM_HOST_MARCH)
+  message(STATUS "silodem: host code built with -march=${SILODEM_HOST_MARCH}")
+else()
+  message(STATUS "silodem: host code built for the compiler's default instruction set")
+endif()
 
 # Kokkos_ROOT (cache or environment) wins; otherwise the preset's default prefix.
 if(NOT DEFINED Kokkos_ROOT AND NOT DEFINED ENV{Kokkos_ROOT} AND SILODEM_DEFAULT_KOKKOS_ROOT)
@@ -60,10 +69,13 @@ elseif(NOT SILODEM_PRECISION STREQUAL "double")
   message(FATAL_ERROR
     "SILODEM_PRECISION = '${SILODEM_PRECISION}': allowed values are double, mixed, float")
 endif()
-if(SILODEM_CPU_ARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+if(SILODEM_HOST_MARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   # For a CUDA Kokkos this reaches the host compiler through nvcc_wrapper.
-  target_compile_options(silodem_engine PUBLIC -march=${SILODEM_CPU_ARCH})
+  target_compile_options(silodem_engine PUBLIC -march=${SILODEM_HOST_MARCH})
 endif()
+# `silodem info` and summary.json say which, so a figure names the instruction set it ran on.
+set_property(SOURCE kernels/simulation.cpp APPEND PROPERTY COMPILE_DEFINITIONS
+             "SILODEM_HOST_MARCH=\"${SILODEM_HOST_MARCH}\"")
 
 # Host code: scenes, I/O, statistics, CLI. Plain C++, no Kokkos headers.
 # The default scene of `silodem run` with no scene file, compiled in so that the binary

@@ -44,6 +44,7 @@ nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const T
   j["kind"] = scene.kind;
   j["backend"] = Runtime::backend();
   j["precision"] = Runtime::precision();
+  j["host_instruction_set"] = Runtime::host_instruction_set();
   j["concurrency"] = Runtime::concurrency();
   j["grains"] = sim.grain_count(replica);
   j["steps"] = sim.step_count(replica);

@@ -1749,8 +1749,9 @@ GrainSnapshot Engine::snapshot(int r) const {
 }
 
 GrainKinematics Engine::motion(int r) const {
-  const auto [b, e] = block(r);
-  const int n = e - b;
+  // Not a structured binding: the lambda below captures b (C++17 forbids that; clang refuses).
+  const int b = block(r).first;
+  const int n = block(r).second - b;
   GrainRows& staged = motion_rows_;
   staged.reserve(n);
   const Particles all = p_;

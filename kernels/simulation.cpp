@@ -24,6 +24,15 @@ std::string Runtime::precision() {
 #endif
 }
 
+std::string Runtime::host_instruction_set() {
+#ifdef SILODEM_HOST_MARCH
+  const std::string march = SILODEM_HOST_MARCH;
+  return march.empty() ? "compiler default" : "-march=" + march;
+#else
+  return "compiler default";
+#endif
+}
+
 std::string Runtime::backend() {
   return ExecSpace::name();
 }
@@ -49,6 +58,7 @@ std::string Runtime::describe() {
   o << "default execution space: " << ExecSpace::name() << "\n";
   o << "concurrency: " << ExecSpace().concurrency() << "\n";
   o << "precision: " << precision() << "\n";
+  o << "host instruction set: " << host_instruction_set() << "\n";
   o << "\nKokkos configuration:\n";
   Kokkos::print_configuration(o, false);
   return o.str();

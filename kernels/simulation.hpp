@@ -23,6 +23,8 @@ class Runtime {
   // "double", "mixed" or "float": the device scalars this engine was built with
   // (SILODEM_PRECISION).
   static std::string precision();
+  // The -march= the CPU kernels were built with (cmake/HostArch.cmake).
+  static std::string host_instruction_set();
   // Human-readable description: version, backends, default space, threads or devices.
   static std::string describe();
   static int concurrency();
