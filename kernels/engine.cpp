@@ -1031,6 +1031,7 @@ void Engine::launch_pairs(bool advance) {
       const auto policy = thread_range_policy(exec_, pair_ranges_, p_.count);
       Kokkos::parallel_for("silodem::pair_forces", policy,
                            OverThreadRanges<decltype(k)>(k, pair_ranges_));
+      exec_.fence("silodem::thread_ranges_done");  // k goes out of scope
       return;
     }
   }
@@ -1065,6 +1066,7 @@ void Engine::launch_gather(bool advance) {
       const auto policy = thread_range_policy(exec_, gather_ranges_, p_.count);
       Kokkos::parallel_for("silodem::gather_walls_kick", policy,
                            OverThreadRanges<decltype(k)>(k, gather_ranges_));
+      exec_.fence("silodem::thread_ranges_done");  // k goes out of scope
       return;
     }
   }
@@ -1089,6 +1091,7 @@ void Engine::launch_gather_drift() {
       Kokkos::parallel_reduce("silodem::gather_walls_kick_drift", policy,
                               OverThreadRangesReduce<decltype(k)>(k, gather_ranges_),
                               drift_extremes_);
+      exec_.fence("silodem::thread_ranges_done");  // k goes out of scope
       drift_fresh_ = false;
       return;
     }

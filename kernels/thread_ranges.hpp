@@ -100,21 +100,24 @@ struct ThreadRanges {
 };
 
 // f(i) for every grain: thread t works through range t from its front, timing it, then
-// takes chunks of the other ranges from their backs. Host only.
+// takes chunks of the other ranges from their backs. Host only. It holds the kernel by
+// address, because a launch copies its functor several times and each copy of a View counts
+// a reference with two atomic operations: a pass's kernel holds a few dozen Views. The kernel
+// must outlive the launch (the caller fences before it goes).
 template <class F>
 struct OverThreadRanges {
   // Claims of a few microseconds: the compare-and-swap costs nothing beside them, and what a
   // thread is left waiting for at the end is at most one of them.
   static constexpr int chunk = 32;
 
-  F f;
+  const F* f;
   Kokkos::View<const int*, Kokkos::HostSpace> ends;  // of the ThreadRanges
   Kokkos::View<double*, Kokkos::HostSpace> seconds;
   Kokkos::View<std::uint64_t* [8], Kokkos::HostSpace> unclaimed;
   Kokkos::View<int*, Kokkos::HostSpace> taken;
 
   OverThreadRanges(const F& f_, const ThreadRanges& r)
-      : f(f_), ends(r.ends), seconds(r.seconds), unclaimed(r.unclaimed), taken(r.taken) {}
+      : f(&f_), ends(r.ends), seconds(r.seconds), unclaimed(r.unclaimed), taken(r.taken) {}
 
   // The next chunk of range t, from its front or its back; false once none is left.
   bool claim(const int t, const bool from_front, int& begin, int& end) const {
@@ -139,7 +142,7 @@ struct OverThreadRanges {
     const auto work_through = [&](const int range, const bool from_front) {
       int begin, end, done = 0;
       while (claim(range, from_front, begin, end)) {
-        for (int i = begin; i < end; ++i) f(i, v...);
+        for (int i = begin; i < end; ++i) (*f)(i, v...);
         done += end - begin;
       }
       return done;
@@ -165,9 +168,9 @@ struct OverThreadRangesReduce {
   using value_type = typename F::value_type;
   OverThreadRanges<F> over;
   OverThreadRangesReduce(const F& f, const ThreadRanges& r) : over(f, r) {}
-  void init(value_type& v) const { over.f.init(v); }
-  void join(value_type& v, const value_type& o) const { over.f.join(v, o); }
-  void final(value_type& v) const { over.f.final(v); }
+  void init(value_type& v) const { over.f->init(v); }
+  void join(value_type& v, const value_type& o) const { over.f->join(v, o); }
+  void final(value_type& v) const { over.f->final(v); }
   void operator()(const int t, value_type& v) const { over.run(t, v); }
 };
 

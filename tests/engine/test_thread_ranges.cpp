@@ -102,7 +102,8 @@ TEST(ThreadRanges, FollowsTheGrainCountAndTheThreadCount) {
 TEST(ThreadRanges, ClaimsFromBothEndsCoverARangeOnce) {
   ThreadRanges r;
   r.prepare(2, 1000);
-  const OverThreadRanges<int> over(0, r);
+  const int no_kernel = 0;  // claims alone: the kernel is never called
+  const OverThreadRanges<int> over(no_kernel, r);
   std::vector<int> seen(1000, 0);
   int begin, end, claims = 0;
   for (bool front = true;; front = !front) {
