@@ -54,7 +54,7 @@ def outputs():
     check(r.returncode == 0, f"good run exited {r.returncode}: {r.stderr}")
     summary = json.load(open(os.path.join(out, "summary.json")))
     for key in ["steps", "simulated_time", "wall_seconds", "particle_steps_per_second",
-                "backend", "timestep", "rayleigh_time"]:
+                "backend", "timestep", "rayleigh_time", "host_instruction_set"]:
         check(key in summary, f"summary.json lacks {key}")
     check(summary["complete"] is True, "summary not marked complete")
     check(abs(summary["simulated_time"] - 0.02) <= summary["timestep"], "simulated time")
@@ -579,6 +579,10 @@ def info():
     check(r.returncode == 0, "info failed")
     check("Kokkos version: 4." in r.stdout, "no Kokkos version")
     check("default execution space:" in r.stdout, "no execution space")
+    isa = [l.split(":", 1)[1].strip() for l in r.stdout.splitlines()
+           if l.startswith("host instruction set:")]
+    check(len(isa) == 1 and (isa[0] == "compiler default" or isa[0].startswith("-march=")),
+          f"host instruction set line: {isa}")
 
 
 os.makedirs(work, exist_ok=True)
