@@ -69,7 +69,7 @@ elseif(NOT SILODEM_PRECISION STREQUAL "double")
   message(FATAL_ERROR
     "SILODEM_PRECISION = '${SILODEM_PRECISION}': allowed values are double, mixed, float")
 endif()
-if(SILODEM_HOST_MARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+if(SILODEM_HOST_MARCH)
   # For a CUDA Kokkos this reaches the host compiler through nvcc_wrapper.
   target_compile_options(silodem_engine PUBLIC -march=${SILODEM_HOST_MARCH})
 endif()

@@ -2,13 +2,17 @@
 # and takes the highest x86-64 level it supports (v4 = AVX-512, v3 = AVX2 + FMA, v2): the
 # binary then runs on this machine and on any of that level or above. On a cluster whose
 # login node differs from its compute nodes, build on a compute node or name the level.
+# Off x86-64 there is no -march= to give: the result is "" whatever was asked.
 function(silodem_resolve_cpu_arch requested out)
-  if(NOT requested STREQUAL "auto")
-    set(${out} "${requested}" PARENT_SCOPE)
+  if(NOT CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+    if(requested AND NOT requested STREQUAL "auto")
+      message(STATUS "silodem: SILODEM_CPU_ARCH=${requested} ignored on ${CMAKE_SYSTEM_PROCESSOR}")
+    endif()
+    set(${out} "" PARENT_SCOPE)
     return()
   endif()
-  if(NOT CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
-    set(${out} "" PARENT_SCOPE)
+  if(NOT requested STREQUAL "auto")
+    set(${out} "${requested}" PARENT_SCOPE)
     return()
   endif()
   if(CMAKE_CROSSCOMPILING)

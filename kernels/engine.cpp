@@ -1753,8 +1753,9 @@ GrainSnapshot Engine::snapshot(int r) const {
 
 GrainKinematics Engine::motion(int r) const {
   // Not a structured binding: the lambda below captures b (C++17 forbids that; clang refuses).
-  const int b = block(r).first;
-  const int n = block(r).second - b;
+  const Kokkos::pair<int, int> range = block(r);
+  const int b = range.first;
+  const int n = range.second - b;
   GrainRows& staged = motion_rows_;
   staged.reserve(n);
   const Particles all = p_;
