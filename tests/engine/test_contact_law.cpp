@@ -63,6 +63,36 @@ TEST(ContactLaw, SpringFollowsTheRotatingContactFrame) {
   EXPECT_NEAR(spring.y, 0.0, roundoff(1e-9 * s0));
 }
 
+TEST(ContactLaw, SpringKeepsItsLengthOnBothSidesOfTheSeries) {
+  // A spring tilted out of the tangent plane by theta is brought back with its length. The law
+  // uses a series for the rescaling when x = sin^2(theta) < 1e-4 and the exact root above: on
+  // both sides, and right at the switch, the length must come back to a few units of round-off.
+  const HertzMindlin<true> law(constants(1e6));
+  const double s0 = 1e-7;
+  for (const double x : {1e-12, 1e-8, 1e-6, 0.999e-4, 1.001e-4, 1e-3, 0.1, 0.5, 0.9}) {
+    const double th = std::asin(std::sqrt(x));
+    Vec3 spring{s0 * std::sin(th), s0 * std::cos(th), 0};
+    law(1e-6, {1, 0, 0}, {0, 0, 0}, 0.0025, 3e-4, spring, 0.0);
+    EXPECT_NEAR(norm(spring), s0, roundoff(4e-16 * s0 / std::cos(th))) << "x = " << x;
+    EXPECT_NEAR(spring.y, s0, roundoff(4e-16 * s0 / std::cos(th))) << "x = " << x;
+    EXPECT_NEAR(spring.x, 0.0, roundoff(2e-16 * s0)) << "x = " << x;
+  }
+}
+
+TEST(ContactLaw, SpringFollowsLargeTurnsOfTheFrame) {
+  // The same quarter turn as above in 10 steps of 9 degrees (x = 0.024 each, the exact path).
+  const HertzMindlin<true> law(constants(1e6));
+  const double s0 = 1e-7;
+  Vec3 spring{0, s0, 0};
+  for (int k = 1; k <= 10; ++k) {
+    const double th = 0.5 * M_PI * k / 10;
+    law(1e-6, {std::cos(th), std::sin(th), 0}, {0, 0, 0}, 0.0025, 3e-4, spring, 1e-6);
+  }
+  EXPECT_NEAR(norm(spring), s0, roundoff(1e-14 * s0));
+  EXPECT_NEAR(spring.x, -s0, roundoff(1e-14 * s0));
+  EXPECT_NEAR(spring.y, 0.0, roundoff(1e-14 * s0));
+}
+
 TEST(ContactLaw, CoulombLimitCapsForceAndSpring) {
   const double mu = 0.5;
   const ContactConstants c = constants(mu);
