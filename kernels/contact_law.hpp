@@ -68,18 +68,9 @@ struct HertzMindlin {
       Vec3 s = tangential_spring;
       const real len2 = norm2(s);
       if (len2 > 0) {
-        const real sn = dot(s, n);
-        s -= sn * n;
-        // The length is restored by 1/sqrt(1 - x), x = sn^2/len2. The frame turns little in a
-        // step, so a series (error below 3e-17 for x < 1e-4) keeps a root and a division off
-        // the contact's longest chain; 1/len2 waits only on the stored spring.
-        const real x = sn * sn * (1.0 / len2);
-        if (x < 1e-4) {
-          s = s * (1.0 + x * (0.5 + x * (0.375 + x * 0.3125)));
-        } else {
-          const real proj2 = norm2(s);
-          if (proj2 > 0) s = s * Kokkos::sqrt(len2 / proj2);
-        }
+        s -= dot(s, n) * n;
+        const real proj2 = norm2(s);
+        if (proj2 > 0) s = s * Kokkos::sqrt(len2 / proj2);
       }
       s += dt * vt;
       Vec3 ft = -kt * s - gt * vt;

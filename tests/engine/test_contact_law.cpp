@@ -63,10 +63,9 @@ TEST(ContactLaw, SpringFollowsTheRotatingContactFrame) {
   EXPECT_NEAR(spring.y, 0.0, roundoff(1e-9 * s0));
 }
 
-TEST(ContactLaw, SpringKeepsItsLengthOnBothSidesOfTheSeries) {
-  // A spring tilted out of the tangent plane by theta is brought back with its length. The law
-  // uses a series for the rescaling when x = sin^2(theta) < 1e-4 and the exact root above: on
-  // both sides, and right at the switch, the length must come back to a few units of round-off.
+TEST(ContactLaw, SpringKeepsItsLengthAtAnyTilt) {
+  // A spring tilted out of the tangent plane by theta (x = sin^2 theta from 1e-12 to 0.9) is
+  // brought back into the plane with its length, to a few units of round-off.
   const HertzMindlin<true> law(constants(1e6));
   const double s0 = 1e-7;
   for (const double x : {1e-12, 1e-8, 1e-6, 0.999e-4, 1.001e-4, 1e-3, 0.1, 0.5, 0.9}) {
@@ -80,7 +79,7 @@ TEST(ContactLaw, SpringKeepsItsLengthOnBothSidesOfTheSeries) {
 }
 
 TEST(ContactLaw, SpringFollowsLargeTurnsOfTheFrame) {
-  // The same quarter turn as above in 10 steps of 9 degrees (x = 0.024 each, the exact path).
+  // The same quarter turn as above in 10 steps of 9 degrees each.
   const HertzMindlin<true> law(constants(1e6));
   const double s0 = 1e-7;
   Vec3 spring{0, s0, 0};
