@@ -32,6 +32,7 @@ gtest_discover_tests(silodem_host_tests DISCOVERY_MODE PRE_TEST)
 # Silo scenes on the real engine, through the Kokkos-free facade. Plain C++.
 add_executable(silodem_silo_tests silo/main.cpp silo/test_silo.cpp)
 target_link_libraries(silodem_silo_tests PRIVATE silodem_host GTest::gtest)
+target_compile_definitions(silodem_silo_tests PRIVATE SILODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(silodem_silo_tests DISCOVERY_MODE PRE_TEST
   PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
 

@@ -4,7 +4,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <set>
+#include <sstream>
 
 #include "host/protocol.hpp"
 #include "host/scene.hpp"
@@ -167,6 +169,32 @@ TEST(SiloRun, ReinjectionConservesGrainsWithoutOverlap) {
     EXPECT_GT(x[2], -sc.silo.geometry.outlet_depth - 10 * d);
     EXPECT_LT(x[2], sc.silo.geometry.height);
   }
+}
+
+TEST(SiloRun, ReferencePileComesToRest) {
+  // The reference quasi-2D silo's pile must come to rest for the protocol to leave SETTLE
+  // (kinetic energy, spin included, below 1e-9 J). Sliding and damping dissipate at every
+  // contact, with one exception the law allows: a grain spinning about the line through its
+  // two contacts slides at neither, and Hertz-Mindlin has no twisting resistance, so it spins
+  // on. Whether the settling pile leaves such a grain depends on the details of the
+  // trajectory. At the scene's seed the pile settles (at three seeds, 1.4-3.9 s after the
+  // start); 8 s is the bound here. A change of round-off in the tangential spring's rescaling
+  // (withdrawn, perf/RESULTS.md, "Fewer roots per contact") left such spinners at all three
+  // seeds, and the README's main job never left SETTLE: this test catches that.
+  std::ifstream in(std::string(SILODEM_SOURCE_DIR) + "/silo/scenes/quasi2d.toml");
+  ASSERT_TRUE(in) << "silo/scenes/quasi2d.toml not found";
+  std::stringstream text;
+  text << in.rdbuf();
+  Scene sc = parse_scene(text.str(), "quasi2d.toml", ".");
+  sc.silo.protocol.settle_max_time = 8;  // past it the protocol stops with an error
+  SiloSession run(sc);
+  ProtocolState last = ProtocolState::fill;
+  while (run.proto.state() == ProtocolState::fill || run.proto.state() == ProtocolState::settle) {
+    last = run.proto.state();
+    ASSERT_TRUE(run.proto.advance()) << "the protocol stopped in " << state_name(last);
+  }
+  EXPECT_EQ(run.proto.state(), ProtocolState::flow);
+  EXPECT_LT(run.sim.time(), 8.0 + 2.0) << "fill and settle took too long";
 }
 
 }  // namespace
