@@ -79,7 +79,7 @@ TEST(ContactLaw, SpringKeepsItsLengthAtAnyTilt) {
 }
 
 TEST(ContactLaw, SpringFollowsLargeTurnsOfTheFrame) {
-  // The same quarter turn as above in 10 steps of 9 degrees each.
+  // The quarter turn of SpringFollowsTheRotatingContactFrame in 10 steps of 9 degrees each.
   const HertzMindlin<true> law(constants(1e6));
   const double s0 = 1e-7;
   Vec3 spring{0, s0, 0};

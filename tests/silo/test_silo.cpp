@@ -4,9 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
 #include <set>
-#include <sstream>
 
 #include "host/protocol.hpp"
 #include "host/scene.hpp"
@@ -181,12 +179,9 @@ TEST(SiloRun, ReferencePileComesToRest) {
   // start); 8 s is the bound here. A change of round-off in the tangential spring's rescaling
   // (withdrawn, perf/RESULTS.md, "Fewer roots per contact") left such spinners at all three
   // seeds, and the README's main job never left SETTLE: this test catches that.
-  std::ifstream in(std::string(SILODEM_SOURCE_DIR) + "/silo/scenes/quasi2d.toml");
-  ASSERT_TRUE(in) << "silo/scenes/quasi2d.toml not found";
-  std::stringstream text;
-  text << in.rdbuf();
-  Scene sc = parse_scene(text.str(), "quasi2d.toml", ".");
-  sc.silo.protocol.settle_max_time = 8;  // past it the protocol stops with an error
+  // Past settle_max_time the protocol stops with an error that names the moving grains.
+  const Scene sc = load_scene(std::string(SILODEM_SOURCE_DIR) + "/silo/scenes/quasi2d.toml",
+                              {"protocol.settle_max_time=8"});
   SiloSession run(sc);
   ProtocolState last = ProtocolState::fill;
   while (run.proto.state() == ProtocolState::fill || run.proto.state() == ProtocolState::settle) {
