@@ -505,8 +505,9 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
       j["own_simulated_time"] = me.dev->step() * me.dev->timestep();
     }
     if (!me.error.empty()) j["stop_reason"] = me.error;
-    for (const char* key : {"seed", "mean_avalanche", "stderr_avalanche", "n_avalanches",
-                            "mean_flow_rate", "pi2", "pi3", "timestep", "simulated_time"})
+    for (const char* key :
+         {"seed", "mean_avalanche", "stderr_avalanche", "n_avalanches", "mean_flow_rate", "pi2",
+          "pi3", "timestep", "simulated_time", "settled"})
       if (me.summary.contains(key)) j[key] = me.summary[key];
     listed.push_back(j);
   }
@@ -547,20 +548,27 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     for (int k = 0; k < n; ++k) {
       const nlohmann::json& j = listed[k];
       std::fprintf(
-          stderr, "  replica %3d  <s> = %s%s\n", k,
+          stderr, "  replica %3d  <s> = %s%s%s\n", k,
           j.contains("mean_avalanche")
               ? fmt::format("{:.4g} +- {:.2g} ({} avalanches)", j["mean_avalanche"].get<double>(),
                             j["stderr_avalanche"].get<double>(), j["n_avalanches"].get<long>())
                     .c_str()
               : "-",
           j.contains("stop_reason") ? ("  stopped: " + j["stop_reason"].get<std::string>()).c_str()
-                                    : "");
+                                    : "",
+          j.value("settled", true) ? "" : "  (opened unsettled: protocol.settle_timeout)");
     }
     std::fprintf(stderr,
                  "silodem: %zu replicas, %ld steps in %.4g s wall (%.3g particle-steps/s over the "
                  "ensemble); %s\n",
                  live.size(), sim.ensemble_step_count(), w,
                  psteps / std::max(compute_seconds, 1e-12), records.front().c_str());
+  } else {
+    // Quiet drops the progress, not why a replica stopped short.
+    for (int k = 0; k < n; ++k)
+      if (listed[k].contains("stop_reason"))
+        std::fprintf(stderr, "silodem: replica %d stopped early: %s\n", k,
+                     listed[k]["stop_reason"].get<std::string>().c_str());
   }
   return exit_code;
 }

@@ -121,6 +121,15 @@ bool Protocol::clogged_early() {
   return true;
 }
 
+void Protocol::open_orifice(double kinetic_energy) {
+  settle_end_kinetic_energy_ = kinetic_energy;
+  dev_.set_orifice_open(true);
+  enter(ProtocolState::flow);
+  window_start_ = dev_.step();
+  last_activity_ = -1;
+  net_base_ = net(dev_.counters());
+}
+
 bool Protocol::advance() {
   const double dt = dev_.timestep();
   long now = dev_.step();
@@ -159,19 +168,24 @@ bool Protocol::advance() {
       now = dev_.step();
       const double ke = dev_.kinetic_energy();
       if (ke < p_.settle_kinetic_energy) {
-        dev_.set_orifice_open(true);
-        enter(ProtocolState::flow);
-        window_start_ = now;
-        last_activity_ = -1;
-        net_base_ = net(dev_.counters());
+        open_orifice(ke);
       } else if ((now - state_start_) * dt >= p_.settle_max_time) {
-        const std::string where = dev_.describe_kinetic_energy();
-        stop_reason_ = fmt::format(
-            "settle: the kinetic energy is still {:.3g} J after protocol.settle_max_time = {} s, "
-            "above protocol.settle_kinetic_energy = {:.3g} J{}. Fix: raise "
-            "protocol.settle_kinetic_energy above what these grains hold, or "
-            "protocol.settle_max_time; a higher restitution also settles more slowly",
+        std::string where = dev_.describe_kinetic_energy();
+        if (!where.empty() && where.back() == '.') where.pop_back();  // a sentence follows
+        const std::string what = fmt::format(
+            "the kinetic energy is still {:.3g} J after protocol.settle_max_time = {} s, above "
+            "protocol.settle_kinetic_energy = {:.3g} J{}",
             ke, p_.settle_max_time, p_.settle_kinetic_energy, where.empty() ? "" : ": " + where);
+        if (p_.settle_open_at_cap) {
+          unsettled_ = what;
+          open_orifice(ke);
+          return true;
+        }
+        stop_reason_ = fmt::format(
+            "settle: {}. Fix: raise protocol.settle_kinetic_energy above what these grains hold, "
+            "or protocol.settle_max_time, or open the orifice at the cap with "
+            "protocol.settle_timeout = \"open\"; a higher restitution also settles more slowly",
+            what);
         enter(ProtocolState::done);
         throw ProtocolError(stop_reason_);
       }
@@ -240,6 +254,8 @@ nlohmann::json Protocol::save() const {
           {"state_steps", state_steps_},
           {"avalanches", a},
           {"early_clogs", early_clogs_},
+          {"unsettled", unsettled_},
+          {"settle_end_kinetic_energy", settle_end_kinetic_energy_},
           {"stop_reason", stop_reason_}};
 }
 
@@ -253,6 +269,8 @@ void Protocol::restore(const nlohmann::json& j) {
   state_steps_ = j.at("state_steps");
   stop_reason_ = j.at("stop_reason");
   early_clogs_ = j.value("early_clogs", 0L);
+  unsettled_ = j.value("unsettled", std::string());
+  settle_end_kinetic_energy_ = j.value("settle_end_kinetic_energy", -1.0);
   gravity_set_ = false;
   avalanches_.clear();
   for (const auto& v : j.at("avalanches")) {

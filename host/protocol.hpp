@@ -29,6 +29,11 @@ struct ProtocolParams {
   double t_relax = 0;                   // s after the perturbation before counting again
   double settle_kinetic_energy = 1e-9;  // J
   double settle_max_time = 20;          // s; beyond it the run stops with an error
+  // Past settle_max_time: false stops the run with an error (SPEC §4); true opens the orifice
+  // anyway and records that the pile did not settle (Protocol::unsettled). Grains held
+  // between two contacts on their spin axis can keep a settle at 1e-9 J from ever ending,
+  // and only the first avalanche, left out of the statistics by default, starts from it.
+  bool settle_open_at_cap = false;
   double settle_check_interval = 0.01;  // s between kinetic-energy checks
   long grain_count = 0;                 // grains to insert
   double fill_interval = 0.02;          // s between insertion batches
@@ -109,6 +114,10 @@ class Protocol {
   const ProtocolParams& params() const { return p_; }
   // Clogs confirmed before t_wait by protocol.early_clog_kinetic_energy.
   long early_clogs() const { return early_clogs_; }
+  // Empty if the settle ended below settle_kinetic_energy (or has not ended); otherwise why
+  // the orifice opened on an unsettled pile (ProtocolParams::settle_open_at_cap).
+  const std::string& unsettled() const { return unsettled_; }
+  double settle_end_kinetic_energy() const { return settle_end_kinetic_energy_; }
 
   nlohmann::json save() const;
   void restore(const nlohmann::json& j);
@@ -136,11 +145,14 @@ class Protocol {
   std::array<long, kProtocolStates> state_steps_{};
   std::vector<Avalanche> avalanches_;
   std::string stop_reason_;
+  std::string unsettled_;
+  double settle_end_kinetic_energy_ = -1;  // J, at the opening; -1 before it
   long wait_steps_ = 0, pert_steps_ = 0, relax_steps_ = 0, check_steps_ = 0;
   long early_clogs_ = 0;
   bool gravity_set_ = false;  // fill_gravity applied since construction or restore
   // No crossing for a check interval and the grains over the orifice at rest.
   bool clogged_early();
+  void open_orifice(double kinetic_energy);
 };
 
 struct AvalancheStatistics {

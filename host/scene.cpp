@@ -639,6 +639,7 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
                       "seed",
                       "settle_kinetic_energy",
                       "settle_max_time",
+                      "settle_timeout",
                       "fill_interval",
                       "fill_batch",
                       "fill_velocity",
@@ -668,6 +669,7 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
     }
     pp.settle_kinetic_energy = positive(pr, "settle_kinetic_energy", pp.settle_kinetic_energy, "J");
     pp.settle_max_time = positive(pr, "settle_max_time", pp.settle_max_time, "s");
+    pp.settle_open_at_cap = pr.choice("settle_timeout", {"stop", "open"}, "stop") == "open";
     pp.fill_interval = positive(pr, "fill_interval", pp.fill_interval, "s");
     if (pr.has("fill_batch")) {
       const double b = pr.number("fill_batch");

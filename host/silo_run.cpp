@@ -152,6 +152,11 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
   j["align_steps"] = scene.silo.protocol.align_steps;
   j["early_clog_kinetic_energy"] = scene.silo.protocol.early_clog_kinetic_energy;
   j["early_clogs"] = proto.early_clogs();
+  j["settle_timeout"] = scene.silo.protocol.settle_open_at_cap ? "open" : "stop";
+  j["settled"] = proto.unsettled().empty();
+  if (!proto.unsettled().empty()) j["unsettled"] = proto.unsettled();
+  if (proto.settle_end_kinetic_energy() >= 0)
+    j["settle_end_kinetic_energy"] = proto.settle_end_kinetic_energy();
   j["reinjected"] = dev.reinjected();
   j["seed"] = scene.silo.seed;
   j["outputs"] = {
@@ -205,8 +210,15 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
       write_avalanches_so_far(dir, proto);
       return report_blow_up(dir, sim, e);
     }
-    if (last_state == ProtocolState::settle && proto.state() == ProtocolState::flow)
+    if (last_state == ProtocolState::settle && proto.state() == ProtocolState::flow) {
       writer.write(sim.snapshot());  // the settled pile, orifice just opened
+      if (!proto.unsettled().empty())
+        std::fprintf(stderr,
+                     "silodem: warning: settle: %s. The orifice opens anyway "
+                     "(protocol.settle_timeout = \"open\"); summary.json records settled = "
+                     "false\n",
+                     proto.unsettled().c_str());
+    }
     last_state = proto.state();
     const auto now = Clock::now();
     if (!quiet && (std::chrono::duration<double>(now - last_report).count() >=
@@ -284,8 +296,9 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
     std::fprintf(
         stderr, "silodem: %.4g s simulated in %.4g s wall (%.3g particle-steps/s); outputs in %s\n",
         sim.time(), wall, j["particle_steps_per_second"].get<double>(), dir.c_str());
-    if (!error.empty()) std::fprintf(stderr, "silodem: stopped early: %s\n", error.c_str());
   }
+  // Also under --quiet: a run that stops short must say why, not only in summary.json.
+  if (!error.empty()) std::fprintf(stderr, "silodem: stopped early: %s\n", error.c_str());
   return exit_code;
 }
 

@@ -493,6 +493,7 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
   for (const SweepAxis& a : plan.axes) header.push_back(a.key);
   const std::vector<std::string> stats = {"replicas_done",
                                           "replicas_failed",
+                                          "replicas_unsettled",
                                           "pi2",
                                           "pi3",
                                           "mean_avalanche",
@@ -515,7 +516,7 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
     // What the point cost in simulated time, over its replicas and for the longest of them:
     // how to share its avalanches next time (axis replicas).
     double wall = 0, pi2 = NAN, pi3 = NAN, simulated = 0, longest = 0;
-    int done = 0, failed = 0;
+    int done = 0, failed = 0, unsettled = 0;
     bool complete = true;
     std::string be;
     for (int r = 0; r < plan.points[k].replicas; ++r) {
@@ -528,6 +529,7 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
       }
       const nlohmann::json s = nlohmann::json::parse(read_file((d / "summary.json").string()));
       ++done;
+      unsettled += !s.value("settled", true);
       complete = complete && s.value("complete", false);
       wall += s.value("wall_seconds", 0.0);
       const double own = s.value("simulated_time", 0.0);
@@ -541,19 +543,21 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
     }
     const AvalancheStatistics st = statistics(all);
     const bool any = done > 0;
-    const std::map<std::string, double> row = {{"point", static_cast<double>(k)},
-                                               {"replicas_done", static_cast<double>(done)},
-                                               {"replicas_failed", static_cast<double>(failed)},
-                                               {"pi2", pi2},
-                                               {"pi3", pi3},
-                                               {"mean_avalanche", any ? st.mean : NAN},
-                                               {"stderr_avalanche", any ? st.stderr_ : NAN},
-                                               {"n_avalanches", static_cast<double>(st.n)},
-                                               {"mean_flow_rate", any ? st.mean_flow_rate : NAN},
-                                               {"wall_seconds", wall},
-                                               {"simulated_seconds", simulated},
-                                               {"longest_replica_seconds", longest},
-                                               {"complete", complete ? 1.0 : 0.0}};
+    const std::map<std::string, double> row = {
+        {"point", static_cast<double>(k)},
+        {"replicas_done", static_cast<double>(done)},
+        {"replicas_failed", static_cast<double>(failed)},
+        {"replicas_unsettled", static_cast<double>(unsettled)},
+        {"pi2", pi2},
+        {"pi3", pi3},
+        {"mean_avalanche", any ? st.mean : NAN},
+        {"stderr_avalanche", any ? st.stderr_ : NAN},
+        {"n_avalanches", static_cast<double>(st.n)},
+        {"mean_flow_rate", any ? st.mean_flow_rate : NAN},
+        {"wall_seconds", wall},
+        {"simulated_seconds", simulated},
+        {"longest_replica_seconds", longest},
+        {"complete", complete ? 1.0 : 0.0}};
     csv += fmt::format("{}", k);
     for (size_t a = 0; a < plan.axes.size(); ++a) {
       csv += "," + plan.points[k].values[a];

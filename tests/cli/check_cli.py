@@ -174,6 +174,9 @@ def silo():
                 "mean_flow_rate", "state_time", "steps", "particle_steps_per_second"]:
         check(key in s, f"summary lacks {key}")
     check(s["complete"] is True, f"not complete: {s.get('stop_reason')}")
+    check(s["settled"] is True and "unsettled" not in s and s["settle_timeout"] == "stop",
+          f"settle record of a pile that settled: {s.get('settled')}, {s.get('unsettled')}")
+    check(s["settle_end_kinetic_energy"] < 1e-6, "settle_end_kinetic_energy above the threshold")
     check(s["n_avalanches"] == 4, f"n_avalanches {s['n_avalanches']}")
     check(s["grains"] == 200, "grain count changed")
     check(abs(s["pi2"] - 2.5) < 1e-12, "pi2")
@@ -197,6 +200,31 @@ def silo():
         check(n > 100, f"{n} contacts in a clog snapshot")
         check(c["normal_force"].shape == (n, 3) and c["tangential_force"].shape == (n, 3), "contact shapes")
         check((c["id_b"][:] == -1).any(), "no wall contacts (id_b = -1) in the clog snapshot")
+
+    # A settle that cannot end (threshold 1e-30 J) stops the run at settle_max_time, or with
+    # protocol.settle_timeout = "open" opens the orifice there, says so, and records it.
+    never = ["--set", "protocol.settle_kinetic_energy=1e-30", "--set", "protocol.settle_max_time=0.02",
+             "--set", "protocol.avalanches=1"]
+    stopped = os.path.join(work, "settle_stop")
+    shutil.rmtree(stopped, ignore_errors=True)
+    r = run(["run", tiny_silo, "--quiet"] + never, stopped)
+    check(r.returncode != 0, "a settle past its cap did not stop the run")
+    check("protocol.settle_max_time = 0.02 s" in r.stderr and 'settle_timeout = "open"' in r.stderr,
+          f"settle cap error: {r.stderr}")
+    opened = os.path.join(work, "settle_open")
+    shutil.rmtree(opened, ignore_errors=True)
+    r = run(["run", tiny_silo, "--quiet", "--set", 'protocol.settle_timeout="open"'] + never, opened)
+    check(r.returncode == 0, f"settle_timeout = open failed ({r.returncode}): {r.stderr}")
+    check("warning: settle: the kinetic energy is still" in r.stderr and "opens anyway" in r.stderr,
+          f"no warning for the unsettled opening: {r.stderr}")
+    u = json.load(open(os.path.join(opened, "summary.json")))
+    check(u["complete"] is True and u["n_avalanches"] == 1, f"unsettled run: {u.get('stop_reason')}")
+    check(u["settled"] is False and u["settle_timeout"] == "open" and
+          "settle_max_time = 0.02 s" in u["unsettled"], f"unsettled record: {u.get('unsettled')}")
+    check(u["settle_end_kinetic_energy"] > 1e-30, "settle_end_kinetic_energy")
+    # The opening comes at the first kinetic-energy check (every 0.01 s) at or past the cap.
+    check(0.02 - 1e-9 <= u["state_time"]["settle"] <= 0.03 + 1e-9,
+          f"settle lasted {u['state_time']['settle']} s")
 
     # Interrupted, then resumed: at step 45 000 (inside the first perturbation: t = 0.45 s) and
     # half-way through the run.
@@ -392,6 +420,7 @@ def sweep():
         check(abs(float(x["mean_avalanche"]) - s["mean_avalanche"]) < 1e-9 and
               abs(float(x["stderr_avalanche"]) - s["stderr_avalanche"]) < 1e-9, f"row {k} vs summary")
         check(s["seed"] == 7 + 1000 * k, f"point {k} ran with seed {s['seed']}")
+        check(x["replicas_unsettled"] == "0", f"row {k}: replicas_unsettled {x['replicas_unsettled']}")
     with h5py.File(os.path.join(full, "sweep.h5"), "r") as f:
         check(list(f["points/scene.gravity"][:]) == [98.1, 150.0], "sweep.h5 gravity column")
         check(abs(f["points/mean_avalanche"][1] - float(rows[1]["mean_avalanche"])) < 1e-9, "sweep.h5 <s>")
@@ -404,6 +433,21 @@ def sweep():
         for ext in ("png", "pdf"):
             path = os.path.join(full, "plots", f"{name}.{ext}")
             check(os.path.exists(path) and os.path.getsize(path) > 5000, f"no {path}")
+    # protocol.settle_timeout = "open": the point whose settle reached its cap runs on, and
+    # points.csv counts its replica as unsettled.
+    spec_u = os.path.join(work, "sweep_unsettled.toml")
+    with open(spec_u, "w") as f:
+        f.write(f'[sweep]\nbase = "{tiny_silo}"\nreplicas = 1\n[sweep.set]\n"protocol.avalanches" = 1\n'
+                '"protocol.settle_timeout" = "open"\n[[axis]]\nkey = "protocol.settle_max_time"\n'
+                'values = [20, 0.02]\n')
+    unsettled = os.path.join(work, "sweep_unsettled")
+    shutil.rmtree(unsettled, ignore_errors=True)
+    r = run(["sweep", spec_u, "--quiet"], unsettled)
+    check(r.returncode == 0, f"sweep with settle_timeout = open failed ({r.returncode}): {r.stderr}")
+    rows_u = list(csv.DictReader(open(os.path.join(unsettled, "points.csv"))))
+    check([(x["replicas_unsettled"], x["complete"]) for x in rows_u] == [("0", "1"), ("1", "1")],
+          f"replicas_unsettled: {[(x['replicas_unsettled'], x['complete']) for x in rows_u]}")
+
     # Spread over two MPI ranks (one point each): the same avalanches as the serial sweep.
     spread = os.path.join(work, "sweep_mpi")
     shutil.rmtree(spread, ignore_errors=True)

@@ -302,6 +302,49 @@ TEST(Protocol, SettleThatNeverEndsIsAnError) {
   }
 }
 
+// protocol.settle_timeout = "open": at the cap the orifice opens on the unsettled pile, the
+// protocol goes on as after a settle, and the record of why survives a checkpoint.
+TEST(Protocol, SettleCapOpensTheOrificeWhenAsked) {
+  ProtocolParams p = params();
+  p.settle_max_time = 0.5;  // 500 steps
+  p.settle_open_at_cap = true;
+  p.avalanches = 1;
+  p.count_first = true;
+  FakeDevice dev;
+  dev.ke = [](long) { return 1.0; };
+  dev.motion = "most of it is held by grain 42";
+  Protocol proto(p, dev);
+  while (proto.state() == ProtocolState::fill) proto.advance();
+  const long settle_start = dev.now;
+  dev.flow(settle_start + 510, settle_start + 540, 3);  // 10 grains
+  while (proto.state() == ProtocolState::settle) proto.advance();
+  EXPECT_EQ(proto.state(), ProtocolState::flow);
+  EXPECT_TRUE(dev.open);
+  // At the first settle check (every 5 steps) at or past the cap.
+  EXPECT_GE(dev.open_step, settle_start + 500);
+  EXPECT_LE(dev.open_step, settle_start + 505);
+  EXPECT_NE(proto.unsettled().find("still 1 J after protocol.settle_max_time = 0.5 s"),
+            std::string::npos)
+      << proto.unsettled();
+  EXPECT_NE(proto.unsettled().find("grain 42"), std::string::npos) << proto.unsettled();
+  EXPECT_EQ(proto.settle_end_kinetic_energy(), 1.0);
+  Protocol restored(p, dev);
+  restored.restore(proto.save());
+  EXPECT_EQ(restored.unsettled(), proto.unsettled());
+  EXPECT_EQ(restored.settle_end_kinetic_energy(), 1.0);
+  run_to_end(restored);
+  ASSERT_EQ(restored.avalanches().size(), 1u);
+  EXPECT_EQ(restored.avalanches()[0].size, 10);
+  EXPECT_TRUE(restored.stop_reason().empty()) << restored.stop_reason();
+  // A pile that comes to rest before the cap opens as before, with nothing recorded.
+  FakeDevice calm;
+  calm.ke = [](long s) { return s < 100 ? 1.0 : 0.0; };
+  Protocol settled(p, calm);
+  while (settled.state() != ProtocolState::flow) settled.advance();
+  EXPECT_TRUE(settled.unsettled().empty());
+  EXPECT_EQ(settled.settle_end_kinetic_energy(), 0.0);
+}
+
 TEST(Protocol, FillWithoutRoomIsAnError) {
   FakeDevice dev;
   dev.room = 70;

@@ -80,6 +80,17 @@ TEST(SiloScene, BadInputIsRefusedBeforeAnythingRuns) {
             std::string::npos);
   EXPECT_NE(with("height = 0.3", "height = 0.3\nduration = 1").find("unknown key 'scene.duration'"),
             std::string::npos);
+  const std::string timeout = with("t_pert = 0.1", "t_pert = 0.1\nsettle_timeout = \"wait\"");
+  EXPECT_NE(timeout.find("protocol.settle_timeout = \"wait\": allowed values are"),
+            std::string::npos)
+      << timeout;
+  EXPECT_NE(timeout.find("open"), std::string::npos) << timeout;
+  EXPECT_FALSE(parse_scene(base, "tiny.toml", ".").silo.protocol.settle_open_at_cap);
+  {
+    std::string t = base;
+    t.replace(t.find("t_pert = 0.1"), 12, "t_pert = 0.1\nsettle_timeout = \"open\"");
+    EXPECT_TRUE(parse_scene(t, "tiny.toml", ".").silo.protocol.settle_open_at_cap);
+  }
   for (const char* a : {"align_steps = 0", "align_steps = 2.5", "align_steps = 2e6"})
     EXPECT_NE(with("t_pert = 0.1", std::string("t_pert = 0.1\n") + a).find("protocol.align_steps"),
               std::string::npos)
