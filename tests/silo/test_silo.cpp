@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <set>
 
 #include "host/protocol.hpp"
@@ -181,26 +182,54 @@ TEST(SiloRun, ReinjectionConservesGrainsWithoutOverlap) {
 }
 
 TEST(SiloRun, ReferencePileComesToRest) {
-  // The reference quasi-2D silo's pile must come to rest for the protocol to leave SETTLE
-  // (kinetic energy, spin included, below 1e-9 J). Sliding and damping dissipate at every
-  // contact, with one exception the law allows: a grain spinning about the line through its
-  // two contacts slides at neither, and Hertz-Mindlin has no twisting resistance, so it spins
-  // on. Whether the settling pile leaves such a grain depends on the details of the
-  // trajectory. At the scene's seed the pile settles (at three seeds, 1.4-3.9 s after the
-  // start); 8 s is the bound here. A change of round-off in the tangential spring's rescaling
-  // (withdrawn, perf/RESULTS.md, "Fewer roots per contact") left such spinners at all three
-  // seeds, and the README's main job never left SETTLE: this test catches that.
-  // Past settle_max_time the protocol stops with an error that names the moving grains.
+  // The reference quasi-2D silo's pile must come to rest before the orifice opens. Sliding
+  // and damping dissipate at every contact, with one exception the law allows: a grain
+  // spinning about the line through its two contacts slides at neither, and Hertz-Mindlin has
+  // no twisting resistance, so it spins on. Whether the settling pile leaves such grains
+  // depends on round-off: at seeds 1-10 the whole pile went below 1e-9 J within 4 s at five
+  // and not within 20 s at three, each time with the energy in a few such grains (perf/
+  // RESULTS.md, "The default scene's settle over ten seeds"). So the test asks it of the
+  // packing: after the fill and at most 8 s of settling, either the whole pile is below the
+  // reference 1e-9 J, or at least 90 % of what is left sits in grains with at most two
+  // contacts (walls counted; measured: 98-99.99 %, in three or four grains), and no grain is
+  // still falling or rolling (the whole pile below 1e-5 J, the energy of one grain at
+  // 0.16 m/s; the fill ends near 0.1 J). Damping or friction that failed would leave the
+  // energy in the packing itself.
   const Scene sc = load_scene(std::string(SILODEM_SOURCE_DIR) + "/silo/scenes/quasi2d.toml",
-                              {"protocol.settle_max_time=8"});
+                              {"protocol.settle_max_time=8", "protocol.settle_timeout=\"open\""});
   SiloSession run(sc);
   ProtocolState last = ProtocolState::fill;
   while (run.proto.state() == ProtocolState::fill || run.proto.state() == ProtocolState::settle) {
     last = run.proto.state();
     ASSERT_TRUE(run.proto.advance()) << "the protocol stopped in " << state_name(last);
   }
-  EXPECT_EQ(run.proto.state(), ProtocolState::flow);
+  ASSERT_EQ(run.proto.state(), ProtocolState::flow);
   EXPECT_LT(run.sim.time(), 8.0 + 2.0) << "fill and settle took too long";
+  // The state at the opening: the orifice is open, nothing has moved since.
+  const GrainSnapshot g = run.sim.snapshot();
+  std::map<std::int64_t, int> contacts;
+  for (const ContactRecord& c : run.sim.contacts()) {
+    ++contacts[c.id_a];
+    if (c.id_b >= 0) ++contacts[c.id_b];
+  }
+  const double rho = sc.system.grain_material.density;
+  double packing = 0, all = 0;
+  int loose = 0;
+  for (size_t i = 0; i < g.id.size(); ++i) {
+    const double r = g.radius[i], m = rho * 4.0 / 3.0 * M_PI * r * r * r;
+    auto sq = [](const Vec3d& a) { return a[0] * a[0] + a[1] * a[1] + a[2] * a[2]; };
+    const double e =
+        0.5 * m * sq(g.velocity[i]) + 0.5 * 0.4 * m * r * r * sq(g.angular_velocity[i]);
+    all += e;
+    if (contacts[g.id[i]] >= 3)
+      packing += e;
+    else
+      ++loose;
+  }
+  EXPECT_TRUE(all < 1e-9 || packing < 0.1 * all)
+      << "grains with three or more contacts hold " << packing << " J of " << all << " J; " << loose
+      << " grains have fewer contacts; " << run.proto.unsettled();
+  EXPECT_LT(all, 1e-5) << run.proto.unsettled();
 }
 
 }  // namespace
