@@ -186,13 +186,13 @@ TEST(SiloRun, ReferencePileComesToRest) {
   // and damping dissipate at every contact, with one exception the law allows: a grain
   // spinning about the line through its two contacts slides at neither, and Hertz-Mindlin has
   // no twisting resistance, so it spins on. Whether the settling pile leaves such grains
-  // depends on round-off: at seeds 1-10 the whole pile went below 1e-9 J within 4 s at five
-  // and not within 20 s at three, each time with the energy in a few such grains (perf/
-  // RESULTS.md, "The default scene's settle over ten seeds"). So the test asks it of the
-  // packing: after the fill and at most 8 s of settling, either the whole pile is below the
-  // reference 1e-9 J, or at least 90 % of what is left sits in grains with at most two
-  // contacts (walls counted; measured: 98-99.99 %, in three or four grains), and no grain is
-  // still falling or rolling (the whole pile below 1e-5 J, the energy of one grain at
+  // depends on round-off: at seeds 1-10 the whole pile went below 1e-9 J within 4 s of
+  // settling at five and not within 20 s at three (at seed 7, with the energy in four such
+  // grains; perf/RESULTS.md, "The default scene's settle over ten seeds"). So the test asks
+  // it of the packing: after the fill and at most 8 s of settling, either the whole pile is
+  // below the reference 1e-9 J, or at least 90 % of what is left sits in grains with at most
+  // two contacts (walls counted; measured: 98-99.99 %, in three or four grains), and no grain
+  // is still falling or rolling (the whole pile below 1e-5 J, the energy of one grain at
   // 0.16 m/s; the fill ends near 0.1 J). Damping or friction that failed would leave the
   // energy in the packing itself.
   const Scene sc = load_scene(std::string(SILODEM_SOURCE_DIR) + "/silo/scenes/quasi2d.toml",
