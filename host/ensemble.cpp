@@ -507,7 +507,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     if (!me.error.empty()) j["stop_reason"] = me.error;
     for (const char* key :
          {"seed", "mean_avalanche", "stderr_avalanche", "n_avalanches", "mean_flow_rate", "pi2",
-          "pi3", "timestep", "simulated_time", "settled"})
+          "pi3", "timestep", "simulated_time", "settled", "unsettled"})
       if (me.summary.contains(key)) j[key] = me.summary[key];
     listed.push_back(j);
   }
@@ -556,7 +556,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
               : "-",
           j.contains("stop_reason") ? ("  stopped: " + j["stop_reason"].get<std::string>()).c_str()
                                     : "",
-          j.value("settled", true) ? "" : "  (opened unsettled: protocol.settle_timeout)");
+          j.contains("unsettled") ? "  (opened unsettled: protocol.settle_timeout)" : "");
     }
     std::fprintf(stderr,
                  "silodem: %zu replicas, %ld steps in %.4g s wall (%.3g particle-steps/s over the "

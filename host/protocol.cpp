@@ -270,7 +270,10 @@ void Protocol::restore(const nlohmann::json& j) {
   stop_reason_ = j.at("stop_reason");
   early_clogs_ = j.value("early_clogs", 0L);
   unsettled_ = j.value("unsettled", std::string());
-  settle_end_kinetic_energy_ = j.value("settle_end_kinetic_energy", -1.0);
+  // A checkpoint from before the key was past its settle only by settling: energy unknown.
+  settle_end_kinetic_energy_ = j.value(
+      "settle_end_kinetic_energy",
+      static_cast<int>(state_) > static_cast<int>(ProtocolState::settle) ? std::nan("") : -1.0);
   gravity_set_ = false;
   avalanches_.clear();
   for (const auto& v : j.at("avalanches")) {

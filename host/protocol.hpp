@@ -146,7 +146,8 @@ class Protocol {
   std::vector<Avalanche> avalanches_;
   std::string stop_reason_;
   std::string unsettled_;
-  double settle_end_kinetic_energy_ = -1;  // J, at the opening; -1 before it
+  // J, at the opening; -1 before it; NaN if opened but not recorded (an older checkpoint).
+  double settle_end_kinetic_energy_ = -1;
   long wait_steps_ = 0, pert_steps_ = 0, relax_steps_ = 0, check_steps_ = 0;
   long early_clogs_ = 0;
   bool gravity_set_ = false;  // fill_gravity applied since construction or restore

@@ -153,10 +153,11 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
   j["early_clog_kinetic_energy"] = scene.silo.protocol.early_clog_kinetic_energy;
   j["early_clogs"] = proto.early_clogs();
   j["settle_timeout"] = scene.silo.protocol.settle_open_at_cap ? "open" : "stop";
-  j["settled"] = proto.unsettled().empty();
+  // Settled: the settle ended below settle_kinetic_energy (not a run stopped before that).
+  const double settle_end = proto.settle_end_kinetic_energy();
+  j["settled"] = (settle_end >= 0 || std::isnan(settle_end)) && proto.unsettled().empty();
   if (!proto.unsettled().empty()) j["unsettled"] = proto.unsettled();
-  if (proto.settle_end_kinetic_energy() >= 0)
-    j["settle_end_kinetic_energy"] = proto.settle_end_kinetic_energy();
+  if (settle_end >= 0) j["settle_end_kinetic_energy"] = settle_end;
   j["reinjected"] = dev.reinjected();
   j["seed"] = scene.silo.seed;
   j["outputs"] = {

@@ -529,7 +529,7 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
       }
       const nlohmann::json s = nlohmann::json::parse(read_file((d / "summary.json").string()));
       ++done;
-      unsettled += !s.value("settled", true);
+      unsettled += s.contains("unsettled");
       complete = complete && s.value("complete", false);
       wall += s.value("wall_seconds", 0.0);
       const double own = s.value("simulated_time", 0.0);

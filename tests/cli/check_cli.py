@@ -209,6 +209,9 @@ def silo():
     shutil.rmtree(stopped, ignore_errors=True)
     r = run(["run", tiny_silo, "--quiet"] + never, stopped)
     check(r.returncode != 0, "a settle past its cap did not stop the run")
+    st = json.load(open(os.path.join(stopped, "summary.json")))
+    check(st["complete"] is False and st["settled"] is False and "unsettled" not in st,
+          f"summary of a run stopped in the settle: {st.get('settled')}, {st.get('stop_reason')}")
     check("protocol.settle_max_time = 0.02 s" in r.stderr and 'settle_timeout = "open"' in r.stderr,
           f"settle cap error: {r.stderr}")
     opened = os.path.join(work, "settle_open")

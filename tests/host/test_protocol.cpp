@@ -332,6 +332,14 @@ TEST(Protocol, SettleCapOpensTheOrificeWhenAsked) {
   restored.restore(proto.save());
   EXPECT_EQ(restored.unsettled(), proto.unsettled());
   EXPECT_EQ(restored.settle_end_kinetic_energy(), 1.0);
+  // A checkpoint written before these keys: past the settle means it settled, energy unknown.
+  nlohmann::json old = proto.save();
+  old.erase("unsettled");
+  old.erase("settle_end_kinetic_energy");
+  Protocol from_old(p, dev);
+  from_old.restore(old);
+  EXPECT_TRUE(from_old.unsettled().empty());
+  EXPECT_TRUE(std::isnan(from_old.settle_end_kinetic_energy()));
   run_to_end(restored);
   ASSERT_EQ(restored.avalanches().size(), 1u);
   EXPECT_EQ(restored.avalanches()[0].size, 10);
