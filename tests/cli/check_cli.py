@@ -392,6 +392,17 @@ def analysis():
     check([float(x["mean_avalanche"]) for x in out] == [1.0, 1.0], f"convert-jn --csv: {out}")
 
 
+def tiny_sweep(name, body):
+    """WORK/NAME.toml: a sweep of the tiny silo, BODY after its [sweep] base line; the output
+    directory WORK/NAME is emptied. Returns (spec, out)."""
+    spec = os.path.join(work, name + ".toml")
+    with open(spec, "w") as f:
+        f.write(f'[sweep]\nbase = "{tiny_silo}"\n' + body)
+    out = os.path.join(work, name)
+    shutil.rmtree(out, ignore_errors=True)
+    return spec, out
+
+
 def sweep():
     """Two points of the tiny silo (gravity axis, one replica each): points.csv and sweep.h5
     hold what the runs' summaries say; a sweep killed with SIGKILL mid-run (driver and runs
@@ -404,12 +415,8 @@ def sweep():
     import h5py
 
     os.makedirs(work, exist_ok=True)
-    spec = os.path.join(work, "sweep.toml")
-    with open(spec, "w") as f:
-        f.write(f'[sweep]\nbase = "{tiny_silo}"\nreplicas = 1\n[sweep.set]\n'
-                '"protocol.avalanches" = 3\n[[axis]]\nkey = "scene.gravity"\nvalues = [98.1, 150]\n')
-    full = os.path.join(work, "sweep_full")
-    shutil.rmtree(full, ignore_errors=True)
+    spec, full = tiny_sweep("sweep_full", 'replicas = 1\n[sweep.set]\n"protocol.avalanches" = 3\n'
+                            '[[axis]]\nkey = "scene.gravity"\nvalues = [98.1, 150]\n')
     r = run(["sweep", spec, "--quiet"], full)
     check(r.returncode == 0, f"sweep failed ({r.returncode}): {r.stderr}")
     rows = list(csv.DictReader(open(os.path.join(full, "points.csv"))))
@@ -438,13 +445,10 @@ def sweep():
             check(os.path.exists(path) and os.path.getsize(path) > 5000, f"no {path}")
     # protocol.settle_timeout = "open": the point whose settle reached its cap runs on, and
     # points.csv counts its replica as unsettled.
-    spec_u = os.path.join(work, "sweep_unsettled.toml")
-    with open(spec_u, "w") as f:
-        f.write(f'[sweep]\nbase = "{tiny_silo}"\nreplicas = 1\n[sweep.set]\n"protocol.avalanches" = 1\n'
-                '"protocol.settle_timeout" = "open"\n[[axis]]\nkey = "protocol.settle_max_time"\n'
-                'values = [20, 0.02]\n')
-    unsettled = os.path.join(work, "sweep_unsettled")
-    shutil.rmtree(unsettled, ignore_errors=True)
+    spec_u, unsettled = tiny_sweep("sweep_unsettled",
+                                   'replicas = 1\n[sweep.set]\n"protocol.avalanches" = 1\n'
+                                   '"protocol.settle_timeout" = "open"\n[[axis]]\n'
+                                   'key = "protocol.settle_max_time"\nvalues = [20, 0.02]\n')
     r = run(["sweep", spec_u, "--quiet"], unsettled)
     check(r.returncode == 0, f"sweep with settle_timeout = open failed ({r.returncode}): {r.stderr}")
     rows_u = list(csv.DictReader(open(os.path.join(unsettled, "points.csv"))))
@@ -490,13 +494,9 @@ def sweep():
     # A point that blows up (forced to 1.9 Rayleigh times) in the same ensemble as a healthy
     # one: the healthy one ends with the serial sweep's avalanches, the other is reported, kept
     # out of the statistics, and not rerun by a rerun of the sweep.
-    bspec = os.path.join(work, "sweep_blowup.toml")
-    with open(bspec, "w") as f:
-        f.write(f'[sweep]\nbase = "{tiny_silo}"\nreplicas = 1\n[sweep.set]\n'
-                '"protocol.avalanches" = 3\n"run.force_timestep" = true\n'
-                '[[axis]]\nkey = "run.timestep"\nvalues = [1e-5, 2e-4]\n')
-    bdir = os.path.join(work, "sweep_blowup")
-    shutil.rmtree(bdir, ignore_errors=True)
+    bspec, bdir = tiny_sweep("sweep_blowup", 'replicas = 1\n[sweep.set]\n"protocol.avalanches" = 3\n'
+                             '"run.force_timestep" = true\n'
+                             '[[axis]]\nkey = "run.timestep"\nvalues = [1e-5, 2e-4]\n')
     r = run(["sweep", bspec, "--ensemble", "2"], bdir)
     check(r.returncode == 1 and "point 1 replica 0 (run.timestep=0.0002): blew up" in r.stderr,
           f"sweep with a blow-up: exit {r.returncode}: {r.stderr}")
@@ -572,12 +572,8 @@ def sweep():
               f"{name}: {r.stdout[:300]}")
     # Replicas per axis value sharing each point's avalanches: point 1 runs two replicas of 3
     # and 2 avalanches; each is the run its scene says (seed 7 + 1000 k + r, its share).
-    share = os.path.join(work, "sweep_share")
-    shutil.rmtree(share, ignore_errors=True)
-    sspec = os.path.join(work, "sweep_share.toml")
-    with open(sspec, "w") as f:
-        f.write(f'[sweep]\nbase = "{tiny_silo}"\navalanches_per_point = 5\n'
-                '[[axis]]\nkey = "scene.gravity"\nvalues = [98.1, 150]\nreplicas = [1, 2]\n')
+    sspec, share = tiny_sweep("sweep_share", 'avalanches_per_point = 5\n[[axis]]\nkey = "scene.gravity"\n'
+                              'values = [98.1, 150]\nreplicas = [1, 2]\n')
     r = run(["sweep", sspec, "--dry-run"])
     check(r.returncode == 0 and "2 points, 1-2 replicas each (by scene.gravity) = 3 runs" in r.stdout
           and "(2 replicas of 2-3 avalanches)" in r.stdout, f"shared dry run: {r.stdout} {r.stderr}")
