@@ -63,6 +63,29 @@ void place_new_grains(const ExecSpace& exec, const Particles& staged, const Part
       });
 }
 
+// A closed slot floor is one plate (feature 0); open, it is two half-plates, feature 1 on the
+// side of +across. The contact of a grain on that side does not open when the orifice does:
+// its spring moves with it to feature 1, and back when the orifice closes.
+void hand_over_slot_springs(const ExecSpace& exec, const Particles& p,
+                            Kokkos::pair<int, int> grains, FloorWithHoleWall floor, int whole_plate,
+                            int plus_half, bool opening) {
+  Kokkos::parallel_for(
+      "silodem::hand_over_slot_springs",
+      Kokkos::RangePolicy<ExecSpace>(exec, grains.first, grains.second),
+      KOKKOS_LAMBDA(const int i) {
+        if (dot(load(p.position, i) - floor.point, floor.across) <= 0) {
+          if (!opening)
+            for (int a = 0; a < 3; ++a) p.wall_spring(i, plus_half, a) = 0;
+          return;
+        }
+        const int from = opening ? whole_plate : plus_half, to = opening ? plus_half : whole_plate;
+        for (int a = 0; a < 3; ++a) {
+          p.wall_spring(i, to, a) = p.wall_spring(i, from, a);
+          p.wall_spring(i, from, a) = 0;
+        }
+      });
+}
+
 // Copies the first `n` grains of src into dst (same arrays, maybe larger).
 void copy_grains(const ExecSpace& exec, const Particles& src, const Particles& dst, int n) {
   Kokkos::parallel_for(
@@ -1431,7 +1454,14 @@ void Engine::set_orifice_open(int r, bool open) {
   look_soon();
   block(r);
   if (rep_[r].floors.empty()) return;
-  for (FloorWithHoleWall& f : rep_[r].floors) f.open = open ? 1 : 0;
+  const int now = open ? 1 : 0;
+  for (int k = 0; k < static_cast<int>(rep_[r].floors.size()); ++k) {
+    FloorWithHoleWall& f = rep_[r].floors[k];
+    if (f.kind == FloorWithHoleWall::slot && f.open != now)
+      hand_over_slot_springs(exec_, p_, block(r), f, walls_.floor_feature(k, 0),
+                             walls_.floor_feature(k, 1), open);
+    f.open = now;
+  }
   upload_floors();
   reset_energy_reference();
 }

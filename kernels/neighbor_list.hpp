@@ -13,12 +13,13 @@ namespace silodem {
 
 // offsets(k) = counts(0) + ... + counts(k - 1) for k = 0 .. n (offsets has n + 1 entries;
 // counts may be offsets itself). With `total`, also returns the sum, which waits for the
-// device; without, the scan stays asynchronous.
+// device; without, the scan stays asynchronous. The sum is kept in 64 bits so that a total
+// past the int range is seen as such (the offsets are then meaningless and must not be used).
 inline void exclusive_scan(const ExecSpace& exec, const char* label, const IndexView& counts,
-                           const IndexView& offsets, int n, int* total = nullptr) {
-  const auto body = KOKKOS_LAMBDA(const int k, int& acc, const bool final) {
+                           const IndexView& offsets, int n, long* total = nullptr) {
+  const auto body = KOKKOS_LAMBDA(const int k, long& acc, const bool final) {
     const int c = k < n ? counts(k) : 0;
-    if (final) offsets(k) = acc;
+    if (final) offsets(k) = static_cast<int>(acc);
     acc += c;
   };
   const auto policy = Kokkos::RangePolicy<ExecSpace>(exec, 0, n + 1);
@@ -264,7 +265,7 @@ struct NeighborList {
 
   int capacity() const { return static_cast<int>(partners.extent(0)); }
 
-  void reserve(int n, int needed) {
+  void reserve(int n, long needed) {
     if (static_cast<int>(offsets.extent(0)) < n + 1) {
       offsets = IndexView("silodem::nl_offsets", n + 1);
       reverse_offsets = IndexView("silodem::nl_reverse_offsets", n + 1);
@@ -272,7 +273,7 @@ struct NeighborList {
     }
     if (capacity() < needed) {
       // Grow with headroom; never cap: a list that cannot hold every pair is an error.
-      const long grown = static_cast<long>(needed) + needed / 4 + 64;
+      const long grown = needed + needed / 4 + 64;
       if (grown > 2147483647L)
         throw std::runtime_error("neighbour list would need " + std::to_string(grown) +
                                  " slots, over the 2^31 index limit");
@@ -335,10 +336,10 @@ struct NeighborList {
           }
           off(i) = c;
         });
-    int total = 0;
+    long total = 0;
     exclusive_scan(exec, "silodem::nl_scan", off, off, n, &total);
     reserve(n, total);
-    pairs = total;
+    pairs = static_cast<int>(total);
     grains = n;
     auto part = partners;
     auto own = owners;

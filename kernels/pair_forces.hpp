@@ -165,7 +165,8 @@ struct PairForces {
     OwnerShare share{as_stored(cf.normal + cf.tangential), {0, 0, 0}};
     store(out.force, k, cf.normal + cf.tangential);
     if constexpr (Friction) {
-      store(list.tangential_spring, s, spring);
+      // The law may rotate or cap the spring; a look at this instant must leave it as it was.
+      if (advance_springs) store(list.tangential_spring, s, spring);
       const Vec3 nxt = cross(c.n, cf.tangential);
       store(out.partner_torque, k, -c.arm_j * nxt);
       if constexpr (ByOwner)

@@ -97,9 +97,12 @@ struct WallContacts {
     const ContactForce cf = l.law(c.overlap, c.n, c.v_rel, r, m_eff, spring, l.spring_dt);
     f += cf.normal + cf.tangential;
     if constexpr (Friction) {
-      p.wall_spring(i, feature, 0) = spring.x;
-      p.wall_spring(i, feature, 1) = spring.y;
-      p.wall_spring(i, feature, 2) = spring.z;
+      // The law may rotate or cap the spring; a look at this instant must leave it as it was.
+      if (advance_springs) {
+        p.wall_spring(i, feature, 0) = spring.x;
+        p.wall_spring(i, feature, 1) = spring.y;
+        p.wall_spring(i, feature, 2) = spring.z;
+      }
       t -= c.arm * cross(c.n, cf.tangential);
     }
   }

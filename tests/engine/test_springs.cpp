@@ -44,7 +44,9 @@ TEST(TangentialSprings, SurviveForcedRebuildAndResort) {
   int nonzero = 0;
   for (const auto& [k, v] : pairs_before) nonzero += (v[0] != 0 || v[1] != 0 || v[2] != 0);
   ASSERT_GT(nonzero, 50) << "the test needs many loaded springs";
-  ASSERT_GT(walls_before.size(), 10u);
+  int walls_loaded = 0;
+  for (const auto& [k, v] : walls_before) walls_loaded += (v[0] != 0 || v[1] != 0 || v[2] != 0);
+  ASSERT_GT(walls_loaded, 10) << "the test needs loaded wall springs";
   const std::vector<std::int64_t> order_before = eng.snapshot().id;
 
   // Moving the grid origin by a fraction of a cell changes most cell indices: the rebuild
@@ -63,6 +65,24 @@ TEST(TangentialSprings, SurviveForcedRebuildAndResort) {
     ASSERT_EQ(pairs_after.count(k), 1u);
     for (int a = 0; a < 3; ++a) EXPECT_EQ(pairs_after.at(k)[a], v[a]) << k.first << "-" << k.second;
   }
+  EXPECT_EQ(wall_springs(eng), walls_before);
+}
+
+// Forces at an instant (after grains are added, or gravity changes) are a look, not a step:
+// the law there would rotate and cap the springs with velocities half a step on, and a
+// sliding contact's cap then moves with its damping.
+TEST(TangentialSprings, UnchangedByALookAtTheForces) {
+  Engine eng(frictional_pile());
+  eng.advance(40000);
+  const auto pairs_before = testing::pair_springs(eng);
+  const auto walls_before = wall_springs(eng);
+  int sliding = 0;
+  auto norm = [](const Vec3d& v) { return std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]); };
+  for (const ContactRecord& c : eng.contacts())
+    sliding += norm(c.tangential_force) > (1 - 1e-9) * 0.5 * norm(c.normal_force);
+  ASSERT_GT(sliding, 5) << "the test needs springs at the Coulomb limit";
+  eng.set_gravity(0, {0, 0, -7.0});
+  EXPECT_EQ(testing::pair_springs(eng), pairs_before);
   EXPECT_EQ(wall_springs(eng), walls_before);
 }
 

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 
 #include "helpers.hpp"
 #include "kernels/walls.hpp"
@@ -104,6 +105,60 @@ TEST(WallContact, SlidingSphereRollsAtFiveSevenths) {
   }
   EXPECT_NEAR(v_mean, 5.0 / 7.0 * v0, 0.005 * v0);
   EXPECT_NEAR(w_mean * (r - delta), v_mean, 0.005 * v0);
+}
+
+// A closed slot floor is one plate, an open one two half-plates: a grain rolling far from the
+// slot touches the floor all along, so its spring must survive the opening, and it must roll
+// on exactly as on a floor that stays closed (the half-plate is the same plane there).
+TEST(WallContact, SlotFloorKeepsItsSpringsWhenTheOrificeOpens) {
+  const double d = 0.01, r = 0.5 * d, v0 = 0.3, mu = 0.5, g = 9.81;
+  SystemSpec s = empty_system(0.9, mu);
+  s.gravity = {0, 0, -g};
+  s.domain.min = {-0.2, -0.1, -0.1};
+  s.domain.max = {0.2, 0.5, 0.1};
+  const double m = testing::mass_of(d, s.grain_material);
+  const double e_star = grain_wall_constants(s.grain_material, s.wall_material).e_star;
+  const double delta = std::pow(m * g / (4.0 / 3.0 * e_star * std::sqrt(r)), 2.0 / 3.0);
+  // One grain on either side of a 2 d slot along y, both sliding along it.
+  s.grains = {grain(1, d, {0.1, 0, r - delta}, {0, v0, 0}),
+              grain(2, d, {-0.1, 0, r - delta}, {0, v0, 0})};
+  s.walls = {testing::floor_with_hole({0, 0, 0}, HoleShape::slot, 2 * d)};
+  s.walls[0].open = false;
+  s.timestep = 5e-6;
+  Engine opens(s), stays_closed(s);
+  // Into the rolling phase, where the stuck spring carries the friction force.
+  const long steps = std::lround(1.5 * 2 * v0 / (7 * mu * g) / s.timestep);
+  opens.advance(steps);
+  stays_closed.advance(steps);
+
+  std::map<std::int64_t, ContactRecord> before, after;
+  for (const ContactRecord& c : opens.contacts()) before[c.id_a] = c;
+  ASSERT_EQ(before.size(), 2u);
+  for (const auto& [id, c] : before) {
+    const Vec3d& sp = c.tangential_spring;
+    ASSERT_GT(std::sqrt(sp[0] * sp[0] + sp[1] * sp[1] + sp[2] * sp[2]), 0.0)
+        << "grain " << id << ": the test needs a loaded spring";
+  }
+  opens.set_orifice_open(true);
+  for (const ContactRecord& c : opens.contacts()) {
+    ASSERT_EQ(after.count(c.id_a), 0u) << "grain " << c.id_a << " touches both half-plates";
+    after[c.id_a] = c;
+  }
+  ASSERT_EQ(after.size(), 2u);
+  EXPECT_NE(after[1].feature, after[2].feature) << "both grains on the same half-plate";
+  for (const auto& [id, c] : before)
+    for (int a = 0; a < 3; ++a)
+      EXPECT_EQ(after[id].tangential_spring[a], c.tangential_spring[a]) << "grain " << id;
+
+  opens.advance(2000);
+  stays_closed.advance(2000);
+  const GrainSnapshot a = opens.snapshot(), b = stays_closed.snapshot();
+  for (int i = 0; i < 2; ++i)
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_NEAR(a.velocity[i][k], b.velocity[i][k], roundoff(1e-12 * v0)) << "grain " << a.id[i];
+      EXPECT_NEAR(a.angular_velocity[i][k], b.angular_velocity[i][k], roundoff(1e-12 * v0 / r))
+          << "grain " << a.id[i];
+    }
 }
 
 // A grain wider than a slot rests on both edges: the equilibrium from the force balance
