@@ -35,9 +35,15 @@ TEST(Conservation, ElasticFrictionlessGasKeepsItsEnergy) {
   Engine eng(s);
   const double e0 = eng.energy().total();
   const double ke0 = eng.energy().translational;
-  eng.advance(100000);
+  // Grain-grain contacts seen at 100 instants: without them only the walls would be tested.
+  int pair_contacts = 0;
+  for (int k = 0; k < 100; ++k) {
+    eng.advance(1000);
+    for (const ContactRecord& c : eng.contacts()) pair_contacts += c.id_b >= 0;
+  }
   const EnergyReport e1 = eng.energy();
   EXPECT_NEAR(e1.total(), e0, 1e-4 * std::fabs(e0));
+  EXPECT_GT(pair_contacts, 20);
   EXPECT_GT(eng.rebuild_count(), 5);
   // The gas has thermalised: energy moved between grains, not just preserved by standing still.
   EXPECT_GT(e1.translational, 0.1 * ke0);
@@ -72,7 +78,8 @@ TEST(Conservation, KineticEnergyInARegionCountsOnlyTheGrainsInside) {
   const double d = 0.01;
   s.grains = {testing::grain(1, d, {0.02, 0, 0.01}, {1, 0, 0}, {0, 0, 30}),
               testing::grain(2, d, {0.08, 0, 0.01}, {0, 2, 0}),
-              testing::grain(3, d, {0, 0.06, 0.05}, {0, 0, 3})};
+              testing::grain(3, d, {0, 0.06, 0.05}, {0, 0, 3}),
+              testing::grain(4, d, {0.06, 0.06, 0.05}, {0, 0, 4})};
   Engine eng(s);
   const double m = testing::mass_of(d, s.grain_material), inertia = 0.4 * m * 0.25 * d * d;
   PerturbationSpec box;
@@ -82,11 +89,17 @@ TEST(Conservation, KineticEnergyInARegionCountsOnlyTheGrainsInside) {
   EXPECT_NEAR(eng.kinetic_energy_in(box), 0.5 * m * 1 + 0.5 * inertia * 900, roundoff(1e-12) * m);
   PerturbationSpec cylinder = box;
   cylinder.cylindrical = true;
-  cylinder.half_width = 0.07;  // r <= 7 cm: grains 1 and 3 (r = 2 and 6 cm), not 2 (8 cm)
+  // r <= 7 cm: grains 1 and 3 (r = 2 and 6 cm), not 2 (8 cm) nor 4 (8.5 cm, though |x| and
+  // |y| are 6 cm: a square would hold it).
+  cylinder.half_width = 0.07;
   cylinder.z_high = 0.1;
   EXPECT_NEAR(eng.kinetic_energy_in(cylinder), 0.5 * m * 1 + 0.5 * inertia * 900 + 0.5 * m * 9,
               roundoff(1e-12) * m);
-  EXPECT_NEAR(eng.kinetic_energy(), 0.5 * m * (1 + 4 + 9) + 0.5 * inertia * 900,
+  // Off the axis: around (2, 6) cm with r <= 3 cm, grain 3 alone (2 cm away; 1 and 4: 6, 4 cm).
+  cylinder.center = {0.02, 0.06, 0};
+  cylinder.half_width = 0.03;
+  EXPECT_NEAR(eng.kinetic_energy_in(cylinder), 0.5 * m * 9, roundoff(1e-12) * m);
+  EXPECT_NEAR(eng.kinetic_energy(), 0.5 * m * (1 + 4 + 9 + 16) + 0.5 * inertia * 900,
               roundoff(1e-12) * m);
 }
 

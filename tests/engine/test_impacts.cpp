@@ -44,8 +44,9 @@ ImpactResult grain_grain_impact(double e, double v, double dt) {
   return {0, 0};
 }
 
-ImpactResult grain_wall_impact(double e, double v, double dt) {
+ImpactResult grain_wall_impact(double e, double v, double dt, const Material* wall = nullptr) {
   SystemSpec s = empty_system(e, 0.5);
+  if (wall) s.wall_material = *wall;
   const double d = 0.01;
   s.grains = {grain(1, d, {0, 0, 0.5 * d + 1e-4}, {0, 0, -v})};
   s.walls = {testing::plane({0, 0, 0}, {0, 0, 1})};
@@ -111,6 +112,21 @@ TEST(ContactDuration, GrainWallElasticMatchesHertz) {
   const ImpactResult r = grain_wall_impact(1.0, kV, tc / 1000);
   EXPECT_NEAR(r.restitution, 1.0, 0.01);
   EXPECT_NEAR(r.duration, tc, 0.02 * tc);
+}
+
+// A wall of another material (stiffer, other Poisson ratio and restitution): the contact's
+// E* combines both (SPEC §2, written out here), its restitution is the wall material's.
+TEST(ContactDuration, GrainOnAWallOfAnotherMaterial) {
+  Material wall{7800.0, 5e8, 0.2, 1.0, 0.2};
+  const double e_star = 1.0 / ((1 - 0.3 * 0.3) / kGrain.youngs_modulus + (1 - 0.2 * 0.2) / 5e8);
+  const double m = testing::mass_of(kD, kGrain);
+  const double tc = hertz_contact_time(m, 0.5 * kD, e_star, kV);
+  const ImpactResult elastic = grain_wall_impact(0.9, kV, tc / 1000, &wall);
+  EXPECT_NEAR(elastic.restitution, 1.0, 0.01);
+  EXPECT_NEAR(elastic.duration, tc, 0.02 * tc);
+  wall.restitution = 0.5;
+  const ImpactResult damped = grain_wall_impact(0.9, kV, tc / 1000, &wall);
+  EXPECT_NEAR(damped.restitution, 0.5, 0.005);
 }
 
 TEST(ContactDuration, RestitutionDoesNotDependOnImpactSpeed) {

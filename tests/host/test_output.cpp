@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <string>
 
 #include "host/output.hpp"
 
@@ -23,21 +24,40 @@ TEST(Output, SnapshotsAreOrderedByIdAndIndexedByXdmf) {
   s.id = {5, 2, 9};
   s.radius = {0.5, 0.2, 0.9};
   s.position = {{5, 5, 5}, {2, 2, 2}, {9, 9, 9}};
-  s.velocity = s.position;
-  s.angular_velocity = s.position;
+  // Every field tells its grain and its name apart: id k has position k, velocity 10 k,
+  // spin -k and radius k / 10.
+  s.velocity = {{50, 50, 50}, {20, 20, 20}, {90, 90, 90}};
+  s.angular_velocity = {{-5, -5, -5}, {-2, -2, -2}, {-9, -9, -9}};
   w.write(s);
   s.time = 0.5;
   w.write(s);
 
   const hid_t f = H5Fopen(w.h5_path().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
   ASSERT_GE(f, 0);
-  const hid_t d = H5Dopen2(f, "/snapshots/1/position", H5P_DEFAULT);
-  ASSERT_GE(d, 0);
-  double pos[9];
-  ASSERT_GE(H5Dread(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, pos), 0);
-  EXPECT_EQ(pos[0], 2.0);  // id 2 first
-  EXPECT_EQ(pos[8], 9.0);
-  H5Dclose(d);
+  auto read = [&](const char* name, hid_t type, void* into) {
+    const hid_t d = H5Dopen2(f, (std::string("/snapshots/1/") + name).c_str(), H5P_DEFAULT);
+    ASSERT_GE(d, 0) << name;
+    ASSERT_GE(H5Dread(d, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, into), 0) << name;
+    H5Dclose(d);
+  };
+  long long id[3];
+  double pos[9], vel[9], spin[9], rad[3];
+  read("id", H5T_NATIVE_LLONG, id);
+  read("position", H5T_NATIVE_DOUBLE, pos);
+  read("velocity", H5T_NATIVE_DOUBLE, vel);
+  read("angular_velocity", H5T_NATIVE_DOUBLE, spin);
+  read("radius", H5T_NATIVE_DOUBLE, rad);
+  const long long order[3] = {2, 5, 9};  // by id
+  for (int i = 0; i < 3; ++i) {
+    const double k = static_cast<double>(order[i]);
+    EXPECT_EQ(id[i], order[i]);
+    EXPECT_DOUBLE_EQ(rad[i], 0.1 * k);
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_EQ(pos[3 * i + a], k);
+      EXPECT_EQ(vel[3 * i + a], 10 * k);
+      EXPECT_EQ(spin[3 * i + a], -k);
+    }
+  }
   const hid_t g = H5Gopen2(f, "/snapshots/1", H5P_DEFAULT);
   const hid_t a = H5Aopen(g, "time", H5P_DEFAULT);
   double t = 0;

@@ -56,12 +56,20 @@ TEST(TimestepPolicy, ReferenceStepIsAcceptedAndTooLargeIsRefused) {
   EXPECT_DOUBLE_EQ(forced.timestep, 1e-4);
 }
 
+// The scales written out: t_R of the deck's grain (its README: 1.060e-4 s), the grain-grain
+// Hertz time at the free-fall speed over the 0.7 m domain, and the policy's fractions of them.
 TEST(TimestepPolicy, AutoIsBelowTheLimit) {
   const TimestepReport r = resolve_timestep(quasi2d_like(), 0, false);
+  const double t_r = 1.060e-4, v = std::sqrt(2 * 9.81 * 0.7);
+  const double m_eff = 0.5 * 1500 * kPi * 1e-6 / 6, r_eff = 0.0025, e_star = 1e8 / (2 * (1 - 0.09));
+  const double t_c = 2.868 * std::pow(m_eff * m_eff / (r_eff * e_star * e_star * v), 0.2);
   EXPECT_TRUE(r.automatic);
-  EXPECT_GT(r.timestep, 0);
+  EXPECT_NEAR(r.impact_speed, v, 1e-12 * v);
+  EXPECT_NEAR(r.rayleigh_time, t_r, 0.001 * t_r);
+  EXPECT_NEAR(r.hertz_time, t_c, 0.002 * t_c);
+  EXPECT_NEAR(r.limit, std::min(0.2 * t_r, t_c / 10), 0.002 * r.limit);
+  EXPECT_NEAR(r.timestep, std::min(0.1 * t_r, t_c / 20), 0.002 * r.timestep);
   EXPECT_LE(r.timestep, r.limit);
-  EXPECT_LE(r.timestep, 0.1 * r.rayleigh_time * (1 + 1e-12));
 }
 
 }  // namespace
