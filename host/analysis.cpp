@@ -170,7 +170,8 @@ LawFit fit_scaling_law_free_alpha(const std::vector<LawPoint>& pts, double alpha
   return out;
 }
 
-std::vector<LawPoint> read_law_points(const std::string& csv_path) {
+std::vector<LawPoint> read_law_points(const std::string& csv_path,
+                                      std::vector<std::string>* left_out) {
   const std::vector<std::string> cols = {"pi2", "pi3", "mean_avalanche", "stderr_avalanche"};
   // A sweep's table marks unfinished points (complete = 0, values nan): they are left out.
   // One read; the four columns are checked here, since a sweep's unfinished rows hold nan.
@@ -178,7 +179,10 @@ std::vector<LawPoint> read_law_points(const std::string& csv_path) {
   const bool sweep = t.has("complete");
   std::vector<LawPoint> pts;
   for (size_t i = 0; i < t.rows(); ++i) {
-    if (sweep && t.column.at("complete")[i] != 1) continue;
+    if (sweep && t.column.at("complete")[i] != 1) {
+      if (left_out) left_out->push_back(fmt::format("{}:{}", csv_path, t.line[i]));
+      continue;
+    }
     for (const std::string& c : cols)
       if (!std::isfinite(t.column.at(c)[i]))
         throw CsvError(fmt::format("{}:{}: column '{}' = '{}' is not a finite number", csv_path,

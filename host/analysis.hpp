@@ -41,8 +41,9 @@ LawFit fit_scaling_law_free_alpha(const std::vector<LawPoint>& points, double al
 
 // Points from a CSV with the columns pi2, pi3, mean_avalanche, stderr_avalanche (a sweep's
 // points.csv as it is; other columns are ignored). Where the table has a `complete` column
-// (a sweep's), rows other than complete = 1 are left out.
-std::vector<LawPoint> read_law_points(const std::string& csv_path);
+// (a sweep's), rows other than complete = 1 are left out; `left_out` gets their file:line.
+std::vector<LawPoint> read_law_points(const std::string& csv_path,
+                                      std::vector<std::string>* left_out = nullptr);
 
 // J(N), the probability that a clog forms before N grains have passed, to <s>, assuming a
 // constant probability p that a grain passes without clogging: J = 1 - p^N, <s> = p/(1-p).

@@ -1,10 +1,12 @@
 #include "analysis_cli.hpp"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
 #include <nlohmann/json.hpp>
 
 #include "analysis.hpp"
@@ -40,13 +42,19 @@ int run_fit_command(const FitOptions& o) {
                     "3 (3D, alpha = 3)",
                     o.dim));
   const double alpha = o.alpha > 0 ? o.alpha : o.dim;
-  const std::vector<LawPoint> pts = read_law_points(o.points_csv);
+  std::vector<std::string> left_out;
+  const std::vector<LawPoint> pts = read_law_points(o.points_csv, &left_out);
+  if (!left_out.empty())
+    std::fprintf(stderr, "silodem fit: %zu unfinished point%s (complete = 0) left out: %s\n",
+                 left_out.size(), left_out.size() == 1 ? "" : "s",
+                 fmt::format("{}", fmt::join(left_out, ", ")).c_str());
   const LawFit f =
       o.free_alpha ? fit_scaling_law_free_alpha(pts, alpha) : fit_scaling_law(pts, alpha);
   if (o.json) {
     nlohmann::json j = fit_record(f);
     if (f.free_alpha) j["alpha_err"] = f.alpha_err;
     j["residuals"] = f.residual;
+    j["points_left_out"] = left_out;
     std::printf("%s\n", j.dump(2).c_str());
     return 0;
   }
@@ -106,13 +114,15 @@ int run_convert_jn_command(const ConvertJnOptions& o) {
       } catch (const AnalysisError& err) {
         throw AnalysisError(fmt::format("{}:{}: {}", o.csv, t.line[i], err.what()));
       }
+      // A blank J_err is an unknown error, not an exact J.
+      if (std::isnan(e)) a.mean_avalanche_err = std::numeric_limits<double>::quiet_NaN();
       std::printf("%.17g,%.17g%s,%.17g,%.17g\n", J, N,
                   with_err ? fmt::format(",{:.17g}", e).c_str() : "", a.mean_avalanche,
                   a.mean_avalanche_err);
     }
     return 0;
   }
-  if (o.J < 0 || o.N < 0)
+  if (!o.J_given || !o.N_given)
     throw AnalysisError("convert-jn needs --J and --N (or --csv FILE with columns J, N[, J_err])");
   const AvalancheFromJ a = convert_jn(o.J, o.N, o.J_err);
   if (o.json) {

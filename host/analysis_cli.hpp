@@ -19,7 +19,8 @@ int run_fit_command(const FitOptions& o);
 int run_plot_command(const std::string& dir, int dim);
 
 struct ConvertJnOptions {
-  double J = -1, N = -1, J_err = 0;
+  double J = 0, N = 0, J_err = 0;
+  bool J_given = false, N_given = false;  // set from the command line: any value is checked
   std::string csv;  // columns J, N and optionally J_err; a CSV with two columns more to stdout
   bool json = false;
 };

@@ -205,7 +205,11 @@ int main(int argc, char** argv) {
     }
     if (*fit) return silodem::run_fit_command(fit_options);
     if (*plot) return silodem::run_plot_command(plot_dir, plot_dim);
-    if (*convert) return silodem::run_convert_jn_command(jn);
+    if (*convert) {
+      jn.J_given = convert->count("--J") > 0;
+      jn.N_given = convert->count("--N") > 0;
+      return silodem::run_convert_jn_command(jn);
+    }
   } catch (const std::invalid_argument& e) {
     if (ranks.rank() == 0)  // every rank finds the same error
       std::fprintf(stderr, "silodem %s: error: %s\n",

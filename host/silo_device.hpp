@@ -113,8 +113,11 @@ class SiloDevice : public ProtocolDevice {
       const size_t i = where.at(id);
       Vec3d spot;
       if (!reinjection_spot(g, s.position[i][0], s.position[i][1], taken, spot))
-        throw std::runtime_error(fmt::format(
-            "no free spot at the top of the silo to re-inject grain {} at t = {} s", id, s.time));
+        // The run cannot go on as the protocol says; what it recorded so far is kept.
+        throw ProtocolError(fmt::format(
+            "no free spot at the top of the silo to re-inject grain {} at t = {} s: the pile "
+            "reaches the re-injection height (raise scene.height or lower scene.grain_count)",
+            id, s.time));
       taken.push_back(spot);
       // The grain keeps its velocity, as in the reference decks.
       moves.push_back({id, spot, s.velocity[i]});

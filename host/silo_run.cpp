@@ -88,6 +88,7 @@ namespace {
 
 struct DriverClock {
   double wall_before = 0;  // wall seconds of earlier sessions of this run (resume)
+  long resumed_from_step = 0;
   Clock::time_point start = Clock::now();
   double wall() const {
     return wall_before + std::chrono::duration<double>(Clock::now() - start).count();
@@ -112,7 +113,8 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
                                   const PreparedSilo& prep, const Simulation& sim,
                                   const SiloDevice& dev, const Protocol& proto,
                                   SnapshotWriter& writer, const std::string& error, double wall,
-                                  double compute_seconds, double particle_steps) {
+                                  double compute_seconds, double particle_steps,
+                                  long resumed_from_step) {
   const SiloGeometry& g = scene.silo.geometry;
   const Material& m = scene.system.grain_material;
   const double pi2 = g.orifice_diameter / g.grain_diameter;
@@ -159,6 +161,7 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
   if (!proto.unsettled().empty()) j["unsettled"] = proto.unsettled();
   if (settle_end >= 0) j["settle_end_kinetic_energy"] = settle_end;
   j["reinjected"] = dev.reinjected();
+  if (resumed_from_step > 0) j["resumed_from_step"] = resumed_from_step;
   j["seed"] = scene.silo.seed;
   j["outputs"] = {
       {"avalanches", "avalanches.csv"}, {"particles", "particles.h5"}, {"xdmf", "particles.xdmf"}};
@@ -285,8 +288,9 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
   if (!error.empty()) exit_code = 3;
 
   const double wall = clock.wall();
-  const nlohmann::json j = write_silo_outputs(dir, scene, prep, sim, dev, proto, writer, error,
-                                              wall, dev.compute_seconds(), dev.particle_steps());
+  const nlohmann::json j =
+      write_silo_outputs(dir, scene, prep, sim, dev, proto, writer, error, wall,
+                         dev.compute_seconds(), dev.particle_steps(), clock.resumed_from_step);
   const AvalancheStatistics st = statistics(proto.avalanches());
   if (!quiet) {
     std::fprintf(stderr,
@@ -324,6 +328,7 @@ int resume_silo(const std::string& dir, const SiloRunOptions& options) {
   proto.restore(c.meta.at("protocol"));
   DriverClock clock;
   clock.wall_before = c.meta.at("driver").at("wall_seconds");
+  clock.resumed_from_step = c.engine.steps;
   SiloRunOptions o = options;
   o.base.out_dir = dir;
   return drive(scene, prep, sim, dev, proto, o, clock, true);

@@ -31,11 +31,13 @@ void save_silo_checkpoint(const std::string& dir, const Scene& scene, const Simu
                           const SiloDevice& dev, const Protocol& proto, double wall_seconds);
 // The outputs of a silo run that has ended (or stopped early, `error`): the final snapshot,
 // DIR/avalanches.csv and DIR/summary.json (returned). Of the device's replica.
+// `resumed_from_step`: the step of the checkpoint this session started from (0: from the start).
 nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
                                   const PreparedSilo& prep, const Simulation& sim,
                                   const SiloDevice& dev, const Protocol& proto,
                                   SnapshotWriter& writer, const std::string& error, double wall,
-                                  double compute_seconds, double particle_steps);
+                                  double compute_seconds, double particle_steps,
+                                  long resumed_from_step = 0);
 int resume_silo(const std::string& dir, const SiloRunOptions& options);
 // DIR/avalanches.csv with the protocol's avalanches so far (also of a run that blew up).
 void write_avalanches_so_far(const std::string& dir, const Protocol& proto);

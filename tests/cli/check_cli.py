@@ -245,6 +245,8 @@ def silo():
         check(a == b, f"resumed at {stop}: avalanche list differs from the uninterrupted one:\n" + a + "\n---\n" + b)
         s2 = json.load(open(os.path.join(part, "summary.json")))
         check(s2["steps"] == s["steps"], "step counts differ")
+        check(stop <= s2.get("resumed_from_step", 0) < s["steps"] and "resumed_from_step" not in s,
+              f"resumed_from_step {s2.get('resumed_from_step')} after a stop at {stop}")
 
     # SIGINT in the middle of the discharge: a checkpoint, exit status 130, and a resume that
     # again gives the uninterrupted avalanche list.
@@ -390,6 +392,27 @@ def analysis():
     check(r.returncode == 0, f"convert-jn --csv failed: {r.stderr}")
     out = list(csv.DictReader(r.stdout.splitlines()))
     check([float(x["mean_avalanche"]) for x in out] == [1.0, 1.0], f"convert-jn --csv: {out}")
+    # A value typed is checked and named; a missing one is asked for; a blank J_err is unknown.
+    r = run(["convert-jn", "--J", "-0.2", "--N", "5"])
+    check(r.returncode == 2 and "J = -0.2" in r.stderr, f"--J -0.2: {r.returncode} {r.stderr}")
+    r = run(["convert-jn", "--J", "0.5"])
+    check(r.returncode == 2 and "needs --J and --N" in r.stderr, f"no --N: {r.returncode} {r.stderr}")
+    with open(jn, "w") as f:
+        f.write("J,N,J_err\n0.75,2,0.01\n0.75,2,\n")
+    r = run(["convert-jn", "--csv", jn])
+    out = list(csv.DictReader(r.stdout.splitlines()))
+    check(r.returncode == 0 and abs(float(out[0]["mean_avalanche_err"]) - 0.04) < 1e-12 and
+          math.isnan(float(out[1]["mean_avalanche_err"])), f"convert-jn blank J_err: {r.stdout} {r.stderr}")
+    # A sweep's table: the unfinished row is left out, and said so.
+    swept = os.path.join(work, "points_swept.csv")
+    lines = open(pts).read().splitlines()
+    with open(swept, "w") as f:
+        f.write(lines[0] + ",complete\n" + "".join(l + ",1\n" for l in lines[1:]) + "5.0,1e-4,nan,nan,0\n")
+    r = run(["fit", swept, "--dim", "2", "--json"])
+    j = json.loads(r.stdout) if r.returncode == 0 else {}
+    check(r.returncode == 0 and j["n_points"] == 12 and j["points_left_out"] == [swept + ":14"] and
+          "1 unfinished point (complete = 0) left out: " + swept + ":14" in r.stderr,
+          f"fit of a sweep table with an unfinished row: {r.returncode} {r.stdout[-200:]} {r.stderr}")
 
 
 def tiny_sweep(name, body):
@@ -540,19 +563,23 @@ def sweep():
     p = subprocess.Popen([silodem, "sweep", spec, "--quiet", "--out", cut, "--checkpoint-every", "0.5"],
                          start_new_session=True)
     first = os.path.join(cut, "points", "p0000", "r0", "summary.json")
+    second = os.path.join(cut, "points", "p0001", "r0")
     t0 = time.time()
-    while not os.path.exists(first) and time.time() - t0 < 300:
-        time.sleep(0.2)
-    time.sleep(1.5)  # into the second point, past a checkpoint or two
+    # Into the second point, past its first checkpoint.
+    while not os.path.exists(os.path.join(second, "checkpoint.h5")) and time.time() - t0 < 300:
+        time.sleep(0.1)
+    time.sleep(0.3)
     os.killpg(p.pid, signal.SIGKILL)
     p.wait()
-    second = os.path.join(cut, "points", "p0001", "r0")
     check(os.path.exists(first), "the first point did not finish before the kill")
+    check(os.path.exists(os.path.join(second, "checkpoint.h5")), "no checkpoint of point 1 before the kill")
     check(not os.path.exists(os.path.join(second, "summary.json")), "the kill came too late to test")
     stamp = os.path.getmtime(first)
     r = run(["sweep", spec, "--quiet", "--checkpoint-every", "0.5"], cut)
     check(r.returncode == 0, f"resumed sweep failed ({r.returncode}): {r.stderr}")
     check(os.path.getmtime(first) == stamp, "the finished point was run again")
+    s1 = json.load(open(os.path.join(second, "summary.json")))
+    check(s1.get("resumed_from_step", 0) > 0, f"point 1 started afresh: {s1.get('resumed_from_step')}")
     for k in (0, 1):
         a = open(os.path.join(full, "points", f"p{k:04d}", "r0", "avalanches.csv")).read()
         b = open(os.path.join(cut, "points", f"p{k:04d}", "r0", "avalanches.csv")).read()
