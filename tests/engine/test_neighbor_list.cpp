@@ -98,6 +98,7 @@ TEST(NeighborList, NoContactIsEverMissedBetweenRebuilds) {
   s.skin = 0.001;
   s.timestep = 2e-6;
   Engine eng(s);
+  const GrainSnapshot start = eng.snapshot();
   for (int k = 0; k < 100; ++k) {
     eng.advance(25);
     const std::set<Pair> listed = listed_pairs(eng);
@@ -106,6 +107,17 @@ TEST(NeighborList, NoContactIsEverMissedBetweenRebuilds) {
                                    << " missing at step " << eng.step_count();
   }
   EXPECT_GT(eng.rebuild_count(), 10);  // the skin criterion fired
+  // After the gas has moved and grains have wrapped, a rebuild lists exactly the brute-force
+  // pairs within the skin, as at the first build.
+  const GrainSnapshot now = eng.snapshot();
+  std::map<std::int64_t, Vec3d> was;
+  for (size_t i = 0; i < start.id.size(); ++i) was[start.id[i]] = start.position[i];
+  int wrapped = 0;
+  for (size_t i = 0; i < now.id.size(); ++i)
+    for (int a = 0; a < 3; ++a) wrapped += std::fabs(now.position[i][a] - was[now.id[i]][a]) > 0.05;
+  EXPECT_GT(wrapped, 5) << "too few grains crossed a periodic boundary to test it";
+  eng.rebuild();
+  EXPECT_EQ(listed_pairs(eng), brute_force(eng.snapshot(), s.domain, s.skin));
 }
 
 // Two grains closing head-on from a gap of one diameter, ten times the skin: the fixed-interval

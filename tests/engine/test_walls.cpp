@@ -222,6 +222,14 @@ TEST(WallContact, CircularRimForceIsNormalToTheRimEdge) {
   const double fn = 4.0 / 3.0 * e_star * std::sqrt(r) * std::pow(overlap, 1.5);
   for (int k = 0; k < 3; ++k)
     EXPECT_NEAR(c[0].normal_force[k], fn * c[0].normal[k], roundoff(1e-9 * fn));
+  // The step applies that force (the look above is computed apart from the step's passes):
+  // from rest, one step gives v = dt F / m, to the force's change over the step (its damping,
+  // about 3e-4 of it here, and the 1e-10 m it moves: 2e-5).
+  eng.advance(1);
+  const double m = testing::mass_of(d, s.grain_material);
+  const Vec3d v = eng.snapshot().velocity[0];
+  for (int k = 0; k < 3; ++k)
+    EXPECT_NEAR(v[k], s.timestep * fn * c[0].normal[k] / m, 2e-3 * s.timestep * fn / m);
 }
 
 class FallThrough : public ::testing::TestWithParam<HoleShape> {};
