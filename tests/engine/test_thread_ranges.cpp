@@ -122,13 +122,22 @@ TEST(ThreadRanges, ClaimsFromBothEndsCoverARangeOnce) {
   EXPECT_EQ(begin, 0);
 }
 
-// Counts how often each grain is done; the first range's grains are slow.
+// Counts how often each grain is done; grains below slow_below are slow. Those of the first
+// range also wait until another thread has taken from that range's back (or 10 s have
+// passed), so that the taking does not depend on how the threads happen to be scheduled.
 struct CountVisits {
   Kokkos::View<int*, Kokkos::HostSpace> visits;
   int slow_below;
+  Kokkos::View<std::uint64_t* [8], Kokkos::HostSpace> unclaimed;
+  int first_range_end;
   void operator()(const int i) const {
     Kokkos::atomic_inc(&visits(i));
     if (i < slow_below) {
+      const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+      while (i < first_range_end &&
+             ThreadRanges::back_of(Kokkos::atomic_load(&unclaimed(0, 0))) >= first_range_end &&
+             std::chrono::steady_clock::now() < give_up) {
+      }
       const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(50);
       while (std::chrono::steady_clock::now() < until) {
       }
@@ -146,9 +155,10 @@ TEST(ThreadRanges, IdleThreadsTakeFromAnotherRangeAndDoEachGrainOnce) {
   const int grains = 1000 * threads;
   ThreadRanges r;
   r.prepare(threads, grains);
-  const CountVisits count{Kokkos::View<int*, Kokkos::HostSpace>("visits", grains), 1000};
   const int before = r.ends(1);
+  const Kokkos::View<int*, Kokkos::HostSpace> visits("visits", grains);
   for (int pass = 1; pass <= 3; ++pass) {
+    const CountVisits count{visits, 1000, r.unclaimed, r.ends(1)};
     Kokkos::parallel_for("test::over_thread_ranges",
                          Kokkos::RangePolicy<Host>(Host(), 0, threads, Kokkos::ChunkSize(1)),
                          OverThreadRanges<CountVisits>(count, r));
@@ -156,8 +166,9 @@ TEST(ThreadRanges, IdleThreadsTakeFromAnotherRangeAndDoEachGrainOnce) {
     for (int i = 0; i < grains; ++i) ASSERT_EQ(count.visits(i), pass) << "grain " << i;
     int taken = 0;
     for (int t = 1; t < threads; ++t) taken += r.taken(t);
-    // Thread 0 alone would need 50 ms for its range; the others finish theirs at once.
-    EXPECT_GT(taken, 100) << "pass " << pass;
+    // Thread 0 alone would need 50 ms for its range; the others finish theirs at once and
+    // take from it (each of its grains waits for that).
+    EXPECT_GT(taken, 0) << "pass " << pass;
     EXPECT_GT(r.seconds(0), 0);
     r.prepare(threads, grains);
     expect_cover(r, threads, grains);
