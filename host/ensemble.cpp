@@ -349,7 +349,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
       me.summary =
           write_silo_outputs(me.dir, me.scene, me.prep, sim, *me.dev, *me.proto, *me.writer,
                              me.error, me.wall_before + wall(), me.compute_before + compute_seconds,
-                             me.particle_steps, me.restored ? me.resumed_from_step : 0);
+                             me.particle_steps, me.resumed_from_step);
       fs::remove(fs::path(me.dir) / "checkpoint.h5");
     } catch (const Aborted&) {
       me.aborted = true;

@@ -20,6 +20,10 @@ inline double mass_of(double d, const Material& m) {
   return m.density * kPi * d * d * d / 6.0;
 }
 
+inline double norm(const Vec3d& v) {
+  return std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+}
+
 // A scene with no grains, no walls, no gravity, a 1 m box and one material for everything.
 inline SystemSpec empty_system(double restitution = 0.9, double friction = 0.5) {
   SystemSpec s;

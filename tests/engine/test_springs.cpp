@@ -77,9 +77,8 @@ TEST(TangentialSprings, UnchangedByALookAtTheForces) {
   const auto pairs_before = testing::pair_springs(eng);
   const auto walls_before = wall_springs(eng);
   int sliding = 0;
-  auto norm = [](const Vec3d& v) { return std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]); };
   for (const ContactRecord& c : eng.contacts())
-    sliding += norm(c.tangential_force) > (1 - 1e-9) * 0.5 * norm(c.normal_force);
+    sliding += testing::norm(c.tangential_force) > (1 - 1e-9) * 0.5 * testing::norm(c.normal_force);
   ASSERT_GT(sliding, 5) << "the test needs springs at the Coulomb limit";
   eng.set_gravity(0, {0, 0, -7.0});
   EXPECT_EQ(testing::pair_springs(eng), pairs_before);

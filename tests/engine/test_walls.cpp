@@ -16,6 +16,13 @@ namespace {
 using testing::empty_system;
 using testing::grain;
 
+// The overlap at which a grain of diameter d rests on a plane wall under gravity g.
+double resting_overlap(const SystemSpec& s, double d, double g) {
+  const double m = testing::mass_of(d, s.grain_material);
+  const double e_star = grain_wall_constants(s.grain_material, s.wall_material).e_star;
+  return std::pow(m * g / (4.0 / 3.0 * e_star * std::sqrt(0.5 * d)), 2.0 / 3.0);
+}
+
 TEST(WallGeometry, NearestPoints) {
   const PlaneWall plane{{0, 0, 1}, {0, 0, 1}};
   EXPECT_SCALAR_EQ(plane.proximity({3, 4, 1.5}).distance, 0.5);
@@ -72,9 +79,7 @@ TEST(WallContact, SlidingSphereRollsAtFiveSevenths) {
   s.domain.min = {-0.1, -0.1, -0.1};
   s.domain.max = {0.5, 0.1, 0.1};
   // Start at the static overlap so that the normal force is steady.
-  const double m = testing::mass_of(d, s.grain_material);
-  const double e_star = grain_wall_constants(s.grain_material, s.wall_material).e_star;
-  const double delta = std::pow(m * g / (4.0 / 3.0 * e_star * std::sqrt(r)), 2.0 / 3.0);
+  const double delta = resting_overlap(s, d, g);
   s.grains = {grain(1, d, {0, 0, r - delta}, {v0, 0, 0})};
   s.walls = {testing::plane({0, 0, 0}, {0, 0, 1})};
   s.timestep = 5e-6;
@@ -85,9 +90,7 @@ TEST(WallContact, SlidingSphereRollsAtFiveSevenths) {
   {
     const auto c = eng.contacts();
     ASSERT_EQ(c.size(), 1u);
-    const double fn = std::sqrt(c[0].normal_force[0] * c[0].normal_force[0] +
-                                c[0].normal_force[1] * c[0].normal_force[1] +
-                                c[0].normal_force[2] * c[0].normal_force[2]);
+    const double fn = testing::norm(c[0].normal_force);
     const double ft = std::hypot(c[0].tangential_force[0], c[0].tangential_force[1]);
     EXPECT_NEAR(ft, mu * fn, 1e-9 * fn);
     EXPECT_LT(c[0].tangential_force[0], 0.0);
@@ -116,9 +119,7 @@ TEST(WallContact, SlotFloorKeepsItsSpringsWhenTheOrificeOpens) {
   s.gravity = {0, 0, -g};
   s.domain.min = {-0.2, -0.1, -0.1};
   s.domain.max = {0.2, 0.5, 0.1};
-  const double m = testing::mass_of(d, s.grain_material);
-  const double e_star = grain_wall_constants(s.grain_material, s.wall_material).e_star;
-  const double delta = std::pow(m * g / (4.0 / 3.0 * e_star * std::sqrt(r)), 2.0 / 3.0);
+  const double delta = resting_overlap(s, d, g);
   // One grain on either side of a 2 d slot along y, both sliding along it.
   s.grains = {grain(1, d, {0.1, 0, r - delta}, {0, v0, 0}),
               grain(2, d, {-0.1, 0, r - delta}, {0, v0, 0})};
@@ -134,11 +135,9 @@ TEST(WallContact, SlotFloorKeepsItsSpringsWhenTheOrificeOpens) {
   std::map<std::int64_t, ContactRecord> before, after;
   for (const ContactRecord& c : opens.contacts()) before[c.id_a] = c;
   ASSERT_EQ(before.size(), 2u);
-  for (const auto& [id, c] : before) {
-    const Vec3d& sp = c.tangential_spring;
-    ASSERT_GT(std::sqrt(sp[0] * sp[0] + sp[1] * sp[1] + sp[2] * sp[2]), 0.0)
+  for (const auto& [id, c] : before)
+    ASSERT_GT(testing::norm(c.tangential_spring), 0.0)
         << "grain " << id << ": the test needs a loaded spring";
-  }
   opens.set_orifice_open(true);
   for (const ContactRecord& c : opens.contacts()) {
     ASSERT_EQ(after.count(c.id_a), 0u) << "grain " << c.id_a << " touches both half-plates";
