@@ -4,12 +4,16 @@
 // collapse under gravity into a random packing before timing starts.
 //
 //   silodem_bench_packing [--grains N] [--settle-steps S] [--steps T] [--skin F] [--repeat R]
-//                         [--profile] [--friction MU] [--replicas K]
+//                         [--profile] [--friction MU] [--replicas K] [--orifice X]
 //
 // --friction: of grains and walls (default 0.5); 0 selects the frictionless kernels (no
 // tangential springs at all), a tiny value (1e-12) runs the frictional kernels on a scene
 // with no friction to speak of, which is what a kernel without the compile-time variant does.
 // --replicas: K copies of the packing as one ensemble (kernels/engine.hpp), N grains each.
+// --orifice: a discharging silo. The floor gets a circular orifice of X grain diameters at the
+// centre of the footprint, closed while the packing settles, then opened; grains fall 20 d
+// onto a bin floor below. The timed repeats start after --flow-steps more steps (default
+// 3000, 0.3 s), when the flow out of the orifice has set in.
 //
 // Prints one line per repeat and a JSON line with the median, for perf/RESULTS.md.
 #include <Kokkos_Core.hpp>
@@ -37,6 +41,8 @@ struct Options {
   bool profile = false;  // time per kernel (fenced), after the timed repeats
   double friction = 0.5;
   int replicas = 1;
+  double orifice = 0;  // grain diameters; 0: a plain floor
+  long flow_steps = 3000;
 };
 
 Options parse(int argc, char** argv) {
@@ -66,13 +72,24 @@ Options parse(int argc, char** argv) {
       o.friction = std::atof(next());
     else if (a == "--replicas")
       o.replicas = std::max(1, std::atoi(next()));
+    else if (a == "--orifice")
+      o.orifice = std::atof(next());
+    else if (a == "--flow-steps")
+      o.flow_steps = std::atol(next());
     else {
       std::fprintf(stderr, "unknown option %s\n", a.c_str());
       std::exit(2);
     }
   }
+  if (o.orifice < 0 || o.flow_steps < 0) {
+    std::fprintf(stderr, "--orifice and --flow-steps must be at least 0 (got %g, %ld)\n", o.orifice,
+                 o.flow_steps);
+    std::exit(2);
+  }
   return o;
 }
+
+constexpr double kBinDepth = 20;  // grain diameters from the silo floor down to the bin floor
 
 silodem::SystemSpec packing(const Options& o) {
   using namespace silodem;
@@ -84,7 +101,8 @@ silodem::SystemSpec packing(const Options& o) {
   sys.grain_material = {2500.0, 1e8, 0.3, 0.9, o.friction};
   sys.wall_material = sys.grain_material;
   sys.gravity = {0, 0, -9.81};
-  sys.domain.min = {0, 0, 0};
+  const double bin = o.orifice > 0 ? kBinDepth * d : 0;
+  sys.domain.min = {0, 0, o.orifice > 0 ? -bin - 2 * d : 0};
   sys.domain.max = {n * s, n * s, (layers + 4) * s};
   sys.domain.periodic = {true, true, false};
   sys.timestep = 1e-4;
@@ -95,6 +113,19 @@ silodem::SystemSpec packing(const Options& o) {
   floor.point = {0, 0, 0};
   floor.normal = {0, 0, 1};
   sys.walls = {floor};
+  if (o.orifice > 0) {
+    WallSpec silo_floor;
+    silo_floor.type = WallType::floor_with_hole;
+    silo_floor.name = "silo_floor";
+    silo_floor.point = {0.5 * n * s, 0.5 * n * s, 0};
+    silo_floor.normal = {0, 0, 1};
+    silo_floor.hole = HoleShape::circle;
+    silo_floor.hole_diameter = o.orifice * d;
+    silo_floor.open = false;
+    floor.name = "bin_floor";
+    floor.point = {0, 0, -bin};
+    sys.walls = {silo_floor, floor};
+  }
   std::mt19937_64 rng(12345);
   std::uniform_real_distribution<double> jitter(-0.095 * d, 0.095 * d);
   for (long k = 0; k < o.grains; ++k) {
@@ -117,6 +148,10 @@ int main(int argc, char** argv) {
   silodem::Engine eng(std::vector<silodem::SystemSpec>(o.replicas, packing(o)));
   const long grains = o.grains * o.replicas;
   eng.advance(o.settle_steps);
+  if (o.orifice > 0) {
+    for (int r = 0; r < o.replicas; ++r) eng.set_orifice_open(r, true);
+    eng.advance(o.flow_steps);
+  }
   Kokkos::fence();
   const auto contacts = eng.contacts();
   long pair_contacts = 0;
@@ -132,8 +167,22 @@ int main(int argc, char** argv) {
     rates.push_back(rate);
     std::printf(
         "repeat %d: %ld grains x %ld steps in %.3f s = %.4g particle-steps/s (%.4g ms/step, "
-        "%ld rebuilds)\n",
+        "%ld rebuilds)",
         r, grains, o.steps, sec, rate, 1e3 * sec / o.steps, eng.rebuild_count() - rebuilds0);
+    if (o.orifice > 0) {
+      long below = 0, moving = 0;
+      for (int k = 0; k < o.replicas; ++k) {
+        const auto m = eng.motion(k);
+        for (size_t i = 0; i < m.position.size(); ++i) {
+          const auto& v = m.velocity[i];
+          below += m.position[i][2] < 0;
+          moving += v[0] * v[0] + v[1] * v[1] + v[2] * v[2] > 0.01;
+        }
+      }
+      std::printf(", %ld grains through the orifice, %ld moving faster than 0.1 m/s", below,
+                  moving);
+    }
+    std::printf("\n");
   }
   if (o.profile) {
     silodem::perf::KernelTimer::enable();
@@ -147,9 +196,9 @@ int main(int argc, char** argv) {
       "{\"benchmark\": \"packing\", \"backend\": \"%s\", \"concurrency\": %d, \"grains\": %ld, "
       "\"steps\": %ld, \"skin_d\": %.3g, \"contacts_per_grain\": %.3f, \"list_pairs_per_grain\": "
       "%.3f, \"friction\": %.3g, \"replicas\": %d, \"median_particle_steps_per_second\": %.5g, "
-      "\"max_particle_steps_per_second\": %.5g}\n",
+      "\"max_particle_steps_per_second\": %.5g, \"orifice_d\": %.3g}\n",
       silodem::ExecSpace::name(), silodem::ExecSpace().concurrency(), grains, o.steps, o.skin,
       2.0 * pair_contacts / grains, static_cast<double>(eng.neighbor_list().pairs) / grains,
-      o.friction, o.replicas, median, rates.back());
+      o.friction, o.replicas, median, rates.back(), o.orifice);
   return 0;
 }

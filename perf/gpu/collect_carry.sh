@@ -15,7 +15,7 @@ for spec in "$@"; do
   [ "$name" != "$spec" ] || name=$(basename "$build")
   progs=("$build/silodem" "$build/tests/silodem_engine_tests" "$build/tests/silodem_host_tests"
          "$build/tests/silodem_silo_tests" "$build/tests/silodem_stability_tests"
-         "$build/perf/silodem_bench_packing")
+         "$build/perf/silodem_bench_packing" "$build/perf/silodem_bench_bandwidth")
   mkdir -p "$dest/$name/bin"
   for p in "${progs[@]}"; do
     strip --strip-unneeded -o "$dest/$name/bin/$(basename "$p")" "$p"

@@ -5,8 +5,10 @@
 #   1. issue 5's CUDA-against-OpenMP study: run_backend_ensemble.sh on CUDA, compared with the
 #      OpenMP half kept in perf/backends/results/openmp (BACKEND_S, default 230 s);
 #   2. every test suite of the CUDA build (TEST_S each, default 100 s);
-#   3. the quasi-2D sweep from the start with base (no grid) and double (grid 100), CAP_S each
-#      (default 100 s; 0 skips it), as run_align_device.sh.
+#   3. the quasi-2D sweep from the start without the grid and with it (grid 100), CAP_S each
+#      (default 100 s; 0 skips it), as run_align_device.sh: with base if carried (a build
+#      older than the grid), else with double at protocol.align_steps = 1 (the exact protocol,
+#      byte for byte the build without the grid).
 # Results: $OUT/pending.tar.gz (packed after every stage, so a cut-off call keeps what ran).
 # usage (device): [BACKEND_S=230] [TEST_S=100] [CAP_S=100] perf/gpu/run_pending_device.sh
 . "$(dirname "$0")/device_env.sh"
@@ -28,7 +30,9 @@ for t in engine stability host silo; do
   grep -A3 "FAILED \]" "$out/${t}_tests.txt" | head -8
   pack pending
 done
-if [ "${CAP_S:-100}" != 0 ] && [ -x .carry/base/bin/silodem ]; then
-  RUNS="base:none double:100" CAP_S=${CAP_S:-100} OUT=$out bash "$(dirname "$0")/run_align_device.sh"
+if [ "${CAP_S:-100}" != 0 ]; then
+  runs="double:1 double:100"
+  [ ! -x .carry/base/bin/silodem ] || runs="base:none double:100"
+  RUNS=$runs CAP_S=${CAP_S:-100} OUT=$out bash "$(dirname "$0")/run_align_device.sh"
   pack pending
 fi
