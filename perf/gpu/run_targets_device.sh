@@ -11,7 +11,7 @@
 # Then, if SWEEP_S > 0 (default 0), the quasi-2D reference sweep from the start for SWEEP_S
 # seconds (run_sweep_device.sh, grid 100), for issue 6's one-hour estimate.
 # Results: $OUT/targets.tar.gz, packed after every stage.
-# usage (device): [SILO_S=30] [ENS_S=90] [LAYOUT=64:8] [SWEEP_S=0] perf/gpu/run_targets_device.sh
+# usage (device): [SILO_S=30] [ENS_S=90] [PROF_S=40] [LAYOUT=64:8] [SWEEP_S=0] perf/gpu/run_targets_device.sh
 . "$(dirname "$0")/device_env.sh"
 $B/silodem info > "$out/info.txt" 2>&1
 $B/silodem_bench_bandwidth --mib 2048 --repeat 20 > "$out/bandwidth.txt" 2>&1
@@ -41,7 +41,7 @@ timeout -s TERM "${ENS_S:-90}" $B/silodem run --replicas 64 --out /tmp/ens64 $co
   2> "$out/ensemble_64_progress.txt"
 echo "ensemble 64: exit $? $(tail -1 "$out/ensemble_64_progress.txt")"
 cp /tmp/ens64/ensemble.json "$out/ensemble_64.json" 2> /dev/null
-timeout -s TERM 40 $B/silodem run --replicas 64 --out /tmp/prof64 $common --profile \
+timeout -s TERM "${PROF_S:-40}" $B/silodem run --replicas 64 --out /tmp/prof64 $common --profile \
   2> "$out/ensemble_64_profile.txt"
 grep -A16 "time per kernel" "$out/ensemble_64_profile.txt" | head -17
 pack targets
