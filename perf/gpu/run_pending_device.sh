@@ -9,30 +9,33 @@
 #      (default 100 s; 0 skips it), as run_align_device.sh: with base if carried (a build
 #      older than the grid), else with double at protocol.align_steps = 1 (the exact protocol,
 #      byte for byte the build without the grid).
-# Results: $OUT/pending.tar.gz (packed after every stage, so a cut-off call keeps what ran).
-# usage (device): [BACKEND_S=230] [TEST_S=100] [CAP_S=100] perf/gpu/run_pending_device.sh
+# A stage whose time is 0 is skipped. Results: $OUT/$PACK.tar.gz (PACK=pending unless set),
+# packed after every stage, so a cut-off call keeps what ran.
+# usage (device): [BACKEND_S=230] [TEST_S=100] [CAP_S=100] [PACK=pending] perf/gpu/run_pending_device.sh
 . "$(dirname "$0")/device_env.sh"
 $B/silodem info > "$out/info.txt" 2>&1
 head -3 "$out/info.txt"
-( time timeout "${BACKEND_S:-230}" bash perf/backends/run_backend_ensemble.sh $B/silodem /tmp/be_gpu \
-  ${BACKEND_AVALANCHES:-} ) > "$out/backend_run.txt" 2>&1
-echo "backend ensemble: exit $?"
-tail -3 "$out/backend_run.txt"
-python3 perf/backends/compare_backends.py perf/backends/results/openmp /tmp/be_gpu \
-  > "$out/compare.txt" 2>&1
-cat "$out/compare.txt"
-mkdir -p "$out/be_gpu"
-(cd /tmp/be_gpu && find . -name '*.json' -o -name '*.csv' | tar -cf - -T -) | tar -C "$out/be_gpu" -xf -
-pack pending
-for t in engine stability host silo; do
+if [ "${BACKEND_S:-230}" != 0 ]; then
+  ( time timeout "${BACKEND_S:-230}" bash perf/backends/run_backend_ensemble.sh $B/silodem /tmp/be_gpu \
+    ${BACKEND_AVALANCHES:-} ) > "$out/backend_run.txt" 2>&1
+  echo "backend ensemble: exit $?"
+  tail -3 "$out/backend_run.txt"
+  python3 perf/backends/compare_backends.py perf/backends/results/openmp /tmp/be_gpu \
+    > "$out/compare.txt" 2>&1
+  cat "$out/compare.txt"
+  mkdir -p "$out/be_gpu"
+  (cd /tmp/be_gpu && find . -name '*.json' -o -name '*.csv' | tar -cf - -T -) | tar -C "$out/be_gpu" -xf -
+  pack "${PACK:-pending}"
+fi
+for t in $([ "${TEST_S:-100}" = 0 ] || echo engine stability host silo); do
   ( time timeout "${TEST_S:-100}" $B/silodem_${t}_tests --gtest_brief=1 ) > "$out/${t}_tests.txt" 2>&1
   echo "$t tests: exit $? $(grep -E '^\[  (PASSED|FAILED)' "$out/${t}_tests.txt" | tr '\n' ' ')"
   grep -A3 "FAILED \]" "$out/${t}_tests.txt" | head -8
-  pack pending
+  pack "${PACK:-pending}"
 done
 if [ "${CAP_S:-100}" != 0 ]; then
   runs="double:1 double:100"
   [ ! -x .carry/base/bin/silodem ] || runs="base:none double:100"
   RUNS=$runs CAP_S=${CAP_S:-100} OUT=$out bash "$(dirname "$0")/run_align_device.sh"
-  pack pending
+  pack "${PACK:-pending}"
 fi
