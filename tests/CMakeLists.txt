@@ -61,4 +61,8 @@ if(SILODEM_BUILD_PERF)
   add_test(NAME perf.regress_smoke COMMAND ${SILODEM_PYTHON} ${PROJECT_SOURCE_DIR}/perf/regress
     --smoke --build ${PROJECT_BINARY_DIR} --keep ${CMAKE_CURRENT_BINARY_DIR}/regress_smoke)
   set_tests_properties(perf.regress_smoke PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
+  # The same set from two given builds (as on the device machine, with carried builds).
+  add_test(NAME perf.regress_builds_smoke COMMAND ${SILODEM_PYTHON} ${PROJECT_SOURCE_DIR}/perf/regress
+    --smoke --builds ${PROJECT_BINARY_DIR} ${PROJECT_BINARY_DIR})
+  set_tests_properties(perf.regress_builds_smoke PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
 endif()
