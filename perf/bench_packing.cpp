@@ -101,6 +101,14 @@ silodem::SystemSpec packing(const Options& o) {
   sys.grain_material = {2500.0, 1e8, 0.3, 0.9, o.friction};
   sys.wall_material = sys.grain_material;
   sys.gravity = {0, 0, -9.81};
+  // The hole test is not a minimum image: the orifice must stay a grain clear of the
+  // footprint's periodic edges.
+  if (o.orifice > 0 && o.orifice * d > n * s - 2 * d) {
+    std::fprintf(stderr,
+                 "--orifice %g: the footprint of %ld grains is %.3g d wide, so at most %.3g\n",
+                 o.orifice, o.grains, n * s / d, n * s / d - 2);
+    std::exit(2);
+  }
   const double bin = o.orifice > 0 ? kBinDepth * d : 0;
   sys.domain.min = {0, 0, o.orifice > 0 ? -bin - 2 * d : 0};
   sys.domain.max = {n * s, n * s, (layers + 4) * s};

@@ -18,9 +18,14 @@ for spec in "$@"; do
          "$build/perf/silodem_bench_packing" "$build/perf/silodem_bench_bandwidth")
   mkdir -p "$dest/$name/bin"
   for p in "${progs[@]}"; do
+    # A build older than a program (silodem_bench_bandwidth came with 4c4f6ff) goes without it.
+    if [ ! -e "$p" ] && [[ $p == */perf/* ]]; then
+      echo "collect_carry: $build has no $(basename "$p"), left out" >&2
+      continue
+    fi
     strip --strip-unneeded -o "$dest/$name/bin/$(basename "$p")" "$p"
+    all+=("$p")
   done
-  all+=("${progs[@]}")
 done
 skip='^(libc|libm|libdl|libpthread|librt|ld-linux|libgcc_s|libstdc\+\+|libcuda)\.'
 for p in "${all[@]}"; do

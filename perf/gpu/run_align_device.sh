@@ -13,5 +13,5 @@ scratch=$(mktemp -d)
 for run in ${RUNS:-base:none double:100}; do
   BUILD=${run%%:*} ALIGN=${run#*:} TAG="${run%%:*}_${run#*:}" OUT=$scratch CAP_S=${CAP_S:-120} \
     bash "$here/run_sweep_device.sh" | grep -E "^(runs|sweep exit|steps)|align"
+  tar -C "$scratch" -czf "$final/align_device.tar.gz" .  # after each run: a cut-off keeps it
 done
-tar -C "$scratch" -czf "$final/align_device.tar.gz" .

@@ -9,7 +9,8 @@
 #      (default 100 s; 0 skips it), as run_align_device.sh: with base if carried (a build
 #      older than the grid), else with double at protocol.align_steps = 1 (the exact protocol,
 #      byte for byte the build without the grid).
-# A stage whose time is 0 is skipped. Results: $OUT/$PACK.tar.gz (PACK=pending unless set),
+# A stage whose time is 0 is skipped. Results: $OUT/$PACK.tar.gz (PACK=pending unless set;
+# stage 3 writes $OUT/align_device.tar.gz after each of its runs),
 # packed after every stage, so a cut-off call keeps what ran.
 # usage (device): [BACKEND_S=230] [TEST_S=100] [CAP_S=100] [PACK=pending] perf/gpu/run_pending_device.sh
 . "$(dirname "$0")/device_env.sh"
@@ -36,6 +37,5 @@ done
 if [ "${CAP_S:-100}" != 0 ]; then
   runs="double:1 double:100"
   [ ! -x .carry/base/bin/silodem ] || runs="base:none double:100"
-  RUNS=$runs CAP_S=${CAP_S:-100} OUT=$out bash "$(dirname "$0")/run_align_device.sh"
-  pack "${PACK:-pending}"
+  RUNS=$runs CAP_S=${CAP_S:-100} OUT=$final bash "$(dirname "$0")/run_align_device.sh"
 fi

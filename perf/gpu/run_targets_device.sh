@@ -8,7 +8,7 @@
 #      layout and with LAYOUT (default 64:8, run.device_block:run.gather_lanes);
 #   4. 64 quasi-2D reference silos as one ensemble (aggregate particle-steps/s), then a short
 #      fenced profile of the same.
-# Then, if SWEEP_S > 0 (default 0), the quasi-2D reference sweep from the start for SWEEP_S
+# A stage given 0 s is skipped. Then, if SWEEP_S > 0 (default 0), the quasi-2D reference sweep from the start for SWEEP_S
 # seconds (run_sweep_device.sh, grid 100), for issue 6's one-hour estimate.
 # Results: $OUT/targets.tar.gz, packed after every stage.
 # usage (device): [SILO_S=30] [ENS_S=90] [PROF_S=40] [LAYOUT=64:8] [SWEEP_S=0] perf/gpu/run_targets_device.sh
@@ -27,24 +27,33 @@ for what in "packing:" "discharge:--orifice 8"; do
   pack targets
 done
 common="--set protocol.avalanches=200 $SETTLE --progress json"
+# The last JSON progress line: after a stop by the cap, stderr ends with the stop message.
+rate() { grep '^{' "$1" | tail -1; }
 layout=${LAYOUT:-64:8}
-for shape in default "$layout"; do
-  extra=
-  [ "$shape" = default ] ||
-    extra="--set run.device_block=${shape%%:*} --set run.gather_lanes=${shape#*:}"
-  timeout -s TERM "${SILO_S:-30}" $B/silodem run --out "/tmp/alone_${shape/:/_}" $common $extra \
-    2> "$out/alone_${shape/:/_}_progress.txt"
-  echo "one silo, layout $shape: $(tail -1 "$out/alone_${shape/:/_}_progress.txt")"
-done
-pack targets
-timeout -s TERM "${ENS_S:-90}" $B/silodem run --replicas 64 --out /tmp/ens64 $common \
-  2> "$out/ensemble_64_progress.txt"
-echo "ensemble 64: exit $? $(tail -1 "$out/ensemble_64_progress.txt")"
-cp /tmp/ens64/ensemble.json "$out/ensemble_64.json" 2> /dev/null
-timeout -s TERM "${PROF_S:-40}" $B/silodem run --replicas 64 --out /tmp/prof64 $common --profile \
-  2> "$out/ensemble_64_profile.txt"
-grep -A16 "time per kernel" "$out/ensemble_64_profile.txt" | head -17
-pack targets
+if [ "${SILO_S:-30}" != 0 ]; then
+  for shape in default "$layout"; do
+    extra=
+    [ "$shape" = default ] ||
+      extra="--set run.device_block=${shape%%:*} --set run.gather_lanes=${shape#*:}"
+    timeout -k 30 -s TERM "${SILO_S:-30}" $B/silodem run --out "/tmp/alone_${shape/:/_}" $common \
+      $extra 2> "$out/alone_${shape/:/_}_progress.txt"
+    echo "one silo, layout $shape: $(rate "$out/alone_${shape/:/_}_progress.txt")"
+  done
+  pack targets
+fi
+if [ "${ENS_S:-90}" != 0 ]; then
+  timeout -k 30 -s TERM "${ENS_S:-90}" $B/silodem run --replicas 64 --out /tmp/ens64 $common \
+    2> "$out/ensemble_64_progress.txt"
+  echo "ensemble 64: exit $? $(rate "$out/ensemble_64_progress.txt")"
+  cp /tmp/ens64/ensemble.json "$out/ensemble_64.json" 2> /dev/null
+  pack targets
+fi
+if [ "${PROF_S:-40}" != 0 ]; then
+  timeout -k 30 -s TERM "${PROF_S:-40}" $B/silodem run --replicas 64 --out /tmp/prof64 $common \
+    --profile 2> "$out/ensemble_64_profile.txt"
+  grep -A16 "time per kernel" "$out/ensemble_64_profile.txt" | head -17
+  pack targets
+fi
 if [ "${SWEEP_S:-0}" != 0 ]; then
   ALIGN=100 TAG=targets CAP_S=$SWEEP_S OUT=$out bash "$(dirname "$0")/run_sweep_device.sh"
   pack targets
