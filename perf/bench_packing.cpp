@@ -115,10 +115,11 @@ silodem::SystemSpec packing(const Options& o) {
   sys.domain.periodic = {true, true, false};
   sys.timestep = 1e-4;
   sys.skin = o.skin * d;
+  // The packing's floor, or with an orifice the bin's floor under the silo's.
   WallSpec floor;
   floor.type = WallType::plane;
-  floor.name = "floor";
-  floor.point = {0, 0, 0};
+  floor.name = o.orifice > 0 ? "bin_floor" : "floor";
+  floor.point = {0, 0, o.orifice > 0 ? -bin : 0};
   floor.normal = {0, 0, 1};
   sys.walls = {floor};
   if (o.orifice > 0) {
@@ -130,9 +131,7 @@ silodem::SystemSpec packing(const Options& o) {
     silo_floor.hole = HoleShape::circle;
     silo_floor.hole_diameter = o.orifice * d;
     silo_floor.open = false;
-    floor.name = "bin_floor";
-    floor.point = {0, 0, -bin};
-    sys.walls = {silo_floor, floor};
+    sys.walls.insert(sys.walls.begin(), silo_floor);
   }
   std::mt19937_64 rng(12345);
   std::uniform_real_distribution<double> jitter(-0.095 * d, 0.095 * d);

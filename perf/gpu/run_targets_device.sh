@@ -8,8 +8,9 @@
 #      layout and with LAYOUT (default 64:8, run.device_block:run.gather_lanes);
 #   4. 64 quasi-2D reference silos as one ensemble (aggregate particle-steps/s), then a short
 #      fenced profile of the same.
-# A stage given 0 s is skipped. Then, if SWEEP_S > 0 (default 0), the quasi-2D reference sweep from the start for SWEEP_S
-# seconds (run_sweep_device.sh, grid 100), for issue 6's one-hour estimate.
+# A stage given 0 s is skipped. Then, if SWEEP_S > 0 (default 0), the quasi-2D reference
+# sweep from the start for SWEEP_S seconds (run_sweep_device.sh, grid 100), for issue 6's
+# one-hour estimate.
 # Results: $OUT/targets.tar.gz, packed after every stage.
 # usage (device): [SILO_S=30] [ENS_S=90] [PROF_S=40] [LAYOUT=64:8] [SWEEP_S=0] perf/gpu/run_targets_device.sh
 . "$(dirname "$0")/device_env.sh"
