@@ -118,5 +118,66 @@ TEST(ContactLaw, StickingSpringIsLinearMindlin) {
   EXPECT_NEAR(f.tangential.x, -kt * vt * dt, roundoff(1e-12 * kt * vt * dt));
 }
 
+TEST(ContactLaw, TangentialDampingMatchesSpec) {
+  // A sticking contact at e = 0.9: Ft = -kt xi - gt vt with gt = -2 sqrt(5/6) beta sqrt(St m*),
+  // the spring advanced by vt dt first. vt is across the spring so the two terms are told
+  // apart by direction.
+  const ContactConstants c = constants(1e6, 0.9);  // friction large: never sliding
+  const HertzMindlin<true> law(c);
+  const double r_eff = 0.0025, m_eff = 3e-4, overlap = 2e-6, dt = 1e-6, vt = 0.02, s0 = 1e-7;
+  Vec3 spring{s0, 0, 0};
+  const ContactForce f = law(overlap, {0, 0, 1}, {0, vt, 0}, r_eff, m_eff, spring, dt);
+  const double st = 8 * c.g_star * std::sqrt(r_eff * overlap);
+  const double gt = -2 * std::sqrt(5.0 / 6.0) * c.beta * std::sqrt(st * m_eff);
+  EXPECT_GT(gt, 0);
+  EXPECT_NEAR(spring.x, s0, roundoff(1e-12 * s0));
+  EXPECT_NEAR(spring.y, vt * dt, roundoff(1e-12 * vt * dt));
+  EXPECT_NEAR(f.tangential.x, -st * s0, roundoff(1e-12 * st * s0));
+  const double fy = -st * vt * dt - gt * vt;
+  EXPECT_NEAR(f.tangential.y, fy, roundoff(1e-12 * std::fabs(fy)));
+  EXPECT_EQ(f.tangential.z, 0.0);
+}
+
+TEST(ContactLaw, CoulombLimitUsesTheDampedNormalForce) {
+  // |Ft| <= mu |Fn| with Fn = kn dn - gn vn: approaching (vn < 0) the limit is higher than the
+  // elastic force alone gives, separating lower.
+  const double mu = 0.5;
+  const ContactConstants c = constants(mu, 0.6);
+  const HertzMindlin<true> law(c);
+  const double r_eff = 0.0025, m_eff = 3e-4, overlap = 2e-6;
+  const double sn = 2 * c.e_star * std::sqrt(r_eff * overlap);
+  const double kn = 4.0 / 3.0 * c.e_star * std::sqrt(r_eff * overlap);
+  const double gn = -2 * std::sqrt(5.0 / 6.0) * c.beta * std::sqrt(sn * m_eff);
+  for (const double vn : {-0.01, 0.0, 0.01}) {
+    Vec3 spring{1e-4, 0, 0};  // far beyond the sticking range
+    const ContactForce f = law(overlap, {0, 0, 1}, {0.01, 0, vn}, r_eff, m_eff, spring, 1e-6);
+    const double fn = kn * overlap - gn * vn;
+    ASSERT_GT(fn, 0) << "vn " << vn;
+    EXPECT_NEAR(f.normal.z, fn, roundoff(1e-12 * fn)) << "vn " << vn;
+    EXPECT_NEAR(norm(f.tangential), mu * fn, roundoff(1e-12 * fn)) << "vn " << vn;
+    const double kt = 8 * c.g_star * std::sqrt(r_eff * overlap);
+    EXPECT_NEAR(kt * norm(spring), mu * fn, roundoff(1e-12 * fn)) << "vn " << vn;
+  }
+}
+
+TEST(ContactLaw, DissimilarMaterialsCombineAsSpec) {
+  // A soft grain on a stiff wall with another Poisson ratio: E* and G* from SPEC §2's sums,
+  // restitution and friction of the wall's material.
+  const Material grain{2500.0, 1e7, 0.25, 0.9, 0.5};
+  const Material wall{7800.0, 1e9, 0.35, 0.6, 0.3};
+  const ContactConstants c = grain_wall_constants(grain, wall);
+  const double inv_e = (1 - 0.25 * 0.25) / 1e7 + (1 - 0.35 * 0.35) / 1e9;
+  const double inv_g = 2 * (2 - 0.25) * (1 + 0.25) / 1e7 + 2 * (2 - 0.35) * (1 + 0.35) / 1e9;
+  EXPECT_NEAR(c.e_star, 1 / inv_e, roundoff(1e-12 / inv_e));
+  EXPECT_NEAR(c.g_star, 1 / inv_g, roundoff(1e-12 / inv_g));
+  EXPECT_NEAR(c.beta, std::log(0.6) / std::sqrt(std::pow(std::log(0.6), 2) + M_PI * M_PI),
+              roundoff(1e-15));
+  EXPECT_EQ(c.friction, 0.3);
+  // The order of the two materials does not matter for the moduli.
+  const ContactConstants swapped = grain_wall_constants(wall, grain);
+  EXPECT_NEAR(swapped.e_star, c.e_star, roundoff(1e-12 * c.e_star));
+  EXPECT_NEAR(swapped.g_star, c.g_star, roundoff(1e-12 * c.g_star));
+}
+
 }  // namespace
 }  // namespace silodem

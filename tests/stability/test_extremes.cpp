@@ -1,9 +1,8 @@
 // Stress cases at the edges of the 3D silo's parameter ranges (SPEC §3): head-on impacts at
 // the free-fall speed through the silo height and at ten times that, and a pile under 100 g.
-// Hertz theory says beforehand which impacts stay within the contact model (deepest overlap
-// a few per cent of the radius) and which would drive grains through each other; the first
-// must come out right at the automatic step, the second must be stopped by the blow-up watch,
-// never run on silently.
+// Hertz theory says beforehand how deep each impact goes. One shallower than the blow-up
+// watch's limit must come out right at the automatic step; one well beyond it would drive
+// grains through each other and must be stopped by the watch, never run on silently.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -50,21 +49,26 @@ TEST_P(ExtremeImpacts, WithinHertzAccurateBeyondItStopped) {
     const double depth = hertz_max_overlap(0.5 * m, 0.25 * kD, e_star, v) / (0.5 * kD);
     Engine eng(s);
     const long steps = static_cast<long>(4 * ts.hertz_time / ts.timestep) + 100;
-    if (depth < 0.1) {
-      // Within the model: the restitution is the set one, at the automatic step.
-      ASSERT_NO_THROW(eng.advance(steps)) << "depth " << depth << " at " << factor << "x";
+    // The watch stops a pair deeper than stability.max_overlap radii; the undamped Hertz
+    // depth overestimates the damped one, so between it and 1.5 times the limit either
+    // outcome is allowed. Below the limit the run must go on and give the set restitution:
+    // Hertz's law with this damping has a restitution independent of the impact speed, so
+    // the engine owes e however deep the overlap, realistic for grains or not.
+    const bool must_run = depth < 0.9 * s.stability.max_overlap;
+    const bool must_stop = depth > 1.5 * s.stability.max_overlap;
+    try {
+      eng.advance(steps);
+      EXPECT_FALSE(must_stop) << "an impact " << depth << " radii deep ran on at " << factor << "x";
       const GrainSnapshot g = eng.snapshot();
       const double out = g.velocity[1][2] - g.velocity[0][2];
+      // 1 %: the automatic step is at most t_c / 20 at the fastest grain's speed (t_c / 17
+      // at this pair's closing speed, twice that), where velocity Verlet's error in e is of
+      // order (dt / t_c)^2, a few tenths of a per cent.
       EXPECT_NEAR(out / v, 0.9, 0.01 * 0.9) << factor << "x free fall, depth " << depth;
-    } else if (depth > 1.5 * s.stability.max_overlap) {
-      // Beyond it: the watch must stop the run with the pair named.
-      try {
-        eng.advance(steps);
-        ADD_FAILURE() << "an impact " << depth << " radii deep ran on at " << factor << "x";
-      } catch (const BlowUpError& e) {
-        EXPECT_EQ(e.cause, BlowUpCause::overlap) << e.what();
-        EXPECT_EQ(e.ids.size(), 2u);
-      }
+    } catch (const BlowUpError& e) {
+      EXPECT_FALSE(must_run) << "stopped at depth " << depth << ", " << factor << "x: " << e.what();
+      EXPECT_EQ(e.cause, BlowUpCause::overlap) << e.what();
+      EXPECT_EQ(e.ids.size(), 2u);
     }
   }
 }
