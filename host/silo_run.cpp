@@ -177,6 +177,11 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
   fs::create_directories(dir);
   const fs::path summary_path = fs::path(dir) / "summary.json";
   fs::remove(summary_path);
+  // What an earlier run left in this directory must not pass for this one's: `resume` would
+  // continue the old checkpoint, and a sweep reads blowup.json as this run's failure.
+  for (const char* stale : {"blowup.json", "blowup.h5", "blowup.xdmf"})
+    fs::remove(fs::path(dir) / stale);
+  if (!resumed) fs::remove(fs::path(dir) / "checkpoint.h5");
   SnapshotWriter writer(dir, "particles", resumed);
   dev.set_writer(&writer);
   std::signal(SIGINT, on_signal);
@@ -291,6 +296,8 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
   const nlohmann::json j =
       write_silo_outputs(dir, scene, prep, sim, dev, proto, writer, error, wall,
                          dev.compute_seconds(), dev.particle_steps(), clock.resumed_from_step);
+  // Finished: nothing left to resume.
+  fs::remove(fs::path(dir) / "checkpoint.h5");
   const AvalancheStatistics st = statistics(proto.avalanches());
   if (!quiet) {
     std::fprintf(stderr,
@@ -317,6 +324,16 @@ int run_silo(const Scene& scene, const SiloRunOptions& options) {
 
 int resume_silo(const std::string& dir, const SiloRunOptions& options) {
   const std::string path = (fs::path(dir) / "checkpoint.h5").string();
+  if (!fs::exists(path))
+    throw std::invalid_argument(
+        fs::exists(fs::path(dir) / "summary.json")
+            ? fmt::format("{} holds a finished run (summary.json) and no checkpoint.h5: nothing "
+                          "to resume",
+                          dir)
+            : fmt::format("{} has no checkpoint.h5: a silo run writes one when interrupted "
+                          "(SIGINT, SIGTERM, --stop-after-steps) or every --checkpoint-every "
+                          "seconds",
+                          dir));
   const Checkpoint c = read_checkpoint(path);
   const Scene scene = parse_scene(c.scene_toml, c.scene_source, dir);
   if (!scene.is_silo) throw std::invalid_argument(path + " is not a silo run");

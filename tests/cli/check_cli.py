@@ -247,6 +247,29 @@ def silo():
         check(s2["steps"] == s["steps"], "step counts differ")
         check(stop <= s2.get("resumed_from_step", 0) < s["steps"] and "resumed_from_step" not in s,
               f"resumed_from_step {s2.get('resumed_from_step')} after a stop at {stop}")
+        check(not os.path.exists(os.path.join(part, "checkpoint.h5")),
+              f"resumed at {stop}: the finished run left its checkpoint")
+
+    # A finished run leaves nothing to resume; resume says so instead of running its tail again.
+    check(not os.path.exists(os.path.join(full, "checkpoint.h5")), "a finished run left checkpoint.h5")
+    r = subprocess.run([silodem, "resume", full, "--quiet"], capture_output=True, text=True, timeout=60)
+    check(r.returncode == 2 and "nothing to resume" in r.stderr,
+          f"resume of a finished run: {r.returncode} {r.stderr}")
+    # A new run in a directory with an old run's checkpoint: the checkpoint goes at the start,
+    # so after this run blows up (a step 2.8 times the Rayleigh time), resume has nothing to
+    # continue, rather than the old run's state beside the new run's blowup.json.
+    stale = os.path.join(work, "stale")
+    shutil.rmtree(stale, ignore_errors=True)
+    r = run(["run", tiny_silo, "--quiet", "--stop-after-steps", "2000"], stale)
+    check(r.returncode == 0 and os.path.exists(os.path.join(stale, "checkpoint.h5")),
+          f"stale: no checkpoint ({r.returncode}) {r.stderr}")
+    r = run(["run", tiny_silo, "--quiet", "--set", "run.timestep=3e-4", "--set",
+             "run.force_timestep=true"], stale)
+    check(r.returncode == 4 and os.path.exists(os.path.join(stale, "blowup.json")),
+          f"stale: the forced step did not blow up ({r.returncode}) {r.stderr}")
+    check(not os.path.exists(os.path.join(stale, "checkpoint.h5")), "stale: the old checkpoint is still there")
+    r = subprocess.run([silodem, "resume", stale, "--quiet"], capture_output=True, text=True, timeout=60)
+    check(r.returncode == 2 and "no checkpoint.h5" in r.stderr, f"stale: resume {r.returncode} {r.stderr}")
 
     # SIGINT in the middle of the discharge: a checkpoint, exit status 130, and a resume that
     # again gives the uninterrupted avalanche list.
