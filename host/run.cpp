@@ -25,6 +25,7 @@ PreparedRun prepare_run(const Scene& scene) {
   r.timestep = resolve_timestep(sys, scene.run.timestep, scene.run.force_timestep,
                                 timestep_policy(scene.run));
   sys.timestep = r.timestep.timestep;
+  require_step_count("run.duration", scene.run.duration, sys.timestep);
   double d_max = 0;
   for (const GrainSpec& g : sys.grains) d_max = std::max(d_max, g.diameter);
   sys.skin = scene.run.skin * d_max;

@@ -414,7 +414,12 @@ void parse_recommendation(const Section& run, const std::string& base_dir, RunSe
         fmt::format("{}: dt_over_rayleigh = {} in '{}' must lie in (0, "
                     "dt_limit_over_rayleigh = {}]",
                     key, dt, p.string(), limit));
-  if (j.contains("precision") && j["precision"] != Runtime::precision())
+  if (!j.contains("precision") || !j["precision"].is_string())
+    throw SceneError(
+        fmt::format("{}: '{}' has no string 'precision' (written by silodem "
+                    "accuracy, which records the precision it measured)",
+                    key, p.string()));
+  if (j["precision"] != Runtime::precision())
     throw SceneError(
         fmt::format("{}: '{}' was measured with precision {}; this build is {} "
                     "(SILODEM_PRECISION): use a recommendation of this build",
@@ -654,8 +659,8 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
                       "align_steps"});
     if (pr.has("avalanches")) {
       const double a = pr.number("avalanches");
-      require(a >= 1 && a == std::floor(a), "protocol.avalanches", a,
-              "must be a whole number >= 1");
+      require(a >= 1 && a <= 1e9 && a == std::floor(a), "protocol.avalanches", a,
+              "must be a whole number in [1, 1e9]");
       pp.avalanches = static_cast<long>(a);
     }
     pp.count_first = pr.boolean("count_first", false);
@@ -673,13 +678,14 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
     pp.fill_interval = positive(pr, "fill_interval", pp.fill_interval, "s");
     if (pr.has("fill_batch")) {
       const double b = pr.number("fill_batch");
-      require(b >= 1 && b == std::floor(b), "protocol.fill_batch", b,
-              "must be a whole number >= 1");
+      require(b >= 1 && b <= 1e9 && b == std::floor(b), "protocol.fill_batch", b,
+              "must be a whole number in [1, 1e9] (grains per batch, at most)");
       pp.fill_batch = static_cast<long>(b);
     }
     sc.silo.fill_velocity = pr.number("fill_velocity", sc.silo.fill_velocity);
-    require(sc.silo.fill_velocity >= 0, "protocol.fill_velocity", sc.silo.fill_velocity,
-            "must be >= 0 (m/s, downwards)");
+    require(sc.silo.fill_velocity >= 0 && std::isfinite(sc.silo.fill_velocity),
+            "protocol.fill_velocity", sc.silo.fill_velocity,
+            "must be a finite speed >= 0 (m/s, downwards)");
     pp.fill_max_time = positive(pr, "fill_max_time", pp.fill_max_time, "s");
     pp.max_avalanche_time = positive(pr, "max_avalanche_time", pp.max_avalanche_time, "s");
     pp.early_clog_kinetic_energy =

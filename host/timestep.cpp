@@ -19,28 +19,29 @@ double hertz_integral() {
 }  // namespace
 
 double hertz_max_overlap(double m_eff, double r_eff, double e_star, double v) {
-  return std::pow(15.0 * m_eff * v * v / (16.0 * e_star * std::sqrt(r_eff)), 0.4);
+  // v^0.8 apart: v^2 would overflow first for an absurd speed and lose the contact time.
+  return std::pow(15.0 * m_eff / (16.0 * e_star * std::sqrt(r_eff)), 0.4) * std::pow(v, 0.8);
 }
 
 double hertz_contact_time(double m_eff, double r_eff, double e_star, double v) {
-  return 2.0 * hertz_integral() * hertz_max_overlap(m_eff, r_eff, e_star, v) / v;
+  return 2.0 * hertz_integral() * std::pow(15.0 * m_eff / (16.0 * e_star * std::sqrt(r_eff)), 0.4) *
+         std::pow(v, -0.2);
 }
 
 double expected_impact_speed(const SystemSpec& s) {
-  double v2 = 0;
+  // hypot: a speed whose square overflows must still give a (tiny) contact time, not none.
+  double v = 0;
   for (const GrainSpec& g : s.grains)
-    v2 = std::max(v2, g.velocity[0] * g.velocity[0] + g.velocity[1] * g.velocity[1] +
-                          g.velocity[2] * g.velocity[2]);
-  const double gn = std::sqrt(s.gravity[0] * s.gravity[0] + s.gravity[1] * s.gravity[1] +
-                              s.gravity[2] * s.gravity[2]);
+    v = std::max(v, std::hypot(g.velocity[0], g.velocity[1], g.velocity[2]));
+  const double gn = std::hypot(s.gravity[0], s.gravity[1], s.gravity[2]);
   if (gn > 0) {
     double h = 0;  // domain extent along gravity
     for (int a = 0; a < 3; ++a)
       h += std::fabs(s.gravity[a] / gn) * (s.domain.max[a] - s.domain.min[a]);
-    v2 = std::max(v2, 2.0 * gn * h);
+    v = std::max(v, std::sqrt(2.0 * gn * h));
   }
   // A scene at rest with no gravity still needs a scale: 1 mm/s keeps t_c finite.
-  return std::max(std::sqrt(v2), 1e-3);
+  return std::max(v, 1e-3);
 }
 
 TimestepReport resolve_timestep(const SystemSpec& s, double requested, bool force,
@@ -68,6 +69,20 @@ TimestepReport resolve_timestep(const SystemSpec& s, double requested, bool forc
       r.timestep = policy.recommended_fraction_rayleigh * r.rayleigh_time;
       r.source = fmt::format("auto: {:.3g} Rayleigh times, recommended by {}",
                              policy.recommended_fraction_rayleigh, policy.recommendation);
+      // Measured on other scenes, possibly at slower impacts: this scene's limit still holds.
+      if (r.timestep > r.limit) {
+        if (!force)
+          throw std::invalid_argument(fmt::format(
+              "run.recommendation = '{}' gives {:.3g} Rayleigh times = {:.4g} s, above this "
+              "scene's stability limit {:.4g} s (the smaller of {:.3g} x Rayleigh time {:.4g} s "
+              "and Hertz contact time {:.4g} s / {:.3g} at impact speed {:.3g} m/s); set "
+              "run.force_timestep = true to take it anyway",
+              policy.recommendation, policy.recommended_fraction_rayleigh, r.timestep, r.limit,
+              policy.max_fraction_rayleigh, r.rayleigh_time, r.hertz_time,
+              policy.min_steps_per_contact, r.impact_speed));
+        r.forced = true;
+        r.source += ", forced above the limit (run.force_timestep)";
+      }
       return r;
     }
     const double by_rayleigh = policy.auto_fraction_rayleigh * r.rayleigh_time;
@@ -94,6 +109,14 @@ TimestepReport resolve_timestep(const SystemSpec& s, double requested, bool forc
     r.source = "run.timestep, forced above the limit (run.force_timestep)";
   }
   return r;
+}
+
+void require_step_count(const std::string& key, double seconds, double timestep) {
+  const double steps = seconds / timestep;
+  if (!(steps <= 1e15))
+    throw std::invalid_argument(
+        fmt::format("{} = {:.4g} s is {:.3g} steps of {:.4g} s; at most 1e15 steps are allowed",
+                    key, seconds, steps, timestep));
 }
 
 TimestepPolicy timestep_policy(const RunSettings& run) {

@@ -53,6 +53,10 @@ double expected_impact_speed(const SystemSpec& s);
 TimestepReport resolve_timestep(const SystemSpec& s, double requested, bool force,
                                 const TimestepPolicy& policy = {});
 
+// A simulated time as a number of steps must fit the step counter with room to spare: throws
+// std::invalid_argument naming `key` above 1e15 steps.
+void require_step_count(const std::string& key, double seconds, double timestep);
+
 // The policy a scene's [run] table asks for (run.recommendation).
 struct RunSettings;
 TimestepPolicy timestep_policy(const RunSettings& run);

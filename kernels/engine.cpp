@@ -190,6 +190,27 @@ real max_relative_overlap(const ExecSpace& exec, const Particles& p, const Neigh
   return worst;
 }
 
+// Deepest overlap of a grain with a wall, as a fraction of the grain's diameter, and the grain.
+Kokkos::ValLocScalar<real, int> max_relative_wall_overlap(const ExecSpace& exec, const Particles& p,
+                                                          const WallSet& walls) {
+  using Worst = Kokkos::MaxLoc<real, int>;
+  typename Worst::value_type worst;
+  Kokkos::parallel_reduce(
+      "silodem::check_initial_wall_overlaps", Kokkos::RangePolicy<ExecSpace>(exec, 0, p.count),
+      KOKKOS_LAMBDA(const int i, typename Worst::value_type& w) {
+        const real r = p.radius(i);
+        walls.for_each_distance(load(p.position, i), p.replica(i), [&](real distance) {
+          const real rel = (r - distance) / (2.0 * r);
+          if (rel > w.val) {
+            w.val = rel;
+            w.loc = i;
+          }
+        });
+      },
+      Worst(worst));
+  return worst;
+}
+
 // The largest squared speed a perturbation imposes (vertical and both horizontal components at
 // their bounds); zero while it is off.
 double imposed_speed2(const PerturbationSpec& q) {
@@ -948,6 +969,29 @@ void Engine::check_domain() {
 }
 
 void Engine::check_initial_overlaps(double tolerance) const {
+  // A grain that starts inside a wall would be shot out at the first step and reported as a
+  // blow-up of the time step: it is an error of the scene.
+  const auto wall = max_relative_wall_overlap(exec_, p_, walls_);
+  if (wall.val > tolerance) {
+    const GrainSnapshot s = snapshot();
+    const int i = wall.loc;
+    const int r = s.replica[i];
+    ContactRecord deepest;
+    for (const ContactRecord& c : contacts(r))
+      if (c.id_a == s.id[i] && c.id_b < 0 && c.overlap > deepest.overlap) deepest = c;
+    std::ostringstream m;
+    m << "initial grain " << s.id[i] << replica_label(r) << " at (" << s.position[i][0] << ", "
+      << s.position[i][1] << ", " << s.position[i][2] << ") m overlaps ";
+    if (deepest.wall >= 0)
+      m << "walls[" << deepest.wall << "]";
+    else
+      m << "a wall";
+    m << " by " << wall.val * 2 * s.radius[i] << " m = " << wall.val << " of its diameter; at most "
+      << tolerance
+      << " is accepted (run.initial_overlap_tolerance). A plane's grains live on the side its "
+         "normal points to";
+    throw std::invalid_argument(m.str());
+  }
   const real worst = max_relative_overlap(exec_, p_, list_, box_);
   if (worst <= tolerance) return;
   for (int r = 0; r < replica_count(); ++r) {
@@ -1622,11 +1666,34 @@ void Engine::check_health() {
 void Engine::report_deep_contact() {
   unsigned long long seen = 0;
   Kokkos::deep_copy(seen, deep_.seen);
+  const GrainSnapshot s = snapshot();
+  std::ostringstream what;
+  if (seen == DeepContactWatch::none) {
+    // No force pass saw a deep contact: the drift's displacement is not finite by itself, a
+    // state that is NaN or infinite or a speed whose square overflows.
+    std::vector<int> grains;
+    for (size_t k = 0; k < s.id.size() && grains.size() < 5; ++k) {
+      double v2 = 0;
+      bool bad = false;
+      for (int a = 0; a < 3; ++a) {
+        v2 += s.velocity[k][a] * s.velocity[k][a];
+        bad = bad || !std::isfinite(s.position[k][a]) || !std::isfinite(s.angular_velocity[k][a]);
+      }
+      if (bad || !std::isfinite(v2)) grains.push_back(static_cast<int>(k));
+    }
+    if (grains.empty())
+      throw std::logic_error(
+          "the drift watch saw a displacement that is not finite, but no "
+          "grain's state or speed is");
+    const int k = grains.front();
+    what << "grain id " << s.id[k] << replica_label(s.replica[k]) << " has a displacement per "
+         << "step that is not finite (velocity " << s.velocity[k][0] << ", " << s.velocity[k][1]
+         << ", " << s.velocity[k][2] << " m/s)";
+    throw_blow_up(BlowUpCause::non_finite, what.str(), grains, s);
+  }
   const int i = static_cast<int>(seen >> 32);
   const unsigned long long j = seen & 0xffffffffull;
-  const GrainSnapshot s = snapshot();
   std::vector<int> grains = {i};
-  std::ostringstream what;
   if (j == 0xffffffffull) {
     what << "grain " << s.id[i] << replica_label(s.replica[i]) << " went deeper than "
          << stability_.max_overlap << " of its radius into a wall";

@@ -116,6 +116,12 @@ def bad_input():
     cases.append(("overlapping grains",
                   write_scene("overlap", "1,0.01,0,0,0.05,0,0,0,0,0,0\n2,0.01,0.002,0,0.05,0,0,0,0,0,0\n"),
                   [], ["grains 1 and 2 overlap", "initial_overlap_tolerance"]))
+    cases.append(("grain inside the cylinder",
+                  write_scene("in_wall", "1,0.01,0.048,0,0.05,0,0,0,0,0,0\n"), [],
+                  ["initial grain 1", "walls[0]", "initial_overlap_tolerance"]))
+    cases.append(("grain inside the floor",
+                  write_scene("in_floor", "1,0.01,0.03,0,0.002,0,0,0,0,0,0\n"), [],
+                  ["initial grain 1", "walls[1]", "initial_overlap_tolerance"]))
     cases.append(("outside the domain",
                   write_scene("outside", "1,0.01,0.5,0,0.05,0,0,0,0,0,0\n"), [], ["grain 1", "outside the domain"]))
     for desc, scene, args, must in cases:
@@ -295,6 +301,10 @@ def silo():
                        (["--set", "scene.grain_count=100000"], "random close packing"),
                        (["--set", "scene.gravity=0"], "scene.gravity"),
                        (["--set", "protocol.avalanches=0"], "protocol.avalanches"),
+                       (["--set", "protocol.avalanches=1e300"], "[1, 1e9]"),
+                       (["--set", "protocol.fill_batch=inf"], "protocol.fill_batch"),
+                       (["--set", "protocol.fill_velocity=inf"], "protocol.fill_velocity"),
+                       (["--set", "protocol.max_avalanche_time=1e300"], "at most 1e15 steps"),
                        (["--set", "protocol.perturb_width=0.01"], "contain the orifice")]:
         out = os.path.join(work, "bad_silo")
         shutil.rmtree(out, ignore_errors=True)

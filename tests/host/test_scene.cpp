@@ -283,8 +283,25 @@ TEST(Scene, AutoStepFromARecommendation) {
   refused(
       R"({"dt_over_rayleigh": 0.1, "dt_limit_over_rayleigh": 1.0, "precision": ")" + other + "\"}",
       silo, "precision");
-  refused(R"({"dt_over_rayleigh": 0.1, "dt_limit_over_rayleigh": 1.0})",
-          replace(silo, "timestep = \"auto\"", "timestep = 1e-5"), "run.timestep");
+  refused(R"({"dt_over_rayleigh": 0.1, "dt_limit_over_rayleigh": 1.0})", silo, "precision");
+  refused(
+      R"({"dt_over_rayleigh": 0.1, "dt_limit_over_rayleigh": 1.0, "precision": ")" + mine + "\"}",
+      replace(silo, "timestep = \"auto\"", "timestep = 1e-5"), "run.timestep");
+  // A recommendation above the scene's own limit (0.2 t_R) is refused unless forced.
+  write(R"({"dt_over_rayleigh": 0.5, "dt_limit_over_rayleigh": 1.0, "precision": ")" + mine +
+        "\"}");
+  std::ofstream(dir / "silo.toml") << silo;
+  try {
+    prepare_silo(load_scene((dir / "silo.toml").string()));
+    ADD_FAILURE() << "a recommended step of 0.5 t_R was taken without run.force_timestep";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("run.force_timestep"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("run.recommendation"), std::string::npos) << e.what();
+  }
+  std::ofstream(dir / "silo.toml") << silo << "force_timestep = true\n";
+  const TimestepReport forced = prepare_silo(load_scene((dir / "silo.toml").string())).timestep;
+  EXPECT_NEAR(forced.timestep, 0.5 * t_r, 1e-9 * t_r);
+  EXPECT_TRUE(forced.forced);
   fs::remove(dir / "recommended.json");
   std::ofstream(dir / "silo.toml") << silo;
   EXPECT_THROW(load_scene((dir / "silo.toml").string()), SceneError);
