@@ -33,6 +33,7 @@
 #include "host/protocol.hpp"
 #include "host/run.hpp"
 #include "host/scene.hpp"
+#include "host/silo_device.hpp"
 
 namespace fs = std::filesystem;
 
@@ -340,6 +341,18 @@ SweepPlan load_sweep(const std::string& path, const std::vector<std::string>& ex
     for (size_t i = 0; i < arr->size(); ++i)
       plan.axes.push_back(parse_axis(*arr->get(i)->as_table(), fmt::format("axis[{}]", i)));
   }
+  // One source per key: a later override would silently win over the one the reader sees.
+  for (size_t i = 0; i < plan.axes.size(); ++i) {
+    for (size_t j = 0; j < i; ++j)
+      if (plan.axes[j].key == plan.axes[i].key)
+        throw SweepError(
+            fmt::format("axis[{}] and axis[{}] both sweep {}: keep one", j, i, plan.axes[i].key));
+    for (const std::string& f : plan.fixed)
+      if (f.substr(0, f.find('=')) == plan.axes[i].key)
+        throw SweepError(fmt::format(
+            "{} is fixed by '{}' ([sweep.set] or --set) and swept by axis[{}]: keep one",
+            plan.axes[i].key, f, i));
+  }
   int replicas_axis_index = -1;
   for (size_t i = 0; i < plan.axes.size(); ++i) {
     if (plan.axes[i].replicas.empty()) continue;
@@ -411,7 +424,9 @@ SweepPlan load_sweep(const std::string& path, const std::vector<std::string>& ex
           "would leave some replicas without an avalanche to count",
           k, desc, plan.avalanches_per_point, plan.points[k].replicas));
     try {
-      parse_scene(base_text, plan.base_path, base_dir, plan.run_overrides(k, 0));
+      // The checks that need the time step too (its limit, align_steps, step counts), so a
+      // bad point stops the sweep before any run starts rather than inside its child run.
+      prepare_silo(parse_scene(base_text, plan.base_path, base_dir, plan.run_overrides(k, 0)));
     } catch (const std::invalid_argument& e) {
       throw SweepError(fmt::format("point {} ({}): {}", k, desc, e.what()));
     }

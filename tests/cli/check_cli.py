@@ -671,10 +671,22 @@ def sweep():
                       (f'[sweep]\nbase = "{tiny_silo}"\navalanches_per_point = 1\n[[axis]]\n'
                        'key = "scene.gravity"\nvalues = [98.1, 150]\nreplicas = [1, 2]\n', "fewer than its 2"),
                       (f'[sweep]\nbase = "{tiny_silo}"\nreplicas = 2\n[[axis]]\n'
-                       'key = "scene.gravity"\nvalues = [98.1, 150]\nreplicas = [1, 2]\n', "keep one")):
+                       'key = "scene.gravity"\nvalues = [98.1, 150]\nreplicas = [1, 2]\n', "keep one"),
+                      # A key fixed and swept, or swept twice: the later one would win unseen.
+                      (f'[sweep]\nbase = "{tiny_silo}"\n[sweep.set]\n"scene.gravity" = 50\n[[axis]]\n'
+                       'key = "scene.gravity"\nvalues = [98.1, 150]\n', "swept by axis[0]"),
+                      (f'[sweep]\nbase = "{tiny_silo}"\n[[axis]]\nkey = "scene.gravity"\nvalues = [98.1]\n'
+                       '[[axis]]\nkey = "scene.gravity"\nvalues = [150]\n', "axis[0] and axis[1] both"),
+                      # A point whose fixed step is above its own limit stops the sweep before
+                      # any run (E = 1e10 Pa: the tiny silo's 1e-5 s is too large).
+                      (f'[sweep]\nbase = "{tiny_silo}"\n[[axis]]\nkey = "grain_material.youngs_modulus"\n'
+                       'values = [1e8, 1e10]\n', "point 1 (grain_material.youngs_modulus=10000000000)")):
         open(other, "w").write(bad)
+        shutil.rmtree(os.path.join(work, "sweep_bad"), ignore_errors=True)
         r = run(["sweep", other, "--quiet"], os.path.join(work, "sweep_bad"))
         check(r.returncode == 2 and must in r.stderr, f"bad sweep ({must}): {r.returncode} {r.stderr}")
+        check(not os.path.exists(os.path.join(work, "sweep_bad", "points")),
+              f"bad sweep ({must}): a point ran")
 
 
 def info():
