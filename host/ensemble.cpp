@@ -14,6 +14,7 @@
 #include <mutex>
 #include <sstream>
 #include <thread>
+#include <tuple>
 
 #include <fmt/core.h>
 #include <toml++/toml.h>
@@ -128,6 +129,14 @@ std::vector<std::vector<std::string>> replica_overrides(const std::string& base_
   } catch (const toml::parse_error&) {
     // The scene's own parse reports it, with its place.
   }
+  // Before the per-replica seeds are added: a particle scene would reject [protocol] with a
+  // message about a key the user never wrote.
+  const std::string kind = base.at_path("scene.kind").value<std::string>().value_or("");
+  if (!kind.empty() && kind != "silo_quasi2d" && kind != "silo3d")
+    throw SceneError(fmt::format(
+        "--replicas {}: an ensemble is of silo scenes (scene.kind = \"silo_quasi2d\" or "
+        "\"silo3d\"); this scene's kind is \"{}\"",
+        n, kind));
   std::vector<std::vector<std::string>> out(n);
   bool seed_listed = false;
   std::int64_t seed = base.at_path("protocol.seed").value<std::int64_t>().value_or(1);
@@ -202,13 +211,38 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     if (!me.scene.is_silo)
       throw std::invalid_argument(
           fmt::format("{}: an ensemble runs silo scenes, not {}", me.dir, me.scene.kind));
-    me.prep = prepare_silo(me.scene);
+    try {
+      me.prep = prepare_silo(me.scene);
+    } catch (const std::invalid_argument& e) {
+      throw std::invalid_argument(fmt::format("replica {} ({}): {}", k, me.dir, e.what()));
+    }
     live.push_back(k);
   }
-  for (int k : live)
-    if (m[k].scene.kind != m[live.front()].scene.kind)
-      throw std::invalid_argument(fmt::format("{}: {} in an ensemble of {} scenes", m[k].dir,
-                                              m[k].scene.kind, m[live.front()].scene.kind));
+  for (int k : live) {
+    const Scene& a = m[live.front()].scene;
+    const Scene& b = m[k].scene;
+    if (b.kind != a.kind)
+      throw std::invalid_argument(
+          fmt::format("{}: {} in an ensemble of {} scenes", m[k].dir, b.kind, a.kind));
+    // The keys the shared domain and list are made of, named before the engine would only
+    // say that the domain or the skin differs.
+    const SiloGeometry &ga = a.silo.geometry, &gb = b.silo.geometry;
+    const bool q2d = ga.kind == SiloKind::quasi2d;
+    for (const auto& [key, va, vb] :
+         {std::tuple<const char*, double, double>{"scene.grain_diameter", ga.grain_diameter,
+                                                  gb.grain_diameter},
+          {q2d ? "scene.width" : "scene.diameter", ga.width, gb.width},
+          {"scene.thickness", q2d ? ga.thickness : 0.0, q2d ? gb.thickness : 0.0},
+          {"scene.height", ga.height, gb.height},
+          {"scene.outlet_depth", ga.outlet_depth, gb.outlet_depth},
+          {"run.skin", a.run.skin, b.run.skin}})
+      if (va != vb)
+        throw std::invalid_argument(fmt::format(
+            "replica {}: {} = {} differs from replica {}'s {}; the replicas of an ensemble "
+            "share the domain (silo width, height, thickness, diameter, outlet depth), the "
+            "grain diameter and the skin",
+            k, key, vb, live.front(), va));
+  }
   if (live.empty()) {
     const bool any_blown = blown_up_count(m) > 0;
     if (!options.base.quiet)

@@ -49,7 +49,8 @@ class Section {
       bool ok = false;
       for (const auto& a : allowed) ok = ok || a == key;
       if (!ok)
-        throw SceneError(fmt::format("unknown key '{}' in [{}]; allowed keys: {}", name(key), path_,
+        throw SceneError(fmt::format("unknown key '{}' {}; allowed keys: {}", name(key),
+                                     path_.empty() ? "at the top level" : "in [" + path_ + "]",
                                      join(allowed)));
     }
   }
@@ -725,8 +726,10 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
   if (const toml::table* run_t = top.table("run")) {
     const Section run(
         *run_t, "run",
+        // No initial_overlap_tolerance: a silo's grains are placed by its fill, clear of
+        // each other and of the walls.
         {"timestep", "force_timestep", "skin", "rebuild_every", "list_check_max_interval",
-         "initial_overlap_tolerance", "recommendation", "device_block", "gather_lanes"});
+         "recommendation", "device_block", "gather_lanes"});
     sc.run.timestep = parse_timestep(run);
     parse_recommendation(run, base_dir, sc.run);
     sc.run.force_timestep = run.boolean("force_timestep", false);

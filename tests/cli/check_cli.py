@@ -818,13 +818,21 @@ def ensemble():
     for args, words in [(["--replicas", "2", "--set", "scene.gravity=[1, 2, 3]"],
                          ["scene.gravity", "3 values for 2 replicas"]),
                         (["--replicas", "2", "--set", "scene.width=[0.12, 0.2]"],
-                         ["replica 1", "domain"])]:
+                         ["replica 1", "scene.width = 0.2", "domain"]),
+                        (["--replicas", "2", "--set", "scene.grain_diameter=[0.01, 0.011]"],
+                         ["replica 1", "scene.grain_diameter = 0.011"]),
+                        (["--replicas", "2", "--set", "run.timestep=[1e-5, 1e-3]"],
+                         ["replica 1", "run.timestep"])]:
         out = os.path.join(work, "ensemble_bad")
         shutil.rmtree(out, ignore_errors=True)
         r = run(["run", tiny_silo, "--quiet"] + args, out)
         check(r.returncode == 2, f"{args}: exit {r.returncode}, expected 2")
         check(all(w in r.stderr for w in words), f"{args}: message lacks {words}: {r.stderr}")
         check(not os.path.exists(os.path.join(out, "ensemble.json")), f"{args}: wrote outputs")
+    # An ensemble of a particle scene: said so, not an error about the seeds it adds.
+    r = run(["run", example, "--quiet", "--replicas", "2"], os.path.join(work, "ensemble_bad"))
+    check(r.returncode == 2 and "an ensemble is of silo scenes" in r.stderr,
+          f"--replicas on a particle scene: {r.returncode} {r.stderr}")
 
 
 {"outputs": outputs, "bad_input": bad_input, "info": info, "reproducible": reproducible,
