@@ -1,6 +1,7 @@
 // silodem command line.
 #include <CLI/CLI.hpp>
 
+#include <cmath>
 #include <cstdio>
 #include <exception>
 #include <filesystem>
@@ -24,6 +25,30 @@ namespace silodem {
 extern const char* const kDefaultSceneToml;
 }
 
+namespace {
+
+// CLI11's number checks print their bound as DBL_MAX in full and let NaN through.
+CLI::Validator finite_number(bool zero_allowed) {
+  return CLI::Validator(
+      [zero_allowed](std::string& text) -> std::string {
+        const std::string wanted = zero_allowed ? "a finite number >= 0" : "a finite number > 0";
+        double x = 0;
+        try {
+          size_t used = 0;
+          x = std::stod(text, &used);
+          if (used != text.size()) return "must be " + wanted + ", not '" + text + "'";
+        } catch (const std::exception&) {
+          return "must be " + wanted + ", not '" + text + "'";
+        }
+        if (!std::isfinite(x) || x < 0 || (x == 0 && !zero_allowed))
+          return "must be " + wanted + ", not " + text;
+        return "";
+      },
+      zero_allowed ? "NUMBER >= 0" : "NUMBER > 0");
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
   CLI::App app{"silodem: DEM for silo discharge and clogging studies"};
   app.require_subcommand(1);
@@ -44,12 +69,12 @@ int main(int argc, char** argv) {
                 "Time every kernel (fenced, so a little slower) and print the table at the end");
     c->add_option("--checkpoint-every", options.checkpoint_every,
                   "Silo runs: wall seconds between checkpoints (0: only on SIGINT/SIGTERM)")
-        ->check(CLI::NonNegativeNumber)
+        ->check(finite_number(true))
         ->capture_default_str();
     c->add_option(
          "--stop-after-steps", options.stop_after_steps,
          "Silo runs: checkpoint and stop once this many steps are done (for testing restart)")
-        ->check(CLI::NonNegativeNumber);
+        ->check(finite_number(true));
   };
 
   auto* run = app.add_subcommand(
@@ -101,7 +126,7 @@ int main(int argc, char** argv) {
   sweep
       ->add_option("--checkpoint-every", sweep_options.checkpoint_every,
                    "Wall seconds between the checkpoints of each run")
-      ->check(CLI::PositiveNumber)
+      ->check(finite_number(false))
       ->capture_default_str();
   sweep->add_option("--set", overrides, "Override a key of every point: table.key=value");
   sweep
@@ -112,7 +137,7 @@ int main(int argc, char** argv) {
   sweep
       ->add_option("--progress-every", sweep_options.progress_every,
                    "Wall seconds between the progress lines of a running ensemble")
-      ->check(CLI::PositiveNumber)
+      ->check(finite_number(false))
       ->capture_default_str();
   sweep->add_flag("--quiet,-q", sweep_options.quiet, "No progress output");
   bool sweep_dry = false;
@@ -130,7 +155,7 @@ int main(int argc, char** argv) {
   fit->add_option("--dim", fit_options.dim, "2: quasi-2D (alpha = 2); 3: 3D (alpha = 3)")
       ->capture_default_str();
   fit->add_option("--alpha", fit_options.alpha, "Use this exponent instead of the dimension's")
-      ->check(CLI::PositiveNumber);
+      ->check(finite_number(false));
   fit->add_flag("--free-alpha", fit_options.free_alpha,
                 "Fit the exponent too (starting from the dimension's), to test the law");
   fit->add_flag("--json", fit_options.json,
@@ -183,7 +208,8 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help and --version exit 0; every other parse error is bad input, status 2 (README).
+    return app.exit(e) == 0 ? 0 : 2;
   }
 
   if (*info) {
@@ -208,6 +234,13 @@ int main(int argc, char** argv) {
     if (*convert) {
       jn.J_given = convert->count("--J") > 0;
       jn.N_given = convert->count("--N") > 0;
+      if (!jn.csv.empty())
+        for (const char* single : {"--J", "--N", "--J-err", "--json"})
+          if (convert->count(single) > 0)
+            throw std::invalid_argument(fmt::format(
+                "{} is for one value; with --csv every row gives its own J, N and J_err "
+                "(and the output is CSV): give one or the other",
+                single));
       return silodem::run_convert_jn_command(jn);
     }
   } catch (const std::invalid_argument& e) {
@@ -289,6 +322,13 @@ int main(int argc, char** argv) {
     }
     silodem::Scene scene = scene_with(overrides);
     if (scene.is_silo) return silodem::run_silo(scene, options);
+    // A particle run has no checkpoint: these would be silently ignored.
+    for (const char* silo_only : {"--checkpoint-every", "--stop-after-steps"})
+      if (run->count(silo_only) > 0)
+        throw std::invalid_argument(
+            fmt::format("{} is for silo runs (they checkpoint and resume); a particle scene "
+                        "runs its run.duration in one go",
+                        silo_only));
     const silodem::PreparedRun prepared = silodem::prepare_run(scene);
     return silodem::run_particles(prepared, options.base);
   } catch (const std::invalid_argument& e) {

@@ -1,5 +1,6 @@
 #include "simulation.hpp"
 
+#include <cstring>
 #include <sstream>
 
 #include "engine.hpp"
@@ -8,7 +9,19 @@
 namespace silodem {
 
 Runtime::Runtime(int& argc, char** argv) {
+  // Kokkos answers --help with its own flags; the user asked for the program's. Hidden from
+  // it under names it ignores, and put back once it has taken its --kokkos-* flags.
+  static char help_long[] = "--help", help_short[] = "-h";
+  static char hidden_long[] = "--silodem-help", hidden_short[] = "--silodem-h";
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], help_long) == 0) argv[i] = hidden_long;
+    if (std::strcmp(argv[i], help_short) == 0) argv[i] = hidden_short;
+  }
   Kokkos::initialize(argc, argv);
+  for (int i = 1; i < argc; ++i) {
+    if (argv[i] == hidden_long) argv[i] = help_long;
+    if (argv[i] == hidden_short) argv[i] = help_short;
+  }
 }
 Runtime::~Runtime() {
   Kokkos::finalize();

@@ -134,6 +134,24 @@ def bad_input():
         check(len(r.stderr.strip().splitlines()) == 1, f"{desc}: not one message: {r.stderr}")
         check(not os.path.exists(os.path.join(out, "summary.json")), f"{desc}: wrote summary.json")
         check(not os.path.exists(out), f"{desc}: created the output directory")
+    # Command-line errors: exit status 2 with the option named, the bound readable.
+    jn = os.path.join(work, "jn_bad.csv")
+    open(jn, "w").write("J,N\n0.5,3\n")
+    for args, must in [(["run", "--bogus"], "--bogus"),
+                       (["run", "--replicas", "0"], "--replicas"),
+                       (["run", "--checkpoint-every", "-1"], "--checkpoint-every: must be a finite number >= 0"),
+                       (["fit", "points.csv", "--alpha", "nan"], "--alpha: must be a finite number > 0"),
+                       (["run", example, "--stop-after-steps", "10"], "--stop-after-steps is for silo runs"),
+                       (["convert-jn", "--csv", jn, "--J", "0.5"], "--J is for one value")]:
+        out = os.path.join(work, "bad_cli")
+        shutil.rmtree(out, ignore_errors=True)
+        r = run(args + (["--out", out] if args[0] == "run" else []))
+        check(r.returncode == 2 and must in r.stderr, f"{args}: exit {r.returncode}: {r.stderr}")
+        check(len(r.stderr) < 400, f"{args}: a message of {len(r.stderr)} characters")
+        check(not os.path.exists(out), f"{args}: created the output directory")
+    r = run(["run", "--help"])
+    check(r.returncode == 0 and "--replicas" in r.stdout and "Kokkos" not in r.stdout + r.stderr,
+          f"run --help: exit {r.returncode}, Kokkos's banner or no options: {r.stdout[:300]}")
     # The same large step is run when forced.
     out = os.path.join(work, "forced")
     r = run(["run", example, "--quiet", "--set", "run.duration=0.002", "--set", "run.timestep=5e-5",
