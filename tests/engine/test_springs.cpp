@@ -152,5 +152,67 @@ TEST(TangentialSprings, DeletedWhenTheContactOpens) {
   EXPECT_EQ(spring(0, 2), 0.0);
 }
 
+// A wall contact that opens must zero its spring, or a later touch would start from the old
+// displacement. Two ways to open: bouncing off a plane (the grain leaves the wall's reach, a
+// bound that for a plane is exact), and sliding off the edge of a rectangle under gravity
+// (still within the plate's slab, where the cheap bound says "may touch" and the exact
+// nearest-point test says no).
+void expect_wall_spring_cleared_one(const SystemSpec& s, const char* what) {
+  Engine eng(s);
+  bool loaded = false;
+  int steps = 0;
+  for (; steps < 20000; steps += 10) {
+    eng.advance(10);
+    const auto c = eng.contacts();
+    if (!c.empty()) {
+      const Vec3d& sp = c[0].tangential_spring;
+      loaded = loaded || (sp[0] * sp[0] + sp[1] * sp[1] + sp[2] * sp[2]) > 0;
+    } else if (loaded) {
+      break;
+    }
+  }
+  ASSERT_TRUE(loaded) << what << ", lanes " << s.gather_lanes;
+  ASSERT_TRUE(eng.contacts().empty()) << what << ": still touching after " << steps << " steps";
+  auto spring =
+      Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), eng.particles().wall_spring);
+  for (int f = 0; f < static_cast<int>(spring.extent(1)); ++f)
+    for (int a = 0; a < 3; ++a)
+      EXPECT_EQ(spring(0, f, a), 0.0)
+          << what << ", lanes " << s.gather_lanes << ": feature " << f << " axis " << a;
+}
+
+void expect_wall_spring_cleared(SystemSpec s, const char* what) {
+  for (const int lanes : {0, 4}) {  // the default pass, and walls shared out over lanes
+    s.gather_lanes = lanes;
+    expect_wall_spring_cleared_one(s, what);
+  }
+}
+
+TEST(TangentialSprings, WallSpringDeletedWhenTheContactOpens) {
+  const double d = 0.01, r = 0.5 * d;
+  SystemSpec s = empty_system(0.9, 0.5);
+  s.timestep = 1e-6;
+  s.domain.min = {-0.1, -0.1, -0.1};
+  s.domain.max = {0.1, 0.1, 0.1};
+  s.walls = {testing::plane({0, 0, 0}, {0, 0, 1})};
+  s.grains = {grain(1, d, {0, 0, r + 1e-5}, {0.3, 0.1, -0.5})};
+  expect_wall_spring_cleared(s, "bounce off a plane");
+  s.walls = {testing::floor_with_hole({0.05, 0, 0}, HoleShape::circle, 0.03)};
+  expect_wall_spring_cleared(s, "bounce off a floor with a hole, beside the hole");
+
+  WallSpec plate;
+  plate.type = WallType::rectangle;
+  plate.name = "plate";
+  plate.point = {0, 0, 0};
+  plate.normal = {0, 0, 1};
+  plate.axis_u = {1, 0, 0};
+  plate.half_u = plate.half_v = 0.02;
+  s.walls = {plate};
+  s.gravity = {0, 0, -9.81};
+  // Resting on the plate (Hertz depth under its weight is ~1e-6 m) and sliding off its edge.
+  s.grains = {grain(1, d, {0.012, 0, r - 5e-7}, {1.0, 0, 0})};
+  expect_wall_spring_cleared(s, "slide off a rectangle's edge");
+}
+
 }  // namespace
 }  // namespace silodem

@@ -82,8 +82,9 @@ INSTANTIATE_TEST_SUITE_P(SiloRanges, ExtremeImpacts,
                          [](const auto& info) { return std::string(info.param.name); });
 
 TEST(ExtremePile, HundredTimesGravityStaysWithinHertz) {
-  // 150 grains settled under 981 m/s^2 at the automatic step: no blow-up, and no contact
-  // deeper than the Hertz overlap that the whole pile's weight would cause on one contact.
+  // 150 grains settled under 981 m/s^2 at the automatic step: no blow-up, no contact deeper
+  // than the Hertz overlap that the whole pile's weight would cause on one contact, and the
+  // walls carrying the pile's weight.
   SystemSpec s = testing::empty_system(0.5, 0.5);
   const double d = 0.01, g = 981;
   s.gravity = {0, 0, -g};
@@ -101,11 +102,19 @@ TEST(ExtremePile, HundredTimesGravityStaysWithinHertz) {
   const double e_star = grain_wall_constants(s.grain_material, s.wall_material).e_star;
   // F = 4/3 E* sqrt(R) delta^3/2 for a grain on a wall (R* = r): the deepest possible contact.
   const double bound = std::pow(3 * weight / (4 * e_star * std::sqrt(0.5 * d)), 2.0 / 3.0);
-  double deepest = 0;
-  for (const ContactRecord& c : eng.contacts()) deepest = std::max(deepest, c.overlap);
+  double deepest = 0, carried = 0;
+  for (const ContactRecord& c : eng.contacts()) {
+    deepest = std::max(deepest, c.overlap);
+    if (c.id_b < 0) carried += c.normal_force[2] + c.tangential_force[2];
+  }
   EXPECT_GT(deepest, 0);
   EXPECT_LT(deepest, bound) << "bound " << bound;
   EXPECT_LT(eng.kinetic_energy(), 1e-3 * weight * d) << "not settled";
+  // At rest the walls carry the whole weight: the pair forces cancel in the pile's balance.
+  // 1e-3, the share of W d the settle test above leaves in kinetic energy; a wall force law
+  // or sum that is wrong (a lost feature, a sign, a missing tangential part) is off by order
+  // one, and the deepest-contact bound alone would pass a stiffness 28x too low.
+  EXPECT_NEAR(carried / weight, 1.0, 1e-3);
 }
 
 }  // namespace
