@@ -251,9 +251,10 @@ TEST_P(FallThrough, GrainOverTheHoleCentreFallsFreely) {
   }
   const GrainSnapshot sn = eng.snapshot();
   const double t = eng.time();
-  // The weight is stored once per step: its rounding (half a unit of the stored scalar) is
-  // the whole error of a free fall.
-  EXPECT_NEAR(sn.velocity[0][2], -g * t, at_least_ulps(1e-9, 1) * g * t);
+  // A free fall has no error but rounding: each of the 10 000 steps adds g dt to the velocity
+  // with a rounding of at most a unit of the running sum, so 1e4 units (2.2e-12 relative in
+  // double) bound it. A wall touched by mistake would change the velocity by far more.
+  EXPECT_NEAR(sn.velocity[0][2], -g * t, at_least_ulps(1e4 * 2.2204e-16, 1e4) * g * t);
   EXPECT_NEAR(sn.position[0][2], z0 - 0.5 * g * t * t,
               std::max(1e-9, at_least_ulps(0, 1) * 0.5 * g * t * t));
   EXPECT_LT(sn.position[0][2], -2 * d);

@@ -449,14 +449,16 @@ TEST(Statistics, AgainstHandComputedValues) {
   add(3, 0.5, true);
   add(5, 1.0, true);
   add(10, 2.0, true);
-  add(2, 0.5, true);
+  add(2, 0.25, true);
   const AvalancheStatistics s = statistics(v);
   EXPECT_EQ(s.n, 4);
   EXPECT_DOUBLE_EQ(s.mean, 5.0);
   // Sample variance: (4 + 0 + 25 + 9) / 3 = 38/3.
   EXPECT_NEAR(s.std, std::sqrt(38.0 / 3.0), 1e-14);
   EXPECT_NEAR(s.stderr_, std::sqrt(38.0 / 3.0) / 2.0, 1e-14);
-  EXPECT_NEAR(s.mean_flow_rate, 20.0 / 4.0, 1e-14);
+  // Grains over seconds of flow (20 / 3.75), not the mean of the avalanches' own rates
+  // ((6 + 5 + 5 + 8) / 4 = 6): a long avalanche weighs by its duration.
+  EXPECT_NEAR(s.mean_flow_rate, 20.0 / 3.75, 1e-14);
   v[0].counted = true;  // count_first
   EXPECT_DOUBLE_EQ(statistics(v).mean, 24.0);
 }

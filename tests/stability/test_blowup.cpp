@@ -2,6 +2,8 @@
 // and says what to change; a healthy run never trips it.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <cmath>
 #include <limits>
 
@@ -105,7 +107,16 @@ TEST(BlowUpWatch, EnergyJumpOfAnUnstableStepIsCaught) {
   Engine eng = pile_at(20.0, w);
   const BlowUpError e = expect_blow_up(eng, 2000);
   EXPECT_EQ(e.cause, BlowUpCause::energy_jump);
-  EXPECT_EQ(e.ids.size(), 5u);  // the fastest grains
+  // The five fastest grains of the state the check saw (the engine stops there), fastest first.
+  const GrainSnapshot g = eng.snapshot();
+  std::vector<std::pair<double, std::int64_t>> by_speed;
+  for (size_t i = 0; i < g.id.size(); ++i) {
+    const auto& v = g.velocity[i];
+    by_speed.push_back({-(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]), g.id[i]});
+  }
+  std::sort(by_speed.begin(), by_speed.end());
+  ASSERT_EQ(e.ids.size(), 5u);
+  for (size_t k = 0; k < 5; ++k) EXPECT_EQ(e.ids[k], by_speed[k].second) << "rank " << k;
   EXPECT_LT(e.step - 60000, 100);
   EXPECT_NE(std::string(e.what()).find("Rayleigh time"), std::string::npos);
 }
