@@ -44,11 +44,33 @@ TEST(SiloScene, DefaultsFollowTheSpec) {
   EXPECT_NEAR(sc.silo.perturb_width, 20 * d, 1e-12);
   EXPECT_NEAR(sc.silo.perturb_height, 6 * d, 1e-12);
   EXPECT_NEAR(sc.silo.geometry.thickness, 1.1 * d, 1e-12);
+  // SPEC §3's quasi-2D silo and §2's materials when a scene gives nothing but its kind.
+  const Scene s2 = parse_scene("[scene]\nkind = \"silo_quasi2d\"\n", "2d.toml", ".");
+  const SiloGeometry& q = s2.silo.geometry;
+  EXPECT_DOUBLE_EQ(q.grain_diameter, 0.01);
+  EXPECT_NEAR(q.width, 40.2 * 0.01, 1e-12);
+  EXPECT_NEAR(q.height, 65.0 * 0.01, 1e-12);
+  EXPECT_NEAR(q.thickness, 1.1 * 0.01, 1e-12);
+  EXPECT_EQ(s2.silo.protocol.grain_count, 2500);
+  EXPECT_DOUBLE_EQ(s2.silo.protocol.settle_kinetic_energy, 1e-9);
+  const Material& gm = s2.system.grain_material;
+  const Material& wm = s2.system.wall_material;
+  EXPECT_DOUBLE_EQ(gm.density, 1500);
+  EXPECT_DOUBLE_EQ(gm.youngs_modulus, 1e8);
+  EXPECT_DOUBLE_EQ(gm.poisson_ratio, 0.3);
+  EXPECT_DOUBLE_EQ(gm.restitution, 0.9);
+  EXPECT_DOUBLE_EQ(gm.friction, 0.5);
+  EXPECT_DOUBLE_EQ(wm.youngs_modulus, 1e8);
+  EXPECT_DOUBLE_EQ(wm.poisson_ratio, 0.3);
+  EXPECT_DOUBLE_EQ(wm.restitution, 0.9);
+  EXPECT_DOUBLE_EQ(wm.friction, 0.5);
   const Scene s3 = parse_scene("[scene]\nkind = \"silo3d\"\n", "3d.toml", ".");
   EXPECT_NEAR(s3.silo.geometry.width, 21.7 * 0.092, 1e-12);
   EXPECT_NEAR(s3.silo.geometry.height, 65.2 * 0.092, 1e-12);
   EXPECT_EQ(s3.silo.protocol.grain_count, 16000);
   EXPECT_DOUBLE_EQ(s3.system.grain_material.density, 2500);
+  EXPECT_DOUBLE_EQ(s3.silo.geometry.grain_diameter, 0.092);
+  EXPECT_DOUBLE_EQ(s3.system.wall_material.youngs_modulus, 1e8);
 }
 
 std::string error_of(const std::string& text) {
@@ -181,7 +203,7 @@ TEST(SiloRun, ReinjectionConservesGrainsWithoutOverlap) {
   }
 }
 
-TEST(SiloRun, ReferencePileComesToRest) {
+TEST(SiloRun, ReferencePileSettlesButForGrainsSpinningOnTwoContacts) {
   // The reference quasi-2D silo's pile must come to rest before the orifice opens. Sliding
   // and damping dissipate at every contact, with one exception the law allows: a grain
   // spinning about the line through its two contacts slides at neither, and Hertz-Mindlin has
