@@ -8,6 +8,7 @@ add_executable(silodem_engine_tests
   engine/test_impacts.cpp
   engine/test_neighbor_list.cpp
   engine/test_springs.cpp
+  engine/test_silo_hooks.cpp
   engine/test_walls.cpp
   engine/test_conservation.cpp
   engine/test_ensemble.cpp

@@ -160,6 +160,40 @@ TEST(SiloGeometry, InsertionSpotsDoNotOverlap) {
 
 // Runs the tiny silo through fill, settle and discharge and checks, after every chunk, that
 // no grain is lost and that no re-injected grain lands on another.
+// SPEC §4: a grain that leaves the bottom re-enters at the top at the same horizontal
+// position; only when that spot is taken does it go lower, and only when the column there is
+// full does it move sideways, always clear of the grains at the top.
+TEST(SiloGeometry, ReinjectionKeepsTheHorizontalPositionWhenItCan) {
+  const Scene sc = parse_scene(kTiny, "tiny.toml", ".");
+  const SiloGeometry& g = sc.silo.geometry;
+  const double d = g.grain_diameter, z0 = reinjection_height(g);
+  const double x = 0.017, y = 0.0003;
+  Vec3d spot;
+  ASSERT_TRUE(reinjection_spot(g, x, y, {}, spot));
+  EXPECT_EQ(spot[0], x);
+  EXPECT_EQ(spot[1], y);
+  EXPECT_EQ(spot[2], z0);
+  // One grain in the way: the same x, y, a quarter diameter at a time lower until clear of it
+  // by 1.02 d (the fifth quarter).
+  ASSERT_TRUE(reinjection_spot(g, x, y, {{x, y, z0}}, spot));
+  EXPECT_EQ(spot[0], x);
+  EXPECT_EQ(spot[1], y);
+  EXPECT_NEAR(spot[2], z0 - 1.25 * d, 1e-12);
+  // The column below it full down to 3 d: sideways (along x in the thin gap), clear of all.
+  std::vector<Vec3d> column;
+  for (int k = 0; k <= 12; ++k) column.push_back({x, y, z0 - 0.25 * d * k});
+  ASSERT_TRUE(reinjection_spot(g, x, y, column, spot));
+  EXPECT_NE(spot[0], x);
+  EXPECT_EQ(spot[1], y);
+  EXPECT_TRUE(g.inside(spot[0], spot[1]));
+  for (const Vec3d& c : column)
+    EXPECT_GE(std::hypot(spot[0] - c[0], spot[1] - c[1], spot[2] - c[2]), 1.02 * d - 1e-12);
+  // A grain off the footprint (the outlet jet spreads) comes back just inside the side wall.
+  ASSERT_TRUE(reinjection_spot(g, 0.5 * g.width + 0.02, y, {}, spot));
+  EXPECT_NEAR(spot[0], 0.5 * g.width - 0.51 * d, 1e-12);
+  EXPECT_EQ(spot[2], z0);
+}
+
 TEST(SiloRun, ReinjectionConservesGrainsWithoutOverlap) {
   const Scene sc = parse_scene(kTiny, "tiny.toml", ".");
   SiloSession run(sc);
