@@ -124,15 +124,28 @@ std::vector<std::vector<std::string>> replica_overrides(const std::string& base_
                                                         int n) {
   if (n < 1) throw SceneError(fmt::format("--replicas {}: must be at least 1", n));
   toml::table base;
+  bool parsed = false;
   try {
     base = toml::parse(base_toml);
+    parsed = true;
   } catch (const toml::parse_error&) {
     // The scene's own parse reports it, with its place.
   }
   // Before the per-replica seeds are added: a particle scene would reject [protocol] with a
   // message about a key the user never wrote.
-  const std::string kind = base.at_path("scene.kind").value<std::string>().value_or("");
-  if (!kind.empty() && kind != "silo_quasi2d" && kind != "silo3d")
+  // A scene without scene.kind is a particle scene; --set scene.kind=... counts, last one.
+  std::string kind = base.at_path("scene.kind").value<std::string>().value_or("particles");
+  for (const std::string& o : overrides)
+    if (trim(o.substr(0, o.find('='))) == "scene.kind" && o.find('=') != std::string::npos) {
+      toml::table v;
+      try {
+        v = toml::parse("v = " + o.substr(o.find('=') + 1));
+        kind = v["v"].value<std::string>().value_or(kind);
+      } catch (const toml::parse_error&) {
+        kind = trim(o.substr(o.find('=') + 1));  // a bare word
+      }
+    }
+  if (parsed && kind != "silo_quasi2d" && kind != "silo3d")
     throw SceneError(fmt::format(
         "--replicas {}: an ensemble is of silo scenes (scene.kind = \"silo_quasi2d\" or "
         "\"silo3d\"); this scene's kind is \"{}\"",

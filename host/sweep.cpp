@@ -342,7 +342,19 @@ SweepPlan load_sweep(const std::string& path, const std::vector<std::string>& ex
       plan.axes.push_back(parse_axis(*arr->get(i)->as_table(), fmt::format("axis[{}]", i)));
   }
   // One source per key: a later override would silently win over the one the reader sees.
+  // Each run's seed is the sweep's (sweep.seed + 1000 point + replica), set last.
+  for (const std::string& f : plan.fixed)
+    if (f.substr(0, f.find('=')) == "protocol.seed")
+      throw SweepError(fmt::format(
+          "'{}' ([sweep.set] or --set): a sweep gives each run its own seed, sweep.seed + 1000 "
+          "x point + replica; set sweep.seed instead",
+          f));
   for (size_t i = 0; i < plan.axes.size(); ++i) {
+    if (plan.axes[i].key == "protocol.seed")
+      throw SweepError(fmt::format(
+          "axis[{}] sweeps protocol.seed: a sweep gives each run its own seed, sweep.seed + "
+          "1000 x point + replica; use replicas for more seeds of a point",
+          i));
     for (size_t j = 0; j < i; ++j)
       if (plan.axes[j].key == plan.axes[i].key)
         throw SweepError(

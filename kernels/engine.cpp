@@ -987,9 +987,11 @@ void Engine::check_initial_overlaps(double tolerance) const {
     else
       m << "a wall";
     m << " by " << wall.val * 2 * s.radius[i] << " m = " << wall.val << " of its diameter; at most "
-      << tolerance
-      << " is accepted (run.initial_overlap_tolerance). A plane's grains live on the side its "
-         "normal points to";
+      << tolerance << " is accepted (run.initial_overlap_tolerance)";
+    // WallSet puts the planes first.
+    const auto planes_end = wall_scene_index_.begin() + walls_.n_planes;
+    if (std::find(wall_scene_index_.begin(), planes_end, deepest.wall) != planes_end)
+      m << ". A plane's grains live on the side its normal points to";
     throw std::invalid_argument(m.str());
   }
   const real worst = max_relative_overlap(exec_, p_, list_, box_);
@@ -1670,21 +1672,31 @@ void Engine::report_deep_contact() {
   std::ostringstream what;
   if (seen == DeepContactWatch::none) {
     // No force pass saw a deep contact: the drift's displacement is not finite by itself, a
-    // state that is NaN or infinite or a speed whose square overflows.
+    // state that is NaN or infinite or a speed whose square overflows the device scalar.
+    // Grains of replicas frozen earlier keep the state they blew up with: not this one.
     std::vector<int> grains;
-    for (size_t k = 0; k < s.id.size() && grains.size() < 5; ++k) {
-      double v2 = 0;
+    int fastest = -1;
+    double fastest_v2 = -1;
+    for (size_t k = 0; k < s.id.size(); ++k) {
+      if (rep_[s.replica[k]].failed) continue;
+      real v2 = 0;
       bool bad = false;
       for (int a = 0; a < 3; ++a) {
-        v2 += s.velocity[k][a] * s.velocity[k][a];
+        v2 += static_cast<real>(s.velocity[k][a]) * static_cast<real>(s.velocity[k][a]);
         bad = bad || !std::isfinite(s.position[k][a]) || !std::isfinite(s.angular_velocity[k][a]);
       }
-      if (bad || !std::isfinite(v2)) grains.push_back(static_cast<int>(k));
+      if ((bad || !std::isfinite(static_cast<double>(v2))) && grains.size() < 5)
+        grains.push_back(static_cast<int>(k));
+      if (!(static_cast<double>(v2) <= fastest_v2)) {
+        fastest_v2 = static_cast<double>(v2);
+        fastest = static_cast<int>(k);
+      }
     }
+    // Should none show it on the host (rounded otherwise), the fastest grain is the one.
+    if (grains.empty() && fastest >= 0) grains.push_back(fastest);
     if (grains.empty())
       throw std::logic_error(
-          "the drift watch saw a displacement that is not finite, but no "
-          "grain's state or speed is");
+          "the drift watch saw a displacement that is not finite with no active grain");
     const int k = grains.front();
     what << "grain id " << s.id[k] << replica_label(s.replica[k]) << " has a displacement per "
          << "step that is not finite (velocity " << s.velocity[k][0] << ", " << s.velocity[k][1]

@@ -695,6 +695,9 @@ def sweep():
                        'key = "scene.gravity"\nvalues = [98.1, 150]\n', "swept by axis[0]"),
                       (f'[sweep]\nbase = "{tiny_silo}"\n[[axis]]\nkey = "scene.gravity"\nvalues = [98.1]\n'
                        '[[axis]]\nkey = "scene.gravity"\nvalues = [150]\n', "axis[0] and axis[1] both"),
+                      (f'[sweep]\nbase = "{tiny_silo}"\n[[axis]]\nkey = "protocol.seed"\nvalues = [1, 2]\n',
+                       "axis[0] sweeps protocol.seed"),
+                      (f'[sweep]\nbase = "{tiny_silo}"\n[sweep.set]\n"protocol.seed" = 3\n', "set sweep.seed instead"),
                       # A point whose fixed step is above its own limit stops the sweep before
                       # any run (E = 1e10 Pa: the tiny silo's 1e-5 s is too large).
                       (f'[sweep]\nbase = "{tiny_silo}"\n[[axis]]\nkey = "grain_material.youngs_modulus"\n'
@@ -848,9 +851,11 @@ def ensemble():
         check(all(w in r.stderr for w in words), f"{args}: message lacks {words}: {r.stderr}")
         check(not os.path.exists(os.path.join(out, "ensemble.json")), f"{args}: wrote outputs")
     # An ensemble of a particle scene: said so, not an error about the seeds it adds.
-    r = run(["run", example, "--quiet", "--replicas", "2"], os.path.join(work, "ensemble_bad"))
-    check(r.returncode == 2 and "an ensemble is of silo scenes" in r.stderr,
-          f"--replicas on a particle scene: {r.returncode} {r.stderr}")
+    for extra in ([], ["--set", 'scene.kind="particles"']):
+        scene = example if not extra else tiny_silo
+        r = run(["run", scene, "--quiet", "--replicas", "2"] + extra, os.path.join(work, "ensemble_bad"))
+        check(r.returncode == 2 and "an ensemble is of silo scenes" in r.stderr,
+              f"--replicas on a particle scene {extra}: {r.returncode} {r.stderr}")
 
 
 {"outputs": outputs, "bad_input": bad_input, "info": info, "reproducible": reproducible,

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "helpers.hpp"
+#include "precision.hpp"
 
 namespace silodem {
 namespace {
@@ -80,9 +81,10 @@ void expect_spec_perturbation(bool cylindrical) {
       EXPECT_EQ(v[2], 0.0) << "grain " << after.id[i] << " outside the region";
       continue;
     }
-    EXPECT_DOUBLE_EQ(v[2], vz) << "grain " << after.id[i];
-    EXPECT_LE(std::fabs(v[0]), q.horizontal);
-    EXPECT_LE(std::fabs(v[1]), q.horizontal);
+    EXPECT_SCALAR_EQ(v[2], vz) << "grain " << after.id[i];
+    // To the rounding of the stored velocity (float builds).
+    EXPECT_LE(std::fabs(v[0]), q.horizontal * (1 + roundoff(2.3e-16)));
+    EXPECT_LE(std::fabs(v[1]), q.horizontal * (1 + roundoff(2.3e-16)));
     ux.push_back(v[0] / q.horizontal);
     uy.push_back(v[1] / q.horizontal);
     sxy += ux.back() * uy.back();
