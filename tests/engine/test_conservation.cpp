@@ -13,7 +13,7 @@ namespace {
 
 TEST(Conservation, ElasticFrictionlessGasKeepsItsEnergy) {
   // e = 1, mu = 0: Hertz contacts are conservative, so velocity Verlet must hold the total
-  // energy (kinetic + elastic + gravity) to within 1e-4 over 1e5 steps.
+  // energy (kinetic + elastic + gravity) to within 1e-4 over 1e5 steps (issue 2's bound).
   SystemSpec s = testing::empty_system(1.0, 0.0);
   s.gravity = {0, 0, -9.81};
   s.domain.min = {0, 0, 0};

@@ -82,6 +82,8 @@ double grain_wall_tc() {
 
 class Restitution : public ::testing::TestWithParam<double> {};
 
+// Tolerances are issue 2's: e within 1 %, the contact time within 2 % of Hertz for e -> 1.
+// At a thousandth of the contact time per step, the integration error is far below either.
 TEST_P(Restitution, GrainGrainHeadOn) {
   const double e = GetParam();
   const ImpactResult r = grain_grain_impact(e, kV, grain_grain_tc() / 1000);

@@ -94,7 +94,10 @@ TEST(WallContact, SlidingSphereRollsAtFiveSevenths) {
     const double ft = std::hypot(c[0].tangential_force[0], c[0].tangential_force[1]);
     EXPECT_NEAR(ft, mu * fn, 1e-9 * fn);
     EXPECT_LT(c[0].tangential_force[0], 0.0);
-    EXPECT_NEAR(eng.snapshot().velocity[0][0], v0 - mu * g * eng.time(), 0.01 * v0);
+    // Coulomb from the first step on (the limit needs 0.5 um of spring; a step slides 2.5 um)
+    // with Fn the weight: a constant force, which velocity Verlet integrates exactly. 1e-6
+    // leaves room for float forces (mixed); measured 3e-13 in double.
+    EXPECT_NEAR(eng.snapshot().velocity[0][0], v0 - mu * g * eng.time(), 1e-6 * v0);
   }
   // Well after the sliding phase: pure rolling at 5/7 v0 and v = omega r.
   eng.advance(std::lround(1.5 * t_roll / s.timestep));
