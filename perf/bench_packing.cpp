@@ -5,6 +5,7 @@
 //
 //   silodem_bench_packing [--grains N] [--settle-steps S] [--steps T] [--skin F] [--repeat R]
 //                         [--profile] [--friction MU] [--replicas K] [--orifice X]
+//                         [--flow-steps F] [--silo-hooks] [--side-walls [--periodic 0|1]]
 //
 // --friction: of grains and walls (default 0.5); 0 selects the frictionless kernels (no
 // tangential springs at all), a tiny value (1e-12) runs the frictional kernels on a scene
@@ -14,6 +15,13 @@
 // centre of the footprint, closed while the packing settles, then opened; grains fall 20 d
 // onto a bin floor below. The timed repeats start after --flow-steps more steps (default
 // 3000, 0.3 s), when the flow out of the orifice has set in.
+// --silo-hooks: the drift's silo variant (crossing counts, re-injection list, perturbation
+// test), with a detection plane 1 d below the floor and the re-injection plane below the
+// domain: the discharge counts its crossings, nothing else changes.
+// --side-walls: four plane walls around the footprint instead of periodic sides, with a
+// margin of 2 d to the domain's edges; --periodic 1 keeps x and y periodic all the same (no
+// pair is ever closer than 5 d across the edge), so the minimum-image pair kernel runs on the
+// same physics as the plain one (--periodic 0, the default with side walls).
 //
 // Prints one line per repeat and a JSON line with the median, for perf/RESULTS.md.
 #include <Kokkos_Core.hpp>
@@ -43,6 +51,9 @@ struct Options {
   int replicas = 1;
   double orifice = 0;  // grain diameters; 0: a plain floor
   long flow_steps = 3000;
+  bool silo_hooks = false;
+  bool side_walls = false;
+  int periodic = -1;  // x and y; -1: periodic unless there are side walls
 };
 
 Options parse(int argc, char** argv) {
@@ -76,11 +87,22 @@ Options parse(int argc, char** argv) {
       o.orifice = std::atof(next());
     else if (a == "--flow-steps")
       o.flow_steps = std::atol(next());
+    else if (a == "--silo-hooks")
+      o.silo_hooks = true;
+    else if (a == "--side-walls")
+      o.side_walls = true;
+    else if (a == "--periodic")
+      o.periodic = std::atoi(next());
     else {
       std::fprintf(stderr, "unknown option %s\n", a.c_str());
       std::exit(2);
     }
   }
+  if (o.periodic != -1 && (!o.side_walls || (o.periodic != 0 && o.periodic != 1))) {
+    std::fprintf(stderr, "--periodic takes 0 or 1, with --side-walls (got %d)\n", o.periodic);
+    std::exit(2);
+  }
+  if (o.periodic == -1) o.periodic = o.side_walls ? 0 : 1;
   if (o.orifice < 0 || o.flow_steps < 0) {
     std::fprintf(stderr, "--orifice and --flow-steps must be at least 0 (got %g, %ld)\n", o.orifice,
                  o.flow_steps);
@@ -110,9 +132,10 @@ silodem::SystemSpec packing(const Options& o) {
     std::exit(2);
   }
   const double bin = o.orifice > 0 ? kBinDepth * d : 0;
-  sys.domain.min = {0, 0, o.orifice > 0 ? -bin - 2 * d : 0};
-  sys.domain.max = {n * s, n * s, (layers + 4) * s};
-  sys.domain.periodic = {true, true, false};
+  const double margin = o.side_walls ? 2 * d : 0;
+  sys.domain.min = {-margin, -margin, o.orifice > 0 ? -bin - 2 * d : 0};
+  sys.domain.max = {n * s + margin, n * s + margin, (layers + 4) * s};
+  sys.domain.periodic = {o.periodic == 1, o.periodic == 1, false};
   sys.timestep = 1e-4;
   sys.skin = o.skin * d;
   // The packing's floor, or with an orifice the bin's floor under the silo's.
@@ -132,6 +155,20 @@ silodem::SystemSpec packing(const Options& o) {
     silo_floor.hole_diameter = o.orifice * d;
     silo_floor.open = false;
     sys.walls.insert(sys.walls.begin(), silo_floor);
+  }
+  if (o.side_walls) {
+    auto side = [&](const char* name, Vec3d point, Vec3d normal) {
+      WallSpec w;
+      w.type = WallType::plane;
+      w.name = name;
+      w.point = point;
+      w.normal = normal;
+      sys.walls.push_back(w);
+    };
+    side("x_low", {0, 0, 0}, {1, 0, 0});
+    side("x_high", {n * s, 0, 0}, {-1, 0, 0});
+    side("y_low", {0, 0, 0}, {0, 1, 0});
+    side("y_high", {0, n * s, 0}, {0, -1, 0});
   }
   std::mt19937_64 rng(12345);
   std::uniform_real_distribution<double> jitter(-0.095 * d, 0.095 * d);
@@ -154,6 +191,9 @@ int main(int argc, char** argv) {
   const Options o = parse(argc, argv);
   silodem::Engine eng(std::vector<silodem::SystemSpec>(o.replicas, packing(o)));
   const long grains = o.grains * o.replicas;
+  if (o.silo_hooks)
+    for (int r = 0; r < o.replicas; ++r)
+      eng.enable_silo(r, {-0.092, -(kBinDepth + 10) * 0.092});  // the domain ends at -22 d
   eng.advance(o.settle_steps);
   if (o.orifice > 0) {
     for (int r = 0; r < o.replicas; ++r) eng.set_orifice_open(r, true);
@@ -189,6 +229,11 @@ int main(int argc, char** argv) {
       std::printf(", %ld grains through the orifice, %ld moving faster than 0.1 m/s", below,
                   moving);
     }
+    if (o.silo_hooks) {
+      long long down = 0;
+      for (int k = 0; k < o.replicas; ++k) down += eng.silo_counters(k).crossings_down;
+      std::printf(", %lld crossings of the detection plane", down);
+    }
     std::printf("\n");
   }
   if (o.profile) {
@@ -203,9 +248,11 @@ int main(int argc, char** argv) {
       "{\"benchmark\": \"packing\", \"backend\": \"%s\", \"concurrency\": %d, \"grains\": %ld, "
       "\"steps\": %ld, \"skin_d\": %.3g, \"contacts_per_grain\": %.3f, \"list_pairs_per_grain\": "
       "%.3f, \"friction\": %.3g, \"replicas\": %d, \"median_particle_steps_per_second\": %.5g, "
-      "\"max_particle_steps_per_second\": %.5g, \"orifice_d\": %.3g}\n",
+      "\"max_particle_steps_per_second\": %.5g, \"orifice_d\": %.3g, \"silo_hooks\": %d, "
+      "\"side_walls\": %d, \"periodic\": %d}\n",
       silodem::ExecSpace::name(), silodem::ExecSpace().concurrency(), grains, o.steps, o.skin,
       2.0 * pair_contacts / grains, static_cast<double>(eng.neighbor_list().pairs) / grains,
-      o.friction, o.replicas, median, rates.back(), o.orifice);
+      o.friction, o.replicas, median, rates.back(), o.orifice, o.silo_hooks ? 1 : 0,
+      o.side_walls ? 1 : 0, o.periodic);
   return 0;
 }
