@@ -12,7 +12,8 @@
 # sweep from the start for SWEEP_S seconds (run_sweep_device.sh, grid 100), for issue 6's
 # one-hour estimate.
 # Results: $OUT/targets.tar.gz, packed after every stage.
-# usage (device): [SILO_S=30] [ENS_S=90] [PROF_S=40] [LAYOUT=64:8] [SWEEP_S=0] perf/gpu/run_targets_device.sh
+# usage (device): [SILO_S=30] [ENS_S=90] [PROF_S=40] [LAYOUT=64:8] [VARIANTS=0] [SWEEP_S=0]
+#   perf/gpu/run_targets_device.sh
 . "$(dirname "$0")/device_env.sh"
 $B/silodem info > "$out/info.txt" 2>&1
 $B/silodem_bench_bandwidth --mib 2048 --repeat 20 > "$out/bandwidth.txt" 2>&1
@@ -53,6 +54,16 @@ if [ "${PROF_S:-40}" != 0 ]; then
   timeout -k 30 -s TERM "${PROF_S:-40}" $B/silodem run --replicas 64 --out /tmp/prof64 $common \
     --profile 2> "$out/ensemble_64_profile.txt"
   grep -A16 "time per kernel" "$out/ensemble_64_profile.txt" | head -17
+  pack targets
+fi
+# The periodic and silo-hook variants on one scene each (RESULTS, "The periodic and silo-hook
+# variants on one scene each"), if VARIANTS=1 (default 0): about 2 minutes at 1 M grains.
+if [ "${VARIANTS:-0}" = 1 ]; then
+  for v in "--side-walls --periodic 0" "--side-walls --periodic 1" "--orifice 8" \
+    "--orifice 8 --silo-hooks"; do
+    echo "variant $v: $($B/silodem_bench_packing --grains 1000000 --steps 2000 \
+      --settle-steps 15000 --repeat 3 $v 2>&1 | grep '^{' | grep -o '"median[^,]*')"
+  done | tee "$out/variants_1M.txt"
   pack targets
 fi
 if [ "${SWEEP_S:-0}" != 0 ]; then
