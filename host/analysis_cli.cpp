@@ -114,8 +114,9 @@ int run_convert_jn_command(const ConvertJnOptions& o) {
       } catch (const AnalysisError& err) {
         throw AnalysisError(fmt::format("{}:{}: {}", o.csv, t.line[i], err.what()));
       }
-      // A blank J_err is an unknown error, not an exact J.
-      if (std::isnan(e)) a.mean_avalanche_err = std::numeric_limits<double>::quiet_NaN();
+      // A blank J_err, or none, is an unknown error, not an exact J.
+      if (!with_err || std::isnan(e))
+        a.mean_avalanche_err = std::numeric_limits<double>::quiet_NaN();
       std::printf("%.17g,%.17g%s,%.17g,%.17g\n", J, N,
                   with_err ? fmt::format(",{:.17g}", e).c_str() : "", a.mean_avalanche,
                   a.mean_avalanche_err);
@@ -124,15 +125,20 @@ int run_convert_jn_command(const ConvertJnOptions& o) {
   }
   if (!o.J_given || !o.N_given)
     throw AnalysisError("convert-jn needs --J and --N (or --csv FILE with columns J, N[, J_err])");
-  const AvalancheFromJ a = convert_jn(o.J, o.N, o.J_err);
+  AvalancheFromJ a = convert_jn(o.J, o.N, o.J_err_given ? o.J_err : 0.0);
+  if (!o.J_err_given) a.mean_avalanche_err = std::numeric_limits<double>::quiet_NaN();
   if (o.json) {
     std::printf("%s\n", nlohmann::json{{"mean_avalanche", a.mean_avalanche},
                                        {"mean_avalanche_err", number_or_null(a.mean_avalanche_err)}}
                             .dump(2)
                             .c_str());
   } else {
-    std::printf("J(N = %g) = %g -> <s> = %.6g +- %.3g\n", o.N, o.J, a.mean_avalanche,
-                a.mean_avalanche_err);
+    if (o.J_err_given)
+      std::printf("J(N = %g) = %g -> <s> = %.6g +- %.3g\n", o.N, o.J, a.mean_avalanche,
+                  a.mean_avalanche_err);
+    else
+      std::printf("J(N = %g) = %g -> <s> = %.6g (error unknown: give --J-err)\n", o.N, o.J,
+                  a.mean_avalanche);
   }
   return 0;
 }

@@ -21,6 +21,7 @@ int run_plot_command(const std::string& dir, int dim);
 struct ConvertJnOptions {
   double J = 0, N = 0, J_err = 0;
   bool J_given = false, N_given = false;  // set from the command line: any value is checked
+  bool J_err_given = false;               // without it the error is unknown, not zero
   std::string csv;  // columns J, N and optionally J_err; a CSV with two columns more to stdout
   bool json = false;
 };

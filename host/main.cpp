@@ -234,6 +234,7 @@ int main(int argc, char** argv) {
     if (*convert) {
       jn.J_given = convert->count("--J") > 0;
       jn.N_given = convert->count("--N") > 0;
+      jn.J_err_given = convert->count("--J-err") > 0;
       if (!jn.csv.empty())
         for (const char* single : {"--J", "--N", "--J-err", "--json"})
           if (convert->count(single) > 0)

@@ -6,14 +6,14 @@
 # usage: perf/accuracy/precision.sh OUT [--quick] [SCENE.toml] [--set key=value ...]
 set -euo pipefail
 [ $# -ge 1 ] || { echo "usage: $0 OUT [--quick] [SCENE.toml] [--set key=value ...]" >&2; exit 2; }
-out=$1
+# OUT and a SCENE path are the caller's: the builds run in the source tree, the harness here.
+out=$(realpath -m "$1")
 shift
-cd "$(dirname "$0")/../.."
+root=$(cd "$(dirname "$0")/../.." && pwd)
 mkdir -p "$out"
 for preset in openmp openmp-mixed openmp-float; do
-  cmake --preset "$preset" > /dev/null
-  cmake --build --preset "$preset"
-  "build/$preset/silodem" accuracy "$@" --out "$out/$preset"
+  (cd "$root" && cmake --preset "$preset" > /dev/null && cmake --build --preset "$preset")
+  "$root/build/$preset/silodem" accuracy "$@" --out "$out/$preset"
 done
 python3 - "$out" <<'PY'
 import os, sys
@@ -28,5 +28,5 @@ for preset in ("openmp", "openmp-mixed", "openmp-float"):
 with open(os.path.join(out, "accuracy.csv"), "w") as f:
     f.write("\n".join(lines) + "\n")
 PY
-/usr/bin/python3 perf/accuracy/plot_accuracy.py "$out"
+/usr/bin/python3 "$root/perf/accuracy/plot_accuracy.py" "$out"
 echo "precision.sh: $out/accuracy.csv, $out/accuracy.png; recommendations in $out/openmp*/recommended.json"

@@ -443,6 +443,11 @@ def analysis():
     check(r.returncode == 0, f"convert-jn --csv failed: {r.stderr}")
     out = list(csv.DictReader(r.stdout.splitlines()))
     check([float(x["mean_avalanche"]) for x in out] == [1.0, 1.0], f"convert-jn --csv: {out}")
+    check(all(math.isnan(float(x["mean_avalanche_err"])) for x in out),
+          f"convert-jn --csv without J_err: an error that is not unknown: {out}")
+    r = run(["convert-jn", "--J", "0.75", "--N", "2", "--json"])
+    check(r.returncode == 0 and json.loads(r.stdout)["mean_avalanche_err"] is None,
+          f"convert-jn without --J-err: {r.stdout} {r.stderr}")
     # A value typed is checked and named; a missing one is asked for; a blank J_err is unknown.
     r = run(["convert-jn", "--J", "-0.2", "--N", "5"])
     check(r.returncode == 2 and "J = -0.2" in r.stderr, f"--J -0.2: {r.returncode} {r.stderr}")
