@@ -309,10 +309,12 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
       fs::remove(fs::path(me.dir) / stale);
     if (!me.restored) {
       fs::remove(fs::path(me.dir) / "checkpoint.h5");
+      fs::remove(fs::path(me.dir) / "avalanches.csv");
       write_text_atomically((fs::path(me.dir) / "scene.toml").string(), me.scene.resolved_toml);
       sim.enable_silo(silo_planes(me.scene.silo.geometry), r);
     }
-    me.writer = std::make_unique<SnapshotWriter>(me.dir, "particles", me.restored);
+    me.writer =
+        std::make_unique<SnapshotWriter>(me.dir, "particles", me.restored, me.resumed_from_step);
     me.dev = std::make_unique<SiloDevice>(sim, me.scene.silo, r, [&, k](long steps) {
       m[k].remaining = steps;
       baton.give_back(k);
@@ -555,8 +557,16 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     if (!me.error.empty()) j["stop_reason"] = me.error;
     for (const char* key :
          {"seed", "mean_avalanche", "stderr_avalanche", "n_avalanches", "mean_flow_rate", "pi2",
-          "pi3", "timestep", "simulated_time", "settled", "unsettled"})
+          "pi3", "timestep", "simulated_time", "settled", "unsettled", "neighbour_rebuilds"})
       if (me.summary.contains(key)) j[key] = me.summary[key];
+    // A replica without a summary (stopped, or blown up) still has its seed and list count.
+    if (!j.contains("seed")) {
+      if (me.scene.is_silo) j["seed"] = me.scene.silo.seed;
+      for (const std::string& o : me.overrides)
+        if (o.rfind("protocol.seed=", 0) == 0) j["seed"] = std::stoll(o.substr(14));
+    }
+    if (!j.contains("neighbour_rebuilds") && me.dev)
+      j["neighbour_rebuilds"] = sim.rebuild_count(me.dev->replica());
     listed.push_back(j);
   }
   const double w = wall();
@@ -571,7 +581,6 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                    {"compute_seconds", compute_seconds},
                    {"particle_steps", psteps},
                    {"particle_steps_per_second", psteps / std::max(compute_seconds, 1e-12)},
-                   {"neighbour_rebuilds", sim.rebuild_count(0)},
                    {"late_rebuilds", sim.late_rebuild_count()},
                    {"host", host_accounting()},
                    {"members", listed}};

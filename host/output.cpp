@@ -52,17 +52,29 @@ std::vector<double> flatten(const std::vector<Vec3d>& v, const std::vector<std::
 
 }  // namespace
 
-SnapshotWriter::SnapshotWriter(std::string dir, std::string stem, bool append)
+SnapshotWriter::SnapshotWriter(std::string dir, std::string stem, bool append,
+                               std::int64_t keep_through_step)
     : dir_(std::move(dir)), stem_(std::move(stem)) {
   fs::create_directories(dir_);
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   if (append && fs::exists(h5_path())) {
     const hid_t f =
-        checked(H5Fopen(h5_path().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), "opening " + h5_path());
+        checked(H5Fopen(h5_path().c_str(), H5F_ACC_RDWR, H5P_DEFAULT), "opening " + h5_path());
+    bool dropping = false;
     for (int k = 0;; ++k) {
       const std::string name = "/snapshots/" + std::to_string(k);
       if (H5Lexists(f, name.c_str(), H5P_DEFAULT) <= 0) break;
       const hid_t g = H5Gopen2(f, name.c_str(), H5P_DEFAULT);
+      std::int64_t step = 0;
+      const hid_t sa = H5Aopen(g, "step", H5P_DEFAULT);
+      H5Aread(sa, H5T_NATIVE_INT64, &step);
+      H5Aclose(sa);
+      dropping = dropping || step > keep_through_step;
+      if (dropping) {
+        H5Gclose(g);
+        check(H5Ldelete(f, name.c_str(), H5P_DEFAULT), "dropping " + name);
+        continue;
+      }
       double t = 0;
       const hid_t a = H5Aopen(g, "time", H5P_DEFAULT);
       H5Aread(a, H5T_NATIVE_DOUBLE, &t);
@@ -73,7 +85,7 @@ SnapshotWriter::SnapshotWriter(std::string dir, std::string stem, bool append)
       H5Sclose(sp);
       H5Dclose(d);
       H5Gclose(g);
-      entries_.push_back({k, t, n});
+      entries_.push_back({k, t, n, step});
     }
     H5Fclose(f);
     write_xdmf();
@@ -146,7 +158,7 @@ int SnapshotWriter::write(const GrainSnapshot& s, const std::vector<ContactRecor
   H5Gclose(g);
   check(H5Fflush(f, H5F_SCOPE_GLOBAL), "flush");
   H5Fclose(f);
-  entries_.push_back({index, s.time, n});
+  entries_.push_back({index, s.time, n, s.step});
   write_xdmf();
   return index;
 }

@@ -1,6 +1,7 @@
 // Output files: HDF5 snapshot series with an XDMF index for ParaView, and JSON summaries.
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -15,11 +16,16 @@ namespace silodem {
 // beside it lists the series as a temporal collection of point clouds.
 class SnapshotWriter {
  public:
-  // append: continue the series of an existing file (a resumed run) instead of starting anew.
-  explicit SnapshotWriter(std::string dir, std::string stem = "particles", bool append = false);
+  // append: continue the series of an existing file (a resumed run) instead of starting anew,
+  // dropping the snapshots after keep_through_step: those a run wrote after the checkpoint it
+  // resumes from, before it was killed, and will write again.
+  explicit SnapshotWriter(std::string dir, std::string stem = "particles", bool append = false,
+                          std::int64_t keep_through_step = INT64_MAX);
   // Returns the index of the new snapshot group.
   int write(const GrainSnapshot& s, const std::vector<ContactRecord>* contacts = nullptr);
   int count() const { return static_cast<int>(entries_.size()); }
+  // Step of the latest snapshot, -1 if there is none.
+  std::int64_t last_step() const { return entries_.empty() ? -1 : entries_.back().step; }
   std::string h5_path() const;
   std::string xdmf_path() const;
 
@@ -28,6 +34,7 @@ class SnapshotWriter {
     int index;
     double time;
     std::size_t n;
+    std::int64_t step;
   };
   void write_xdmf() const;
   std::string dir_, stem_;

@@ -66,7 +66,7 @@ nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const T
   // Steps that ran on a list past half its skin (of the whole ensemble): 0 unless grains
   // accelerated beyond the look-ahead of the displacement watch (README, Neighbour list).
   j["late_rebuilds"] = sim.late_rebuild_count();
-  if (sim.late_rebuild_count() > 0)
+  if (sim.late_rebuild_count() > 0 && replica == 0)  // once for an ensemble
     std::fprintf(stderr,
                  "silodem: warning: %ld look(s) at the neighbour list found a step that ran on a "
                  "list past half its skin; contacts may have been missed (late_rebuilds in "

@@ -130,7 +130,9 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
   const double pi2 = g.orifice_diameter / g.grain_diameter;
   const double pi3 = m.density * g.gravity * g.grain_diameter / m.youngs_modulus;
   const int r = dev.replica();
-  writer.write(sim.snapshot(r));
+  // The final state, unless the run ended at a clog whose snapshot (with its contacts) was
+  // just written at this very step.
+  if (writer.last_step() != sim.step_count(r)) writer.write(sim.snapshot(r));
   write_text_atomically((fs::path(dir) / "avalanches.csv").string(),
                         avalanches_csv(proto.avalanches()));
   const AvalancheStatistics st = statistics(proto.avalanches());
@@ -191,8 +193,11 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
   // continue the old checkpoint, and a sweep reads blowup.json as this run's failure.
   for (const char* stale : {"blowup.json", "blowup.h5", "blowup.xdmf"})
     fs::remove(fs::path(dir) / stale);
-  if (!resumed) fs::remove(fs::path(dir) / "checkpoint.h5");
-  SnapshotWriter writer(dir, "particles", resumed);
+  if (!resumed) {
+    fs::remove(fs::path(dir) / "checkpoint.h5");
+    fs::remove(fs::path(dir) / "avalanches.csv");
+  }
+  SnapshotWriter writer(dir, "particles", resumed, clock.resumed_from_step);
   dev.set_writer(&writer);
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);

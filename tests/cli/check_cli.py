@@ -217,8 +217,12 @@ def silo():
     check(abs(s["mean_avalanche"] - mean) < 1e-9, "mean_avalanche does not match the CSV")
     with h5py.File(os.path.join(full, "particles.h5"), "r") as f:
         snaps = sorted(f["snapshots"].keys(), key=int)
-        # the settled pile, one per clog (5), the end
-        check(len(snaps) == 7, f"{len(snaps)} snapshots")
+        # the settled pile and one per clog (5); the run ends at its last clog, whose snapshot
+        # is the final state (not written twice)
+        check(len(snaps) == 6, f"{len(snaps)} snapshots")
+        steps = [int(f[f"snapshots/{k}"].attrs["step"]) for k in snaps]
+        check(steps == sorted(set(steps)), f"snapshot steps not strictly increasing: {steps}")
+        check(steps[-1] == s["steps"], f"the last snapshot is at step {steps[-1]}, the run ended at {s['steps']}")
         c = f["snapshots/1/contacts"]
         n = c["id_a"].shape[0]
         check(n > 100, f"{n} contacts in a clog snapshot")
@@ -263,6 +267,11 @@ def silo():
         check(r.returncode == 0, f"stop-after-steps failed: {r.stderr}")
         check(os.path.exists(os.path.join(part, "checkpoint.h5")), "no checkpoint written")
         check(not os.path.exists(os.path.join(part, "summary.json")), "an interrupted run wrote summary.json")
+        # As if killed well after its checkpoint: the snapshot file already holds what the run
+        # wrote after it (here the whole uninterrupted series). The resume must drop those and
+        # write them once.
+        for ext in ("h5", "xdmf"):
+            shutil.copy(os.path.join(full, f"particles.{ext}"), os.path.join(part, f"particles.{ext}"))
         r = subprocess.run([silodem, "resume", part, "--quiet"], capture_output=True, text=True, timeout=600)
         check(r.returncode == 0, f"resume failed: {r.stderr}")
         b = open(os.path.join(part, "avalanches.csv")).read()
@@ -273,6 +282,14 @@ def silo():
               f"resumed_from_step {s2.get('resumed_from_step')} after a stop at {stop}")
         check(not os.path.exists(os.path.join(part, "checkpoint.h5")),
               f"resumed at {stop}: the finished run left its checkpoint")
+        def series(d):
+            with h5py.File(os.path.join(d, "particles.h5"), "r") as f:
+                return [(int(f[f"snapshots/{k}"].attrs["step"]), float(f[f"snapshots/{k}"].attrs["time"]))
+                        for k in sorted(f["snapshots"].keys(), key=int)]
+        check(series(part) == series(full), f"resumed at {stop}: snapshots {series(part)} against {series(full)}")
+        xdmf = open(os.path.join(part, "particles.xdmf")).read()
+        check(xdmf.count("<Time ") == len(series(full)), f"resumed at {stop}: the xdmf lists "
+              f"{xdmf.count('<Time ')} times for {len(series(full))} snapshots")
 
     # A finished run leaves nothing to resume; resume says so instead of running its tail again.
     check(not os.path.exists(os.path.join(full, "checkpoint.h5")), "a finished run left checkpoint.h5")
@@ -804,6 +821,11 @@ def ensemble():
     for k in range(3):
         check(os.path.exists(os.path.join(cut, f"replica_{k:03d}", "checkpoint.h5")),
               f"replica {k}: no checkpoint")
+    # Stopped and blown-up replicas have no summary.json, and still their seed and list count.
+    stopped = json.load(open(os.path.join(cut, "ensemble.json")))
+    check([mb.get("seed") for mb in stopped["members"]] == [7, 8, 9, 10] and
+          all(mb.get("neighbour_rebuilds", 0) > 0 for mb in stopped["members"]),
+          f"stopped ensemble.json members: {stopped['members']}")
     blown = os.path.join(cut, "replica_003")
     check(not os.path.exists(os.path.join(blown, "summary.json")), "the blown-up replica wrote a summary")
     info = json.load(open(os.path.join(blown, "blowup.json")))
