@@ -49,18 +49,17 @@ PreparedSilo prepare_silo(const Scene& scene) {
   p.timestep = resolve_timestep(probe, scene.run.timestep, scene.run.force_timestep,
                                 timestep_policy(scene.run));
   p.system.timestep = p.timestep.timestep;
-  const ProtocolParams& q = scene.silo.protocol;
-  for (const auto& [key, seconds] : {std::pair<const char*, double>{"protocol.t_wait", q.t_wait},
-                                     {"protocol.t_pert", q.t_pert},
-                                     {"protocol.t_relax", q.t_relax},
-                                     {"protocol.settle_max_time", q.settle_max_time},
-                                     {"protocol.fill_interval", q.fill_interval},
-                                     {"protocol.fill_max_time", q.fill_max_time},
-                                     {"protocol.max_avalanche_time", q.max_avalanche_time},
-                                     {"protocol.check_interval", q.check_interval}})
+  const ProtocolParams& pp = scene.silo.protocol;
+  for (const auto& [key, seconds] : {std::pair<const char*, double>{"protocol.t_wait", pp.t_wait},
+                                     {"protocol.t_pert", pp.t_pert},
+                                     {"protocol.t_relax", pp.t_relax},
+                                     {"protocol.settle_max_time", pp.settle_max_time},
+                                     {"protocol.fill_interval", pp.fill_interval},
+                                     {"protocol.fill_max_time", pp.fill_max_time},
+                                     {"protocol.max_avalanche_time", pp.max_avalanche_time},
+                                     {"protocol.check_interval", pp.check_interval}})
     require_step_count(key, seconds, p.timestep.timestep);
   // Rounding each wait up to the grid must stay a small change of the protocol.
-  const ProtocolParams& pp = scene.silo.protocol;
   const double shortest = std::min({pp.t_wait, pp.t_pert, pp.t_relax});
   const double grid = static_cast<double>(pp.align_steps) * p.timestep.timestep;
   if (pp.align_steps > 1 && grid > 0.1 * shortest)

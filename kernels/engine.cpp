@@ -171,46 +171,6 @@ int count_outside(const ExecSpace& exec, const Particles& p, Vec3 lo, Vec3 hi, c
   return outside;
 }
 
-// Largest overlap of any listed pair, as a fraction of the smaller diameter.
-real max_relative_overlap(const ExecSpace& exec, const Particles& p, const NeighborList& l,
-                          const PeriodicBox& box) {
-  real worst = 0;
-  Kokkos::parallel_reduce(
-      "silodem::check_initial_overlaps", Kokkos::RangePolicy<ExecSpace>(exec, 0, p.count),
-      KOKKOS_LAMBDA(const int i, real& w) {
-        for (int s = l.offsets(i); s < l.offsets(i + 1); ++s) {
-          const int j = l.partners(s);
-          const Vec3 d = box.minimum_image(load(p.position, i) - load(p.position, j));
-          const real ri = p.radius(i), rj = p.radius(j);
-          const real rel = (ri + rj - norm(d)) / (2.0 * (ri < rj ? ri : rj));
-          if (rel > w) w = rel;
-        }
-      },
-      Kokkos::Max<real>(worst));
-  return worst;
-}
-
-// Deepest overlap of a grain with a wall, as a fraction of the grain's diameter, and the grain.
-Kokkos::ValLocScalar<real, int> max_relative_wall_overlap(const ExecSpace& exec, const Particles& p,
-                                                          const WallSet& walls) {
-  using Worst = Kokkos::MaxLoc<real, int>;
-  typename Worst::value_type worst;
-  Kokkos::parallel_reduce(
-      "silodem::check_initial_wall_overlaps", Kokkos::RangePolicy<ExecSpace>(exec, 0, p.count),
-      KOKKOS_LAMBDA(const int i, typename Worst::value_type& w) {
-        const real r = p.radius(i);
-        walls.for_each_distance(load(p.position, i), p.replica(i), [&](real distance) {
-          const real rel = (r - distance) / (2.0 * r);
-          if (rel > w.val) {
-            w.val = rel;
-            w.loc = i;
-          }
-        });
-      },
-      Worst(worst));
-  return worst;
-}
-
 // The largest squared speed a perturbation imposes (vertical and both horizontal components at
 // their bounds); zero while it is off.
 double imposed_speed2(const PerturbationSpec& q) {
@@ -969,12 +929,15 @@ void Engine::check_domain() {
 }
 
 void Engine::check_initial_overlaps(double tolerance) const {
+  // The blow-up watch's measure, in one pass: its depths are over the radius, the tolerance is
+  // over the diameter.
+  const Health h = measure_health(exec_, p_, list_, box_, walls_, physics_);
+  const real wall_depth = 0.5 * h.worst_wall.val;
   // A grain that starts inside a wall would be shot out at the first step and reported as a
   // blow-up of the time step: it is an error of the scene.
-  const auto wall = max_relative_wall_overlap(exec_, p_, walls_);
-  if (wall.val > tolerance) {
+  if (wall_depth > tolerance) {
     const GrainSnapshot s = snapshot();
-    const int i = wall.loc;
+    const int i = h.worst_wall.loc;
     const int r = s.replica[i];
     ContactRecord deepest;
     for (const ContactRecord& c : contacts(r))
@@ -986,15 +949,16 @@ void Engine::check_initial_overlaps(double tolerance) const {
       m << "walls[" << deepest.wall << "]";
     else
       m << "a wall";
-    m << " by " << wall.val * 2 * s.radius[i] << " m = " << wall.val << " of its diameter; at most "
-      << tolerance << " is accepted (run.initial_overlap_tolerance)";
+    m << " by " << wall_depth * 2 * s.radius[i] << " m = " << wall_depth
+      << " of its diameter; at most " << tolerance
+      << " is accepted (run.initial_overlap_tolerance)";
     // WallSet puts the planes first.
     const auto planes_end = wall_scene_index_.begin() + walls_.n_planes;
     if (std::find(wall_scene_index_.begin(), planes_end, deepest.wall) != planes_end)
       m << ". A plane's grains live on the side its normal points to";
     throw std::invalid_argument(m.str());
   }
-  const real worst = max_relative_overlap(exec_, p_, list_, box_);
+  const real worst = 0.5 * h.worst_overlap.val;
   if (worst <= tolerance) return;
   for (int r = 0; r < replica_count(); ++r) {
     const GrainSnapshot s = snapshot(r);

@@ -122,6 +122,23 @@ TEST(TangentialSprings, OnePassForTwoKicksChangesNothing) {
   EXPECT_FALSE(testing::pair_springs(fused).empty());
 }
 
+// Advances `chunk` steps at a time (at most `most` steps) until the single contact has loaded its
+// spring and then opened; false if it never loaded.
+bool run_until_a_loaded_contact_opens(Engine& eng, int chunk, int most) {
+  bool loaded = false;
+  for (int steps = 0; steps < most; steps += chunk) {
+    eng.advance(chunk);
+    const auto c = eng.contacts();
+    if (!c.empty()) {
+      const Vec3d& sp = c[0].tangential_spring;
+      loaded = loaded || (sp[0] * sp[0] + sp[1] * sp[1] + sp[2] * sp[2]) > 0;
+    } else if (loaded) {
+      break;
+    }
+  }
+  return loaded;
+}
+
 TEST(TangentialSprings, DeletedWhenTheContactOpens) {
   // An oblique frictional collision loads the spring; once the grains part it must be zero.
   SystemSpec s = empty_system(0.9, 0.5);
@@ -131,18 +148,7 @@ TEST(TangentialSprings, DeletedWhenTheContactOpens) {
   s.skin = 0.02;  // the pair stays in the list after it separates
   s.timestep = 1e-7;
   Engine eng(s);
-  bool loaded = false;
-  for (int k = 0; k < 20000; ++k) {
-    eng.advance(1);
-    const auto c = eng.contacts();
-    if (!c.empty()) {
-      const Vec3d& sp = c[0].tangential_spring;
-      loaded = loaded || (sp[0] * sp[0] + sp[1] * sp[1] + sp[2] * sp[2]) > 0;
-    } else if (loaded) {
-      break;
-    }
-  }
-  ASSERT_TRUE(loaded);
+  ASSERT_TRUE(run_until_a_loaded_contact_opens(eng, 1, 20000));
   ASSERT_TRUE(eng.contacts().empty());
   const NeighborList& l = eng.neighbor_list();
   ASSERT_EQ(l.pairs, 1) << "the separated pair must still be listed for this check";
@@ -159,20 +165,10 @@ TEST(TangentialSprings, DeletedWhenTheContactOpens) {
 // nearest-point test says no).
 void expect_wall_spring_cleared_one(const SystemSpec& s, const char* what) {
   Engine eng(s);
-  bool loaded = false;
-  int steps = 0;
-  for (; steps < 20000; steps += 10) {
-    eng.advance(10);
-    const auto c = eng.contacts();
-    if (!c.empty()) {
-      const Vec3d& sp = c[0].tangential_spring;
-      loaded = loaded || (sp[0] * sp[0] + sp[1] * sp[1] + sp[2] * sp[2]) > 0;
-    } else if (loaded) {
-      break;
-    }
-  }
-  ASSERT_TRUE(loaded) << what << ", lanes " << s.gather_lanes;
-  ASSERT_TRUE(eng.contacts().empty()) << what << ": still touching after " << steps << " steps";
+  ASSERT_TRUE(run_until_a_loaded_contact_opens(eng, 10, 20000))
+      << what << ", lanes " << s.gather_lanes;
+  ASSERT_TRUE(eng.contacts().empty())
+      << what << ": still touching after " << eng.step_count() << " steps";
   auto spring =
       Kokkos::create_mirror_view_and_copy(Kokkos::HostSpace(), eng.particles().wall_spring);
   for (int f = 0; f < static_cast<int>(spring.extent(1)); ++f)
