@@ -1,7 +1,12 @@
 #include "simulation.hpp"
 
+#include <cstdlib>
 #include <cstring>
 #include <sstream>
+
+#ifdef KOKKOS_ENABLE_OPENMP
+#include <omp.h>
+#endif
 
 #include "engine.hpp"
 #include "kernel_timer.hpp"
@@ -17,6 +22,13 @@ Runtime::Runtime(int& argc, char** argv) {
     if (std::strcmp(argv[i], help_long) == 0) argv[i] = hidden_long;
     if (std::strcmp(argv[i], help_short) == 0) argv[i] = hidden_short;
   }
+#ifdef KOKKOS_ENABLE_OPENMP
+  // Kokkos warns on every start when OMP_PROC_BIND is unset. The OpenMP runtime has read its
+  // environment before main, and unset means unbound to it, so "false" changes nothing but
+  // the warning; a user who binds threads sets the variable (README, Running).
+  if (!std::getenv("OMP_PROC_BIND") && !std::getenv("OMP_PLACES"))
+    setenv("OMP_PROC_BIND", "false", 0);
+#endif
   Kokkos::initialize(argc, argv);
   for (int i = 1; i < argc; ++i) {
     if (argv[i] == hidden_long) argv[i] = help_long;
@@ -70,6 +82,11 @@ std::string Runtime::describe() {
   o << "\n";
   o << "default execution space: " << ExecSpace::name() << "\n";
   o << "concurrency: " << ExecSpace().concurrency() << "\n";
+#ifdef KOKKOS_ENABLE_OPENMP
+  static const char* const binding[] = {"false (unbound)", "true", "master", "close", "spread"};
+  const int bind = static_cast<int>(omp_get_proc_bind());
+  o << "OpenMP thread binding: " << (bind >= 0 && bind <= 4 ? binding[bind] : "other") << "\n";
+#endif
   o << "precision: " << precision() << "\n";
   o << "host instruction set: " << host_instruction_set() << "\n";
   o << "\nKokkos configuration:\n";

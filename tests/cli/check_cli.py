@@ -741,6 +741,17 @@ def info():
            if l.startswith("host instruction set:")]
     check(len(isa) == 1 and (isa[0] == "compiler default" or isa[0].startswith("-march=")),
           f"host instruction set line: {isa}")
+    # A user who has not set OMP_PROC_BIND gets no Kokkos warning on every start, and the
+    # binding the OpenMP runtime reports is the one asked for.
+    if "OpenMP" in r.stdout.split("default execution space:", 1)[1].splitlines()[0]:
+        env = {k: v for k, v in os.environ.items() if k not in ("OMP_PROC_BIND", "OMP_PLACES")}
+        r = subprocess.run([silodem, "info"], capture_output=True, text=True, env=env)
+        check(r.returncode == 0 and "WARNING" not in r.stderr,
+              f"info without OMP_PROC_BIND: {r.returncode} {r.stderr}")
+        check("OpenMP thread binding: false" in r.stdout, "unset binding not reported as false")
+        env["OMP_PROC_BIND"] = "spread"
+        r = subprocess.run([silodem, "info"], capture_output=True, text=True, env=env)
+        check("OpenMP thread binding: spread" in r.stdout, f"spread binding: {r.stdout}")
 
 
 os.makedirs(work, exist_ok=True)
