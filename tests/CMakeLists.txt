@@ -67,3 +67,22 @@ if(SILODEM_BUILD_PERF)
     --smoke --builds ${PROJECT_BINARY_DIR} ${PROJECT_BINARY_DIR})
   set_tests_properties(perf.regress_builds_smoke PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
 endif()
+
+# Every header compiles on its own: one translation unit per header, that includes it alone.
+# Not part of the default build; the test builds it, so CI catches a header that leans on what
+# its includer happened to include first.
+set(SILODEM_HEADER_UNITS)
+file(GLOB SILODEM_HEADERS CONFIGURE_DEPENDS
+  ${PROJECT_SOURCE_DIR}/kernels/*.hpp ${PROJECT_SOURCE_DIR}/host/*.hpp
+  ${PROJECT_SOURCE_DIR}/silo/*.hpp ${PROJECT_SOURCE_DIR}/tests/engine/*.hpp)
+foreach(header ${SILODEM_HEADERS})
+  file(RELATIVE_PATH relative ${PROJECT_SOURCE_DIR} ${header})
+  string(REPLACE "/" "__" unit ${relative})
+  set(unit ${CMAKE_CURRENT_BINARY_DIR}/header_units/${unit}.cpp)
+  file(CONFIGURE OUTPUT ${unit} CONTENT "#include \"${relative}\"\n")
+  list(APPEND SILODEM_HEADER_UNITS ${unit})
+endforeach()
+add_library(silodem_headers_alone OBJECT EXCLUDE_FROM_ALL ${SILODEM_HEADER_UNITS})
+target_link_libraries(silodem_headers_alone PRIVATE silodem_host silodem_engine GTest::gtest)
+add_test(NAME headers.compile_alone
+  COMMAND ${CMAKE_COMMAND} --build ${PROJECT_BINARY_DIR} --target silodem_headers_alone --parallel 2)
