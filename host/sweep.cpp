@@ -117,13 +117,65 @@ std::vector<int> axis_replicas(const toml::table& t, const std::string& where, c
   return out;
 }
 
-SweepAxis parse_axis(const toml::table& t, const std::string& where) {
-  only_keys(t, where, {"key", "values", "from", "to", "count", "spacing", "replicas"});
+// An [[axis]] over several keys: keys = ["scene.gravity", ...] and values = [[...], ...], one
+// value per key in each entry.
+std::vector<SweepAxis> parse_axis_of_keys(const toml::table& t, const std::string& where) {
+  if (t.contains("key"))
+    throw SweepError(fmt::format("{}: give either key = \"...\" or keys = [...], not both", where));
+  if (t.contains("from") || t.contains("to") || t.contains("count") || t.contains("spacing"))
+    throw SweepError(fmt::format(
+        "{}: an axis over several keys takes values = [[...], ...] (one value per key in each "
+        "entry), not a range",
+        where));
+  const toml::array* k = t["keys"].as_array();
+  if (!k || k->size() < 2)
+    throw SweepError(fmt::format(
+        "{}.keys: must be an array of two or more scene keys (one key: key = \"...\")", where));
+  std::vector<SweepAxis> axes;
+  for (size_t i = 0; i < k->size(); ++i) {
+    auto key = k->get(i)->value<std::string>();
+    if (!key || key->empty())
+      throw SweepError(
+          fmt::format("{}.keys[{}]: must be a scene key such as \"scene.gravity\"", where, i));
+    for (const SweepAxis& a : axes)
+      if (a.key == *key)
+        throw SweepError(fmt::format("{}.keys names {} twice: keep one", where, *key));
+    SweepAxis a;
+    a.key = *key;
+    a.where = where;
+    axes.push_back(a);
+  }
+  std::string names;
+  for (const SweepAxis& a : axes) names += (names.empty() ? "" : ", ") + a.key;
+  const toml::array* v = t["values"].as_array();
+  if (!v || v->empty())
+    throw SweepError(fmt::format("{}.values ({}): must be a non-empty array of [{}] entries", where,
+                                 names, names));
+  for (size_t j = 0; j < v->size(); ++j) {
+    const toml::array* row = v->get(j)->as_array();
+    if (!row || row->size() != axes.size())
+      throw SweepError(
+          fmt::format("{}.values[{}]: must be an array of {} values, one for each of {}; it is {}",
+                      where, j, axes.size(), names, literal(*v->get(j), where)));
+    for (size_t i = 0; i < axes.size(); ++i)
+      axes[i].values.push_back(
+          literal(*row->get(i), fmt::format("{}.values[{}][{}] ({})", where, j, i, axes[i].key)));
+  }
+  axes.front().replicas = axis_replicas(t, where, axes.front());
+  return axes;
+}
+
+std::vector<SweepAxis> parse_axis(const toml::table& t, const std::string& where) {
+  only_keys(t, where, {"key", "keys", "values", "from", "to", "count", "spacing", "replicas"});
+  if (t.contains("keys")) return parse_axis_of_keys(t, where);
   SweepAxis a;
+  a.where = where;
   auto key = t["key"].value<std::string>();
   if (!key || key->empty())
-    throw SweepError(
-        fmt::format("{}.key: must be a scene key such as \"scene.orifice_diameter\"", where));
+    throw SweepError(fmt::format(
+        "{}.key: must be a scene key such as \"scene.orifice_diameter\" (or keys = [...] for "
+        "several keys that move together)",
+        where));
   a.key = *key;
   const bool list = t.contains("values"), range = t.contains("from") || t.contains("to");
   if (list == range)
@@ -137,7 +189,7 @@ SweepAxis parse_axis(const toml::table& t, const std::string& where) {
     for (size_t i = 0; i < v->size(); ++i)
       a.values.push_back(literal(*v->get(i), fmt::format("{}.values[{}]", where, i)));
     a.replicas = axis_replicas(t, where, a);
-    return a;
+    return {a};
   }
   const double from = number(t, "from", where), to = number(t, "to", where);
   const toml::node* c = t.get("count");
@@ -156,7 +208,7 @@ SweepAxis parse_axis(const toml::table& t, const std::string& where) {
     a.values.push_back(fmt::format("{}", i == count - 1 ? to : v));
   }
   a.replicas = axis_replicas(t, where, a);
-  return a;
+  return {a};
 }
 
 std::string read_file(const std::string& path) {
@@ -339,7 +391,8 @@ SweepPlan load_sweep(const std::string& path, const std::vector<std::string>& ex
     const toml::array* arr = a->as_array();
     if (!arr || !arr->is_array_of_tables()) throw SweepError("axis: must be [[axis]] tables");
     for (size_t i = 0; i < arr->size(); ++i)
-      plan.axes.push_back(parse_axis(*arr->get(i)->as_table(), fmt::format("axis[{}]", i)));
+      for (SweepAxis& ax : parse_axis(*arr->get(i)->as_table(), fmt::format("axis[{}]", i)))
+        plan.axes.push_back(std::move(ax));
   }
   // One source per key: a later override would silently win over the one the reader sees.
   // Each run's seed is the sweep's (sweep.seed + 1000 point + replica), set last.
@@ -350,34 +403,36 @@ SweepPlan load_sweep(const std::string& path, const std::vector<std::string>& ex
           "x point + replica; set sweep.seed instead",
           f));
   for (size_t i = 0; i < plan.axes.size(); ++i) {
-    if (plan.axes[i].key == "protocol.seed")
-      throw SweepError(fmt::format(
-          "axis[{}] sweeps protocol.seed: a sweep gives each run its own seed, sweep.seed + "
-          "1000 x point + replica; use replicas for more seeds of a point",
-          i));
+    const SweepAxis& ax = plan.axes[i];
+    if (ax.key == "protocol.seed")
+      throw SweepError(
+          fmt::format("{} sweeps protocol.seed: a sweep gives each run its own seed, sweep.seed + "
+                      "1000 x point + replica; use replicas for more seeds of a point",
+                      ax.where));
     for (size_t j = 0; j < i; ++j)
-      if (plan.axes[j].key == plan.axes[i].key)
+      if (plan.axes[j].key == ax.key)
         throw SweepError(
-            fmt::format("axis[{}] and axis[{}] both sweep {}: keep one", j, i, plan.axes[i].key));
+            fmt::format("{} and {} both sweep {}: keep one", plan.axes[j].where, ax.where, ax.key));
     for (const std::string& f : plan.fixed)
-      if (f.substr(0, f.find('=')) == plan.axes[i].key)
-        throw SweepError(fmt::format(
-            "{} is fixed by '{}' ([sweep.set] or --set) and swept by axis[{}]: keep one",
-            plan.axes[i].key, f, i));
+      if (f.substr(0, f.find('=')) == ax.key)
+        throw SweepError(
+            fmt::format("{} is fixed by '{}' ([sweep.set] or --set) and swept by {}: keep one",
+                        ax.key, f, ax.where));
   }
   int replicas_axis_index = -1;
   for (size_t i = 0; i < plan.axes.size(); ++i) {
     if (plan.axes[i].replicas.empty()) continue;
     if (replicas_axis_index >= 0)
-      throw SweepError(fmt::format(
-          "axis[{}].replicas ({}): only one axis may give replicas per value; axis[{}] ({}) does",
-          i, plan.axes[i].key, replicas_axis_index, plan.axes[replicas_axis_index].key));
+      throw SweepError(
+          fmt::format("{}.replicas ({}): only one axis may give replicas per value; {} ({}) does",
+                      plan.axes[i].where, plan.axes[i].key, plan.axes[replicas_axis_index].where,
+                      plan.axes[replicas_axis_index].key));
     replicas_axis_index = static_cast<int>(i);
   }
   if (replicas_axis_index >= 0 && sw->contains("replicas"))
     throw SweepError(fmt::format(
-        "sweep.replicas and axis[{}].replicas ({}) both give the replicas of a point: keep one",
-        replicas_axis_index, plan.axes[replicas_axis_index].key));
+        "sweep.replicas and {}.replicas ({}) both give the replicas of a point: keep one",
+        plan.axes[replicas_axis_index].where, plan.axes[replicas_axis_index].key));
   if (plan.avalanches_per_point > 0) {
     // Two sources for one number would leave the reader to guess which one counts.
     auto sets_avalanches = [](const std::string& o) {
@@ -409,22 +464,31 @@ SweepPlan load_sweep(const std::string& path, const std::vector<std::string>& ex
       throw SweepError("sweep.seed: must be an integer >= 0");
     plan.base_seed = s->as_integer()->get();
   }
-  // The Cartesian product, last axis fastest.
-  std::vector<size_t> idx(plan.axes.size(), 0);
+  // The Cartesian product of the [[axis]] tables, the last fastest; the keys of one table
+  // (consecutive in plan.axes, same `where`) share its index.
+  std::vector<size_t> first_of_table;  // plan.axes index of each table's first key
+  for (size_t a = 0; a < plan.axes.size(); ++a)
+    if (a == 0 || plan.axes[a].where != plan.axes[a - 1].where) first_of_table.push_back(a);
+  std::vector<size_t> table_of(plan.axes.size());
+  for (size_t t = 0; t < first_of_table.size(); ++t)
+    for (size_t a = first_of_table[t];
+         a < (t + 1 < first_of_table.size() ? first_of_table[t + 1] : plan.axes.size()); ++a)
+      table_of[a] = t;
+  std::vector<size_t> idx(first_of_table.size(), 0);
   while (true) {
     SweepPlan::Point p;
     p.overrides = plan.fixed;
     for (size_t a = 0; a < plan.axes.size(); ++a) {
-      p.values.push_back(plan.axes[a].values[idx[a]]);
+      p.values.push_back(plan.axes[a].values[idx[table_of[a]]]);
       p.overrides.push_back(plan.axes[a].key + "=" + p.values.back());
     }
     p.replicas = replicas_axis_index >= 0
-                     ? plan.axes[replicas_axis_index].replicas[idx[replicas_axis_index]]
+                     ? plan.axes[replicas_axis_index].replicas[idx[table_of[replicas_axis_index]]]
                      : plan.replicas;
     plan.points.push_back(p);
-    size_t a = plan.axes.size();
-    while (a > 0 && ++idx[a - 1] == plan.axes[a - 1].values.size()) idx[--a] = 0;
-    if (a == 0) break;
+    size_t t = idx.size();
+    while (t > 0 && ++idx[t - 1] == plan.axes[first_of_table[t - 1]].values.size()) idx[--t] = 0;
+    if (t == 0) break;
   }
   for (size_t k = 0; k < plan.points.size(); ++k) {
     std::string desc;

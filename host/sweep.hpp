@@ -11,6 +11,10 @@ namespace silodem {
 struct SweepAxis {
   std::string key;                  // a scene key, as for --set: "scene.orifice_diameter"
   std::vector<std::string> values;  // TOML literals
+  // The [[axis]] table it came from ("axis[2]"). An axis over several keys (keys = [...]) gives
+  // one SweepAxis per key, all with the same `where`; they advance together, as one axis of
+  // the product, so that a sweep can take chosen combinations (g, E, rho) instead of a grid.
+  std::string where;
   // Replicas of the points at each value (one axis at most); empty: sweep.replicas. Points
   // whose avalanches last longer get more replicas, so that an ensemble's members finish
   // together instead of waiting for one point's long serial chain.
@@ -21,9 +25,11 @@ struct SweepPlan {
   std::string source;              // the sweep file
   std::string base_path;           // the base scene, absolute
   std::vector<std::string> fixed;  // [sweep.set]: overrides for every point
-  std::vector<SweepAxis> axes;     // the points are their Cartesian product, last axis fastest
-  int replicas = 1;                // per point, unless an axis gives them per value
-  long base_seed = 1;              // replica r of point k runs with seed base_seed + 1000 k + r
+  // The points are the Cartesian product of the [[axis]] tables, the last fastest (the keys of
+  // one table move together).
+  std::vector<SweepAxis> axes;
+  int replicas = 1;    // per point, unless an axis gives them per value
+  long base_seed = 1;  // replica r of point k runs with seed base_seed + 1000 k + r
   // > 0: the counted avalanches of each point, shared by its replicas (the first ones get one
   // more where they do not divide evenly); 0: each replica runs protocol.avalanches.
   long avalanches_per_point = 0;

@@ -1240,7 +1240,7 @@ long Engine::steps_to_next_check(double margin) const {
   double dt = 0, g = 0, imposed = 0;
   for (const Replica& r : rep_) {
     dt = std::max(dt, static_cast<double>(r.physics.dt));
-    g = std::max(g, norm(r.physics.gravity));
+    g = std::max(g, static_cast<double>(norm(r.physics.gravity)));
     imposed = std::max(imposed, std::sqrt(imposed_speed2(r.perturbation)));
   }
   const double v = 2.0 * std::sqrt(static_cast<double>(drift_seen_().latest.speed2)) + imposed;
@@ -1570,7 +1570,8 @@ void Engine::check_health() {
   // watched as a whole, with the largest of its replicas' supplies.
   double g_dt = 0, perturbation = 0;
   for (const Replica& r : rep_) {
-    g_dt = std::max(g_dt, norm(r.physics.gravity) * r.physics.dt * stability_.check_every);
+    g_dt = std::max(g_dt, static_cast<double>(norm(r.physics.gravity)) * r.physics.dt *
+                              stability_.check_every);
     perturbation = std::max(perturbation, imposed_speed2(r.perturbation));
   }
   const double supply = 0.5 * h.mass * g_dt * g_dt + 0.5 * h.mass * perturbation;

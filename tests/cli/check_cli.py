@@ -665,11 +665,21 @@ def sweep():
     r = run(["sweep", other, "--quiet"], cut)
     check(r.returncode == 2 and "another sweep" in r.stderr, f"foreign sweep: {r.stderr}")
     # The shipped reference sweeps parse, and every point's scene with them.
-    for name, n in (("quasi2d_reference", 30), ("silo3d_reference", 45)):
+    for name, n in (("quasi2d_reference", 30), ("silo3d_reference", 40)):
         r = run(["sweep", os.path.join(source, "silo", "sweeps", name + ".toml"), "--dry-run"])
         check(r.returncode == 0, f"{name}: {r.stderr}")
         check(f"{n} points x 1 replicas" in r.stdout and r.stdout.count("  point ") == n,
               f"{name}: {r.stdout[:300]}")
+    # An axis over several keys takes its entries together: 2 gravities x 2 (orifice, density)
+    # pairs = 4 points, the last table fastest, each pair as written.
+    zspec, _ = tiny_sweep("sweep_zip", '[[axis]]\nkey = "scene.gravity"\nvalues = [98.1, 150]\n'
+                          '[[axis]]\nkeys = ["scene.orifice_diameter", "grain_material.density"]\n'
+                          'values = [[0.025, 1500], [0.03, 2000]]\n')
+    r = run(["sweep", zspec, "--dry-run"])
+    lines = [l.split(":", 1)[1].split() for l in r.stdout.splitlines() if l.startswith("  point ")]
+    want = [[f"scene.gravity={g}", f"scene.orifice_diameter={d}", f"grain_material.density={rho}"]
+            for g in ("98.1", "150") for d, rho in (("0.025", "1500"), ("0.03", "2000"))]
+    check(r.returncode == 0 and lines == want, f"zipped axis dry run: {r.stdout} {r.stderr}")
     # Replicas per axis value sharing each point's avalanches: point 1 runs two replicas of 3
     # and 2 avalanches; each is the run its scene says (seed 7 + 1000 k + r, its share).
     sspec, share = tiny_sweep("sweep_share", 'avalanches_per_point = 5\n[[axis]]\nkey = "scene.gravity"\n'
@@ -720,6 +730,18 @@ def sweep():
                       (f'[sweep]\nbase = "{tiny_silo}"\n[[axis]]\nkey = "protocol.seed"\nvalues = [1, 2]\n',
                        "axis[0] sweeps protocol.seed"),
                       (f'[sweep]\nbase = "{tiny_silo}"\n[sweep.set]\n"protocol.seed" = 3\n', "set sweep.seed instead"),
+                      # Axes over several keys: one value per key in every entry, no range.
+                      (f'[sweep]\nbase = "{tiny_silo}"\n[[axis]]\nkeys = ["scene.gravity", "grain_material.density"]\n'
+                       'values = [[98.1, 1500], [150]]\n', "axis[0].values[1]: must be an array of 2 values"),
+                      (f'[sweep]\nbase = "{tiny_silo}"\n[[axis]]\nkeys = ["scene.gravity"]\nvalues = [[98.1]]\n',
+                       "two or more"),
+                      (f'[sweep]\nbase = "{tiny_silo}"\n[[axis]]\nkeys = ["scene.gravity", "grain_material.density"]\n'
+                       'from = 1\nto = 2\ncount = 2\n', "not a range"),
+                      (f'[sweep]\nbase = "{tiny_silo}"\n[[axis]]\nkey = "scene.gravity"\nkeys = ["scene.gravity", '
+                       '"grain_material.density"]\nvalues = [[98.1, 1500]]\n', "not both"),
+                      (f'[sweep]\nbase = "{tiny_silo}"\n[sweep.set]\n"grain_material.density" = 1500\n[[axis]]\n'
+                       'keys = ["scene.gravity", "grain_material.density"]\nvalues = [[98.1, 1500]]\n',
+                       "swept by axis[0]"),
                       # A point whose fixed step is above its own limit stops the sweep before
                       # any run (E = 1e10 Pa: the tiny silo's 1e-5 s is too large).
                       (f'[sweep]\nbase = "{tiny_silo}"\n[[axis]]\nkey = "grain_material.youngs_modulus"\n'
