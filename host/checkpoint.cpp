@@ -108,6 +108,7 @@ void write_checkpoint(const std::string& path, const Checkpoint& c) {
                     {"time", e.time},
                     {"grid_origin", e.grid_origin},
                     {"gravity", e.gravity},
+                    {"rebuild_pending", e.rebuild_pending},
                     {"wall_features", e.wall_features},
                     {"silo", e.silo},
                     {"counters",
@@ -166,6 +167,7 @@ Checkpoint read_checkpoint(const std::string& path) {
     e.grid_origin = m.at("grid_origin");
     e.has_gravity = m.contains("gravity");
     if (e.has_gravity) e.gravity = m.at("gravity");
+    e.rebuild_pending = m.value("rebuild_pending", false);
     e.wall_features = m.at("wall_features");
     e.silo = m.at("silo");
     const auto& k = m.at("counters");

@@ -17,7 +17,7 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 
 Vec3 to_vec(const Vec3d& a) {
-  return {a[0], a[1], a[2]};
+  return {static_cast<real>(a[0]), static_cast<real>(a[1]), static_cast<real>(a[2])};
 }
 Vec3d to_array(Vec3 a) {
   return {a.x, a.y, a.z};
@@ -416,6 +416,7 @@ EngineState Engine::save_state(int r) const {
   st.grid_origin = to_array(grid_.origin);
   st.has_gravity = true;
   st.gravity = to_array(R.physics.gravity);
+  st.rebuild_pending = R.rebuild_pending;
   const GrainSnapshot g = snapshot(r);
   st.id = g.id;
   st.radius = g.radius;
@@ -471,6 +472,7 @@ void Engine::restore(const std::vector<EngineState>& states) {
   for (int r = 0; r < nr; ++r) {
     const EngineState& st = states[r];
     if (st.has_gravity) rep_[r].physics.gravity = to_vec(st.gravity);
+    rep_[r].rebuild_pending = st.rebuild_pending;
     if (st.wall_features != std::max(walls_.feature_count(), 1))
       throw std::invalid_argument("checkpoint has " + std::to_string(st.wall_features) +
                                   " wall features, the scene " +
@@ -793,11 +795,13 @@ void Engine::build_walls(const std::vector<SystemSpec>& specs) {
           if (!(norm(u) > 1e-12))
             throw std::invalid_argument(w.name + ".axis_u must not be parallel to the normal");
           u = (1.0 / norm(u)) * u;
-          rects.push_back({to_vec(w.point), u, cross(n, u), w.half_u, w.half_v});
+          rects.push_back({to_vec(w.point), u, cross(n, u), static_cast<real>(w.half_u),
+                           static_cast<real>(w.half_v)});
           break;
         }
         case WallType::cylinder:
-          cyls.push_back({to_vec(w.point), unit(w.axis, w.name + ".axis"), w.radius});
+          cyls.push_back(
+              {to_vec(w.point), unit(w.axis, w.name + ".axis"), static_cast<real>(w.radius)});
           break;
         case WallType::floor_with_hole: {
           FloorWithHoleWall f{};
@@ -879,7 +883,8 @@ void Engine::setup_grid(const SystemSpec& spec) {
   grid_.dims[0] = static_cast<int>(dims[0]);
   grid_.dims[1] = static_cast<int>(dims[1]);
   grid_.dims[2] = static_cast<int>(dims[2]);
-  grid_.inv_cell = {dims[0] / len[0], dims[1] / len[1], dims[2] / len[2]};
+  grid_.inv_cell = {static_cast<real>(dims[0] / len[0]), static_cast<real>(dims[1] / len[1]),
+                    static_cast<real>(dims[2] / len[2])};
   if (static_cast<long>(grid_.ncells()) * replica_count() > 2147483647L)
     throw std::invalid_argument("an ensemble of " + std::to_string(replica_count()) +
                                 " replicas of " + std::to_string(grid_.ncells()) +
@@ -986,6 +991,7 @@ void Engine::rebuild() {
 }
 
 void Engine::rebuild_replicas(const std::vector<int>& asked) {
+  report_flagged_deep_contact();
   // Before the build positions are taken: a replica that blew up keeps its last good ones,
   // which bin and list it (unused, as it is frozen) without a NaN or a far-away cell.
   check_domain();
@@ -1224,6 +1230,7 @@ void Engine::read_drift_watch() {
       if (!rep_[e.replica].failed) fail_replica(e);
     }
     Kokkos::deep_copy(exec_, deep_.seen, DeepContactWatch::none);
+    exec_.fence("silodem::Engine::read_drift_watch::clear_deep");
     // The others' displacements are hidden behind the flag: rebuild now, which is always
     // safe, and count nothing as late.
     w.latest.displacement2 = Kokkos::Experimental::infinity_v<real>;
@@ -1274,8 +1281,10 @@ void Engine::advance(long steps) {
       // A fixed interval, each replica on its own count of steps; the watch only serves the
       // deep-contact report.
       for (int r = 0; r < nr; ++r) {
-        flag[r] = (step_count(r) + 1) % rebuild_every_ == 0 || rep_[r].rebuild_pending;
-        rep_[r].rebuild_pending = false;
+        // A frozen replica's clock stands still: at its due step it would be due at every step.
+        flag[r] = rep_[r].physics.active &&
+                  ((step_count(r) + 1) % rebuild_every_ == 0 || rep_[r].rebuild_pending);
+        if (rep_[r].physics.active) rep_[r].rebuild_pending = false;
         due = due || flag[r];
       }
       if (look) until_check = list_check_max_;
@@ -1503,7 +1512,14 @@ void Engine::add_grains(int r, const std::vector<GrainSpec>& grains) {
   block(r);
   refuse_if_failed(r, "add grains to");
   if (grains.empty()) return;
+  check_new_grains(grains);
   exec_.fence("silodem::Engine::add_grains");
+  // With the list and the indices the grains have now: the health check that reports a grain
+  // outside the box reads the list, which has no rows for grains appended below.
+  report_flagged_deep_contact();
+  check_domain();
+  // Frozen by what was just found: the next advance reports it, as any failure found here.
+  if (rep_[r].failed) return;
   const int n0 = p_.count, n1 = n0 + static_cast<int>(grains.size());
   const int nf = walls_.feature_count();
   if (n1 > static_cast<int>(p_.position.extent(0))) {
@@ -1570,8 +1586,8 @@ void Engine::check_health() {
   // watched as a whole, with the largest of its replicas' supplies.
   double g_dt = 0, perturbation = 0;
   for (const Replica& r : rep_) {
-    g_dt = std::max(g_dt, static_cast<double>(norm(r.physics.gravity)) * r.physics.dt *
-                              stability_.check_every);
+    g_dt = std::max(
+        g_dt, static_cast<double>(norm(r.physics.gravity)) * r.physics.dt * stability_.check_every);
     perturbation = std::max(perturbation, imposed_speed2(r.perturbation));
   }
   const double supply = 0.5 * h.mass * g_dt * g_dt + 0.5 * h.mass * perturbation;
@@ -1628,6 +1644,48 @@ void Engine::check_health() {
        << " steps ago (stability.energy_jump = " << stability_.energy_jump << "); fastest grain id "
        << name(grains.front());
   throw_blow_up(BlowUpCause::energy_jump, what.str(), grains, s);
+}
+
+void Engine::report_flagged_deep_contact() {
+  if (deep_.seen.data() == nullptr) return;
+  unsigned long long seen = 0;
+  exec_.fence("silodem::Engine::report_flagged_deep_contact");
+  Kokkos::deep_copy(seen, deep_.seen);
+  if (seen == DeepContactWatch::none) return;
+  if (replica_count() == 1) report_deep_contact();
+  try {
+    report_deep_contact();
+  } catch (const BlowUpError& e) {
+    if (!rep_[e.replica].failed) fail_replica(e);
+  }
+  Kokkos::deep_copy(exec_, deep_.seen, DeepContactWatch::none);
+  exec_.fence("silodem::Engine::report_flagged_deep_contact::clear");
+}
+
+void Engine::check_new_grains(const std::vector<GrainSpec>& grains) const {
+  const double max_d = 2.0 * max_radius_;
+  const Vec3 lo = domain_min_, hi = domain_max_;
+  for (const GrainSpec& g : grains) {
+    // max_radius_ is stored in the device scalar: allow its rounding (float builds).
+    if (!(g.diameter > 0) || g.diameter > max_d * (1 + 8 * std::numeric_limits<real>::epsilon()))
+      throw std::invalid_argument(
+          "grain " + std::to_string(g.id) + " of diameter " + std::to_string(g.diameter) +
+          " m: the cell grid was made for diameters in (0, " + std::to_string(max_d) + "] m");
+    for (int a = 0; a < 3; ++a) {
+      const double x = g.position[a];
+      const double l = a == 0 ? lo.x : (a == 1 ? lo.y : lo.z);
+      const double h = a == 0 ? hi.x : (a == 1 ? hi.y : hi.z);
+      if (!std::isfinite(x) || !std::isfinite(g.velocity[a]) ||
+          !std::isfinite(g.angular_velocity[a]) || (!grid_.periodic[a] && (x < l || x > h))) {
+        std::ostringstream m;
+        m << "grain " << g.id << " to be added at " << axis_name(a) << " = " << x << " m (velocity "
+          << g.velocity[a] << " m/s, spin " << g.angular_velocity[a]
+          << " rad/s): needs a finite state inside the domain, " << axis_name(a) << " in [" << l
+          << ", " << h << "] m";
+        throw std::invalid_argument(m.str());
+      }
+    }
+  }
 }
 
 void Engine::report_deep_contact() {

@@ -183,6 +183,15 @@ class Engine {
   void check_health();
   // The force passes flagged a contact past max_overlap (deep_contact.hpp): throws.
   [[noreturn]] void report_deep_contact();
+  // A flag raised since the drift last carried it (a wall contact after grain 0 in the fused
+  // gather and drift, or the last pass before grains are added) names grains by index: report
+  // it before anything re-sorts or appends them. Throws for one system; in an ensemble the
+  // replica it names is frozen.
+  void report_flagged_deep_contact();
+  // Grains for add_grains that the engine could not take: too large for the cell grid, not
+  // finite, or outside the domain along an axis that is not periodic. Throws, naming the grain,
+  // before anything has changed.
+  void check_new_grains(const std::vector<GrainSpec>& grains) const;
   // check_health, and in an ensemble, the replica it names frozen and the check repeated for
   // the others, until it passes.
   void watch_health();

@@ -52,7 +52,8 @@ struct PerturbationRegion {
     PerturbationRegion r;
     r.active = q.active ? 1 : 0;
     r.cylindrical = q.cylindrical ? 1 : 0;
-    r.center = {q.center[0], q.center[1], q.center[2]};
+    r.center = {static_cast<real>(q.center[0]), static_cast<real>(q.center[1]),
+                static_cast<real>(q.center[2])};
     r.half_width = q.half_width;
     r.z_low = q.z_low;
     r.z_high = q.z_high;

@@ -292,6 +292,9 @@ struct EngineState {
   // checkpoints written before it was saved.
   bool has_gravity = false;
   Vec3d gravity{0, 0, 0};
+  // Grains were moved by hand (re-injection) since the last build, on a fixed rebuild
+  // interval: the next step rebuilds before any force (absent in older checkpoints: false).
+  bool rebuild_pending = false;
 };
 
 struct EnergyReport {

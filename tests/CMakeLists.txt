@@ -86,3 +86,19 @@ add_library(silodem_headers_alone OBJECT EXCLUDE_FROM_ALL ${SILODEM_HEADER_UNITS
 target_link_libraries(silodem_headers_alone PRIVATE silodem_host silodem_engine GTest::gtest)
 add_test(NAME headers.compile_alone
   COMMAND ${CMAKE_COMMAND} --build ${PROJECT_BINARY_DIR} --target silodem_headers_alone --parallel 2)
+
+# The other device precisions compile (CI builds and runs one, double): the engine's sources
+# in float and in mixed, unoptimised, not linked or run. Built by the test, as above.
+foreach(precision FLOAT MIXED)
+  string(TOLOWER ${precision} name)
+  add_library(silodem_engine_${name}_compiles OBJECT EXCLUDE_FROM_ALL
+    ${PROJECT_SOURCE_DIR}/kernels/engine.cpp ${PROJECT_SOURCE_DIR}/kernels/simulation.cpp)
+  target_include_directories(silodem_engine_${name}_compiles PRIVATE ${PROJECT_SOURCE_DIR})
+  target_link_libraries(silodem_engine_${name}_compiles PRIVATE Kokkos::kokkos)
+  target_compile_definitions(silodem_engine_${name}_compiles PRIVATE SILODEM_PRECISION_${precision})
+  target_compile_options(silodem_engine_${name}_compiles PRIVATE -O0
+    $<$<CXX_COMPILER_ID:GNU>:-Wall -Wextra -Werror=narrowing>)
+endforeach()
+add_test(NAME build.float_and_mixed_engines_compile
+  COMMAND ${CMAKE_COMMAND} --build ${PROJECT_BINARY_DIR} --parallel 2
+    --target silodem_engine_float_compiles silodem_engine_mixed_compiles)

@@ -216,6 +216,27 @@ TEST(Ensemble, AFrozenReplicaDoesNotMove) {
   expect_same(ensemble.snapshot(1), alone.snapshot(), "thawed replica");
 }
 
+// On a fixed rebuild interval each replica counts its own steps; a frozen one's count stands
+// still, so it must not be rebuilt at every step because it was frozen on a due step.
+TEST(Ensemble, AFrozenReplicaIsNotRebuiltOnAFixedInterval) {
+  std::vector<SystemSpec> specs(2, testing::empty_system());
+  for (SystemSpec& s : specs) {
+    s.gravity = {0, 0, -9.81};
+    s.rebuild_every = 10;
+    for (int k = 0; k < 5; ++k)
+      s.grains.push_back(testing::grain(k, 0.01, {-0.2 + 0.05 * k, 0, 0}));
+  }
+  Engine ensemble(specs);
+  ensemble.advance(9);  // the next step, the tenth, is due
+  ensemble.set_active(1, false);
+  ensemble.advance(20);
+  EXPECT_EQ(ensemble.rebuild_count(0), 2);
+  EXPECT_EQ(ensemble.rebuild_count(1), 0);
+  ensemble.set_active(1, true);
+  ensemble.advance(1);  // its own tenth step
+  EXPECT_EQ(ensemble.rebuild_count(1), 1);
+}
+
 // One replica made to blow up in each way the watch knows, the others untouched: it is frozen
 // where the watch saw it, advance says so once all the steps are done, and the other two end
 // bitwise where they end alone.

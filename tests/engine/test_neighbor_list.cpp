@@ -145,6 +145,36 @@ TEST(NeighborList, FixedIntervalRebuildsOnScheduleAndMissesWhatFormsBetween) {
   EXPECT_EQ(never, 0);
 }
 
+// On a fixed interval a grain moved by hand (a re-injection) is listed at the next step, also
+// when the state is saved right after the move and the run goes on from it: the saved state
+// carries the pending rebuild (the list is restored where it was built, before the move).
+TEST(NeighborList, AResumeRightAfterAMoveOnAFixedIntervalListsTheMovedGrain) {
+  SystemSpec s = testing::empty_system();
+  s.domain.min = {0, 0, 0};
+  s.domain.max = {1, 1, 1};
+  s.skin = 0.002;
+  s.rebuild_every = 10;
+  s.grains = {testing::grain(0, 0.01, {0.2, 0.5, 0.5}), testing::grain(1, 0.01, {0.8, 0.5, 0.5})};
+  Engine a(s);
+  a.advance(3);
+  GrainMove m;
+  m.id = 0;
+  m.position = {0.8 - 0.0099, 0.5, 0.5};  // 0.1 mm into grain 1
+  a.relocate({m});
+  Engine b(s, a.save_state());
+  a.advance(1);
+  b.advance(1);
+  ASSERT_EQ(a.contacts().size(), 1u);
+  EXPECT_EQ(b.contacts().size(), 1u);
+  EXPECT_EQ(a.rebuild_count(), b.rebuild_count());
+  const GrainSnapshot ga = a.snapshot(), gb = b.snapshot();
+  for (size_t i = 0; i < ga.id.size(); ++i) {
+    EXPECT_GT(std::fabs(ga.velocity[i][0]), 0) << "grain " << ga.id[i] << " felt no contact";
+    for (int c = 0; c < 3; ++c)
+      EXPECT_EQ(ga.velocity[i][c], gb.velocity[i][c]) << "grain " << ga.id[i];
+  }
+}
+
 // 150 grains falling at 50 m/s^2 into an open box, with friction: they collide and compress
 // against the walls, and the quarter-millimetre half skin is crossed every few steps.
 SystemSpec falling_pile() {

@@ -7,6 +7,7 @@
 #include <sstream>
 #include <string>
 
+#include "host/checkpoint.hpp"
 #include "host/output.hpp"
 
 namespace silodem {
@@ -74,6 +75,71 @@ TEST(Output, SnapshotsAreOrderedByIdAndIndexedByXdmf) {
   EXPECT_NE(xml.find("particles.h5:/snapshots/1/position"), std::string::npos);
   EXPECT_NE(xml.find("CollectionType=\"Temporal\""), std::string::npos);
   EXPECT_NE(xml.find("<Time Value=\"0.5\"/>"), std::string::npos);
+  fs::remove_all(dir);
+}
+
+// What the engine needs to go on exactly comes back from the file: the gravity of the moment
+// and a rebuild still pending after a re-injection on a fixed interval. A file written before
+// the pending rebuild was saved reads as none pending.
+TEST(Checkpoint, EngineStateThatIsNotInTheGrainsComesBack) {
+  const fs::path dir = fs::temp_directory_path() / "silodem_checkpoint_test";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  Checkpoint c;
+  c.scene_toml = "[scene]\n";
+  c.scene_source = "test";
+  c.meta = {{"driver", 1}};
+  EngineState& e = c.engine;
+  e.steps = 1234;
+  e.rebuilds = 17;
+  e.time = 0.5;
+  e.wall_features = 1;
+  e.has_gravity = true;
+  e.gravity = {0, 0, -98.1};
+  e.id = {3, 1};
+  e.radius = {0.005, 0.006};
+  e.position = e.velocity = e.angular_velocity = e.force = e.torque =
+      e.position_at_build = {{0.1, 0.2, 0.3}, {0.4, 0.5, 0.6}};
+  e.wall_spring = std::vector<double>(6, 0.0);
+  for (const bool pending : {true, false}) {
+    e.rebuild_pending = pending;
+    const std::string path = (dir / "checkpoint.h5").string();
+    write_checkpoint(path, c);
+    const Checkpoint back = read_checkpoint(path);
+    EXPECT_EQ(back.engine.rebuild_pending, pending);
+    EXPECT_EQ(back.engine.steps, 1234);
+    EXPECT_EQ(back.engine.rebuilds, 17);
+    EXPECT_TRUE(back.engine.has_gravity);
+    EXPECT_EQ(back.engine.gravity[2], -98.1);
+    EXPECT_EQ(back.engine.id, e.id);
+    EXPECT_EQ(back.engine.position_at_build[1][2], 0.6);
+    EXPECT_EQ(back.meta.value("driver", 0), 1);
+  }
+  // The same file without the key, as an older silodem wrote it: its meta text replaced.
+  {
+    const std::string path = (dir / "old.h5").string();
+    e.rebuild_pending = true;
+    write_checkpoint(path, c);
+    nlohmann::json meta = read_checkpoint(path).meta;
+    ASSERT_TRUE(meta["engine"].contains("rebuild_pending"));
+    meta["engine"].erase("rebuild_pending");
+    const std::string text = meta.dump();
+    const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(f, 0);
+    ASSERT_GE(H5Ldelete(f, "meta", H5P_DEFAULT), 0);
+    const hsize_t n = text.size();
+    const hid_t space = H5Screate_simple(1, &n, nullptr);
+    const hid_t d =
+        H5Dcreate2(f, "meta", H5T_NATIVE_CHAR, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
+    ASSERT_GE(d, 0);
+    H5Dwrite(d, H5T_NATIVE_CHAR, H5S_ALL, H5S_ALL, H5P_DEFAULT, text.data());
+    H5Dclose(d);
+    H5Sclose(space);
+    H5Fclose(f);
+    const Checkpoint back = read_checkpoint(path);
+    EXPECT_FALSE(back.engine.rebuild_pending);
+    EXPECT_EQ(back.engine.steps, 1234);
+  }
   fs::remove_all(dir);
 }
 

@@ -141,5 +141,121 @@ TEST(BlowUpWatch, AHealthyPileAtTheSafeStepNeverTripsIt) {
   EXPECT_NO_THROW(eng.advance(20000));
 }
 
+// The deep-contact flag names grains by their index, which a re-sort changes. A wall contact
+// flagged by a grain after grain 0 in the fused gather-and-drift pass is not in that pass's
+// drift watch; a look at the next step that rebuilds (and re-sorts) must report it first, by
+// the grain that made it. Grain 5 runs at 5 m/s into a plate while crossing into the cell of
+// grain 1 (a re-sort); a look at every step, a skin of 0.1 um (a rebuild at every look), and
+// filler grains far away so that the three grains are one thread's, in this order.
+TEST(BlowUpWatch, ADeepWallContactIsNamedByTheGrainThatMadeItAcrossARebuild) {
+  for (int k = 0; k < 12; ++k) {
+    SystemSpec s = empty_system(0.9, 0.0);
+    s.domain.min = {0, 0, 0};
+    s.domain.max = {1, 1, 1};
+    s.timestep = 1e-5;
+    s.skin = 1e-7;
+    s.max_grain_diameter = 0.099;  // cells 0.1 m wide
+    s.list_check_max_interval = 1;
+    s.stability.max_overlap = 0.05;
+    s.stability.check_every = 1000000;
+    WallSpec plate;
+    plate.type = WallType::rectangle;
+    plate.name = "plate";
+    plate.point = {0.2 + 0.005 * 0.95 - k * 5e-6, 0.5, 0.5};
+    plate.normal = {1, 0, 0};
+    plate.axis_u = {0, 1, 0};
+    plate.half_u = 0.01;
+    plate.half_v = 0.01;
+    s.walls = {plate};
+    s.grains = {grain(0, 0.01, {0.05, 0.5, 0.5}), grain(1, 0.01, {0.25, 0.55, 0.5}),
+                grain(5, 0.01, {0.15, 0.5, 0.5}, {5, 0, 0})};
+    for (int f = 0; f < 40; ++f)
+      s.grains.push_back(grain(100 + f, 0.01, {0.9, 0.02 + 0.024 * f, 0.9}));
+    Engine eng(s);
+    const BlowUpError e = expect_blow_up(eng, 3000);
+    EXPECT_EQ(e.cause, BlowUpCause::overlap) << e.what();
+    ASSERT_EQ(e.ids.size(), 1u) << e.what();
+    EXPECT_EQ(e.ids[0], 5) << "placement " << k << ": " << e.what();
+  }
+}
+
+// A deep contact flagged by the last force pass of an ensemble is reported before grains added
+// to another replica move the grains' indices: the replica and the pair that made it.
+TEST(BlowUpWatch, ADeepContactFlaggedBeforeGrainsAreAddedNamesItsReplica) {
+  auto spec = [] {
+    SystemSpec s = empty_system();
+    s.domain.min = {0, 0, 0};
+    s.domain.max = {1, 1, 1};
+    s.skin = 0.002;
+    s.max_grain_diameter = 0.01;
+    s.stability.max_overlap = 0.02;  // of the radius
+    s.stability.check_every = 1000000;
+    s.overlap_tolerance = 0.05;  // of the diameter: the start is accepted
+    return s;
+  };
+  SystemSpec a = spec(), b = spec();
+  for (int k = 0; k < 5; ++k) a.grains.push_back(grain(k, 0.01, {0.1 + 0.05 * k, 0.5, 0.5}));
+  // 0.05 of the radius deep, past max_overlap.
+  b.grains = {grain(0, 0.01, {0.5, 0.5, 0.5}), grain(1, 0.01, {0.5 + 0.01 - 0.00025, 0.5, 0.5})};
+  Engine eng(std::vector<SystemSpec>{a, b});
+  std::vector<GrainSpec> more;
+  for (int k = 0; k < 3; ++k) more.push_back(grain(100 + k, 0.01, {0.1 + 0.05 * k, 0.2, 0.2}));
+  eng.add_grains(0, more);
+  try {
+    eng.advance(1);
+    ADD_FAILURE() << "the deep contact was not reported";
+  } catch (const ReplicaBlowUps& x) {
+    ASSERT_EQ(x.failures.size(), 1u);
+    EXPECT_EQ(x.failures[0].replica, 1) << x.failures[0].message;
+    EXPECT_NE(x.failures[0].message.find("grains 0 and 1"), std::string::npos)
+        << x.failures[0].message;
+  }
+  EXPECT_EQ(eng.snapshot(0).id.size(), 8u);  // replica 0 took its grains and goes on
+}
+
+// add_grains checks the engine's grains as they are (a grain already outside the box is the
+// blow-up it always was) and the new ones before it changes anything.
+TEST(BlowUpWatch, GrainsAddedBesideAGrainOutsideTheBoxOrOutsideThemselvesAreNamed) {
+  SystemSpec s = empty_system();
+  s.domain.min = {0, 0, 0};
+  s.domain.max = {1, 1, 1};
+  s.skin = 0.002;
+  s.max_grain_diameter = 0.01;
+  for (int k = 0; k < 3; ++k) s.grains.push_back(grain(k, 0.01, {0.1 + 0.05 * k, 0.5, 0.5}));
+  std::vector<GrainSpec> more;
+  for (int k = 0; k < 200; ++k)
+    more.push_back(grain(100 + k, 0.01, {0.02 + 0.012 * (k % 80), 0.02 + 0.012 * (k / 80), 0.2}));
+  {
+    Engine eng(s);
+    GrainMove m;
+    m.id = 0;
+    m.position = {1.5, 0.5, 0.5};
+    eng.relocate({m});
+    try {
+      eng.add_grains(more);
+      ADD_FAILURE() << "a grain outside the box was not reported";
+    } catch (const SimulationError& e) {
+      EXPECT_NE(std::string(e.what()).find("outside the domain"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("grain id 0 at x = 1.5"), std::string::npos) << e.what();
+    }
+  }
+  for (const Vec3d x : {Vec3d{0.5, 1.2, 0.5}, Vec3d{0.5, std::nan(""), 0.5}}) {
+    Engine eng(s);
+    std::vector<GrainSpec> bad = more;
+    bad[7].position = x;
+    try {
+      eng.add_grains(bad);
+      ADD_FAILURE() << "a new grain at y = " << x[1] << " was taken";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("grain 107 to be added at y"), std::string::npos)
+          << e.what();
+    }
+    EXPECT_EQ(eng.snapshot().id.size(), 3u);  // nothing changed
+    eng.advance(10);
+    eng.add_grains(more);  // and the engine still takes good grains
+    EXPECT_EQ(eng.snapshot().id.size(), 203u);
+  }
+}
+
 }  // namespace
 }  // namespace silodem
