@@ -170,17 +170,51 @@ LawFit fit_scaling_law_free_alpha(const std::vector<LawPoint>& pts, double alpha
   return out;
 }
 
+int fit_dimension(const std::string& csv_path, int table_dim, int dim, bool dim_given) {
+  if (table_dim == 0) return dim;
+  if (dim_given && dim != table_dim)
+    throw AnalysisError(fmt::format(
+        "--dim {}: {} is a table of {} silos (column dim = {}); leave --dim out, or use --alpha "
+        "for another exponent",
+        dim, csv_path, table_dim == 3 ? "3D" : "quasi-2D", table_dim));
+  return table_dim;
+}
+
 std::vector<LawPoint> read_law_points(const std::string& csv_path,
-                                      std::vector<std::string>* left_out) {
+                                      std::vector<std::string>* left_out, int* table_dim) {
   const std::vector<std::string> cols = {"pi2", "pi3", "mean_avalanche", "stderr_avalanche"};
   // A sweep's table marks unfinished points (complete = 0, values nan): they are left out.
   // One read; the four columns are checked here, since a sweep's unfinished rows hold nan.
   const NumericTable t = read_numeric_csv(csv_path, cols, {});
   const bool sweep = t.has("complete");
+  if (table_dim) *table_dim = 0;
+  if (t.has("dim"))
+    for (size_t i = 0; i < t.rows(); ++i) {
+      const double d = t.column.at("dim")[i];
+      if (!(d == 2 || d == 3) || (i > 0 && d != t.column.at("dim")[0]))
+        throw CsvError(
+            fmt::format("{}:{}: column 'dim' = '{}': must be 2 or 3, the same in every "
+                        "row (one geometry per fit)",
+                        csv_path, t.line[i], t.text.at("dim")[i]));
+      if (table_dim) *table_dim = static_cast<int>(d);
+    }
   std::vector<LawPoint> pts;
   for (size_t i = 0; i < t.rows(); ++i) {
+    const std::string at = fmt::format("{}:{}", csv_path, t.line[i]);
     if (sweep && t.column.at("complete")[i] != 1) {
-      if (left_out) left_out->push_back(fmt::format("{}:{}", csv_path, t.line[i]));
+      if (left_out) left_out->push_back(at + " (complete = 0)");
+      continue;
+    }
+    // No error, no weight: a point of one avalanche (nan), or whose avalanches were all of one
+    // size (0). Left out by name rather than stopping the fit of all the others.
+    const double e = t.column.at("stderr_avalanche")[i];
+    const std::string& e_text = t.text.at("stderr_avalanche")[i];
+    const bool unknown = e_text.empty() || e_text == "nan" || e_text == "NaN";
+    if ((std::isnan(e) && unknown) || e == 0) {
+      if (left_out)
+        left_out->push_back(fmt::format(
+            "{} (stderr_avalanche = {}: {})", at, e_text.empty() ? "blank" : e_text,
+            std::isnan(e) ? "unknown, fewer than two avalanches" : "no scatter among its sizes"));
       continue;
     }
     for (const std::string& c : cols)
@@ -191,8 +225,9 @@ std::vector<LawPoint> read_law_points(const std::string& csv_path,
                    t.column.at("stderr_avalanche")[i], fmt::format("{}:{}", csv_path, t.line[i])});
   }
   if (pts.empty())
-    throw AnalysisError(fmt::format("{}: no points{}", csv_path,
-                                    sweep ? " with complete = 1" : " (only a header)"));
+    throw AnalysisError(fmt::format(
+        "{}: no points{}", csv_path,
+        t.rows() > 0 ? " with complete = 1 and a standard error > 0" : " (only a header)"));
   return pts;
 }
 
@@ -221,8 +256,16 @@ AvalancheFromJ convert_jn(double J, double N, double J_err) {
   const double one_minus_q = -std::expm1(ln_q);
   const double q = std::exp(ln_q);
   a.mean_avalanche = q / one_minus_q;
-  // d<s>/dJ = d<s>/dq dq/dJ = 1/(1-q)^2 * (-q / (N (1-J))).
-  a.mean_avalanche_err = J_err * q / (N * (1 - J) * one_minus_q * one_minus_q);
+  if (!std::isfinite(a.mean_avalanche))
+    throw AnalysisError(
+        fmt::format("J = {}, N = {}: <s> is about N/J = 10^{:.1f}, beyond the range of a double", J,
+                    N, std::log10(N) - std::log10(J)));
+  // d<s>/dJ = d<s>/dq dq/dJ = 1/(1-q)^2 * (-q / (N (1-J))) = <s> / ((1-q) N (1-J)), in
+  // logarithms: (1-q)^2 underflows for J/N below 1e-154 while the error itself does not.
+  a.mean_avalanche_err = J_err == 0
+                             ? 0.0
+                             : std::exp(std::log(J_err) + std::log(a.mean_avalanche) -
+                                        std::log(one_minus_q) - std::log(N) - std::log1p(-J));
   return a;
 }
 

@@ -42,8 +42,14 @@ LawFit fit_scaling_law_free_alpha(const std::vector<LawPoint>& points, double al
 // Points from a CSV with the columns pi2, pi3, mean_avalanche, stderr_avalanche (a sweep's
 // points.csv as it is; other columns are ignored). Where the table has a `complete` column
 // (a sweep's), rows other than complete = 1 are left out; `left_out` gets their file:line.
+// A sweep's table also says the silo's dimension (column `dim`, 2 or 3, the same in every
+// row): *table_dim gets it, or 0 for a table without the column.
 std::vector<LawPoint> read_law_points(const std::string& csv_path,
-                                      std::vector<std::string>* left_out = nullptr);
+                                      std::vector<std::string>* left_out = nullptr,
+                                      int* table_dim = nullptr);
+// The dimension to fit with: the table's, unless the user named one; a named one that is not
+// the table's is an error (alpha would belong to the other geometry).
+int fit_dimension(const std::string& csv_path, int table_dim, int dim, bool dim_given);
 
 // J(N), the probability that a clog forms before N grains have passed, to <s>, assuming a
 // constant probability p that a grain passes without clogging: J = 1 - p^N, <s> = p/(1-p).

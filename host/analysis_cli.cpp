@@ -3,15 +3,22 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
+#include <spawn.h>
+#include <sys/wait.h>
+
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
+#include <filesystem>
 #include <limits>
 #include <nlohmann/json.hpp>
 
 #include "analysis.hpp"
 #include "csv_table.hpp"
 #include "output.hpp"
+
+extern char** environ;  // POSIX: the environment the plotting script inherits
 
 namespace silodem {
 
@@ -28,6 +35,7 @@ nlohmann::json fit_record(const LawFit& f) {
           {"A_err", f.A_err},
           {"B", f.B},
           {"B_err", f.B_err},
+          {"cov_AB", f.cov_AB},  // for a confidence band of the law
           {"alpha", f.alpha},
           {"chi2_per_dof", f.chi2_per_dof},
           {"n_points", f.n_points}};
@@ -41,12 +49,14 @@ int run_fit_command(const FitOptions& o) {
         fmt::format("--dim {}: allowed values are 2 (quasi-2D, alpha = 2) and "
                     "3 (3D, alpha = 3)",
                     o.dim));
-  const double alpha = o.alpha > 0 ? o.alpha : o.dim;
   std::vector<std::string> left_out;
-  const std::vector<LawPoint> pts = read_law_points(o.points_csv, &left_out);
+  int table_dim = 0;
+  const std::vector<LawPoint> pts = read_law_points(o.points_csv, &left_out, &table_dim);
+  const int dim = fit_dimension(o.points_csv, table_dim, o.dim, o.dim_given);
+  const double alpha = o.alpha > 0 ? o.alpha : dim;
   if (!left_out.empty())
-    std::fprintf(stderr, "silodem fit: %zu unfinished point%s (complete = 0) left out: %s\n",
-                 left_out.size(), left_out.size() == 1 ? "" : "s",
+    std::fprintf(stderr, "silodem fit: %zu point%s left out: %s\n", left_out.size(),
+                 left_out.size() == 1 ? "" : "s",
                  fmt::format("{}", fmt::join(left_out, ", ")).c_str());
   const LawFit f =
       o.free_alpha ? fit_scaling_law_free_alpha(pts, alpha) : fit_scaling_law(pts, alpha);
@@ -63,8 +73,7 @@ int run_fit_command(const FitOptions& o) {
   std::printf("  A     = %.6g +- %.2g\n  B     = %.6g +- %.2g\n", f.A, f.A_err, f.B, f.B_err);
   if (f.free_alpha)
     std::printf("  alpha = %.6g +- %.2g (fitted; %s %d for dim %d)\n", f.alpha, f.alpha_err,
-                std::fabs(f.alpha - o.dim) <= 2 * f.alpha_err ? "consistent with" : "NOT", o.dim,
-                o.dim);
+                std::fabs(f.alpha - dim) <= 2 * f.alpha_err ? "consistent with" : "NOT", dim, dim);
   else
     std::printf("  alpha = %g (fixed)\n", f.alpha);
   std::printf("  corr(A, B) = %.3f\n", f.cov_AB / (f.A_err * f.B_err));
@@ -79,22 +88,48 @@ int run_fit_command(const FitOptions& o) {
   return 0;
 }
 
-int run_plot_command(const std::string& dir, int dim) {
+int run_plot_command(const std::string& dir, int dim, bool dim_given) {
   if (dim != 2 && dim != 3)
     throw AnalysisError(fmt::format("--dim {}: allowed values are 2 and 3", dim));
+  namespace fs = std::filesystem;
   const std::string points = dir + "/points.csv";
   const std::string fit_json = dir + "/fit.json";
-  std::remove(fit_json.c_str());
-  try {
-    write_json_atomically(fit_json, fit_record(fit_scaling_law(read_law_points(points), dim)));
-  } catch (const AnalysisError& e) {
-    std::fprintf(stderr, "silodem plot: no fit drawn: %s\n", e.what());
+  const bool sweep = fs::exists(points);
+  if (!sweep && !fs::exists(dir + "/avalanches.csv"))
+    throw AnalysisError(fmt::format(
+        "{}: neither a sweep directory (points.csv) nor a silo run directory (avalanches.csv)",
+        dir));
+  if (sweep) {
+    std::remove(fit_json.c_str());
+    try {
+      std::vector<std::string> left_out;
+      int table_dim = 0;
+      const std::vector<LawPoint> pts = read_law_points(points, &left_out, &table_dim);
+      dim = fit_dimension(points, table_dim, dim, dim_given);
+      if (!left_out.empty())
+        std::fprintf(stderr, "silodem plot: %zu point%s left out of the fit: %s\n", left_out.size(),
+                     left_out.size() == 1 ? "" : "s",
+                     fmt::format("{}", fmt::join(left_out, ", ")).c_str());
+      write_json_atomically(fit_json, fit_record(fit_scaling_law(pts, dim)));
+    } catch (const AnalysisError& e) {
+      std::fprintf(stderr, "silodem plot: no fit drawn: %s\n", e.what());
+    }
   }
+  // Run without a shell, so that no character of DIR means anything but itself.
+  const std::string python = "/usr/bin/python3";
   const std::string script = std::string(SILODEM_SOURCE_DIR) + "/silo/plots/plot_sweep.py";
-  const std::string cmd = fmt::format("/usr/bin/python3 '{}' '{}' --dim {}", script, dir, dim);
-  const int rc = std::system(cmd.c_str());
-  if (rc != 0) {
-    std::fprintf(stderr, "silodem plot: the plotting script failed (%s)\n", cmd.c_str());
+  const std::string dim_text = std::to_string(dim);
+  std::vector<std::string> args = {python, script, dir, "--dim", dim_text};
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  pid_t pid = 0;
+  const int err = posix_spawn(&pid, python.c_str(), nullptr, nullptr, argv.data(), ::environ);
+  int status = 0;
+  if (err != 0 || waitpid(pid, &status, 0) < 0 || !WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    std::fprintf(stderr, "silodem plot: the plotting script failed (%s %s %s --dim %d%s)\n",
+                 python.c_str(), script.c_str(), dir.c_str(), dim,
+                 err != 0 ? (std::string(": ") + std::strerror(err)).c_str() : "");
     return 1;
   }
   return 0;
@@ -104,10 +139,18 @@ int run_convert_jn_command(const ConvertJnOptions& o) {
   if (!o.csv.empty()) {
     const NumericTable t = read_numeric_csv(o.csv, {"J", "N"}, {"J", "N"});
     const bool with_err = t.has("J_err");
-    std::printf("J,N%s,mean_avalanche,mean_avalanche_err\n", with_err ? ",J_err" : "");
+    // Printed once every row has converted: an error on a later row leaves no partial table.
+    std::string table =
+        fmt::format("J,N{},mean_avalanche,mean_avalanche_err\n", with_err ? ",J_err" : "");
     for (size_t i = 0; i < t.rows(); ++i) {
       const double J = t.column.at("J")[i], N = t.column.at("N")[i];
       const double e = with_err ? t.column.at("J_err")[i] : 0.0;
+      // Blank is unknown; anything else must be a number.
+      if (with_err && std::isnan(e) && !t.text.at("J_err")[i].empty())
+        throw AnalysisError(
+            fmt::format("{}:{}: column 'J_err' = '{}' is not a number (leave it "
+                        "blank for an unknown error)",
+                        o.csv, t.line[i], t.text.at("J_err")[i]));
       AvalancheFromJ a;
       try {
         a = convert_jn(J, N, std::isnan(e) ? 0.0 : e);
@@ -117,10 +160,11 @@ int run_convert_jn_command(const ConvertJnOptions& o) {
       // A blank J_err, or none, is an unknown error, not an exact J.
       if (!with_err || std::isnan(e))
         a.mean_avalanche_err = std::numeric_limits<double>::quiet_NaN();
-      std::printf("%.17g,%.17g%s,%.17g,%.17g\n", J, N,
-                  with_err ? fmt::format(",{:.17g}", e).c_str() : "", a.mean_avalanche,
-                  a.mean_avalanche_err);
+      table += fmt::format("{:.17g},{:.17g}{},{:.17g},{:.17g}\n", J, N,
+                           with_err ? fmt::format(",{:.17g}", e) : "", a.mean_avalanche,
+                           a.mean_avalanche_err);
     }
+    std::fputs(table.c_str(), stdout);
     return 0;
   }
   if (!o.J_given || !o.N_given)

@@ -27,6 +27,8 @@ std::vector<std::string> split(const std::string& line) {
   return cells;
 }
 
+}  // namespace
+
 bool parse_number(const std::string& s, double& v) {
   try {
     size_t used = 0;
@@ -36,8 +38,6 @@ bool parse_number(const std::string& s, double& v) {
     return false;
   }
 }
-
-}  // namespace
 
 NumericTable read_numeric_csv(const std::string& path, const std::vector<std::string>& required,
                               const std::vector<std::string>& numeric) {

@@ -22,6 +22,9 @@ struct NumericTable {
   bool has(const std::string& name) const { return column.count(name) > 0; }
 };
 
+// Whether all of `s` is one number (std::stod's syntax, "nan" and "inf" included); v is set.
+bool parse_number(const std::string& s, double& v);
+
 // Reads a comma-separated file whose first line names the columns. Every cell of the columns
 // in `numeric` must be a finite number (an error names file, line, column and cell); cells of
 // other columns are read as NaN when they are not numbers (text columns such as `backend`).

@@ -604,16 +604,21 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
   if (!quiet) {
     for (int k = 0; k < n; ++k) {
       const nlohmann::json& j = listed[k];
-      std::fprintf(
-          stderr, "  replica %3d  <s> = %s%s%s\n", k,
-          j.contains("mean_avalanche")
-              ? fmt::format("{:.4g} +- {:.2g} ({} avalanches)", j["mean_avalanche"].get<double>(),
-                            j["stderr_avalanche"].get<double>(), j["n_avalanches"].get<long>())
-                    .c_str()
-              : "-",
-          j.contains("stop_reason") ? ("  stopped: " + j["stop_reason"].get<std::string>()).c_str()
-                                    : "",
-          j.contains("unsettled") ? "  (opened unsettled: protocol.settle_timeout)" : "");
+      std::fprintf(stderr, "  replica %3d  <s> = %s%s%s\n", k,
+                   j.contains("mean_avalanche")
+                       ? fmt::format("{} ({} avalanches)",
+                                     mean_with_error(j["mean_avalanche"].get<double>(),
+                                                     j["stderr_avalanche"].is_number()
+                                                         ? j["stderr_avalanche"].get<double>()
+                                                         : std::nan(""),
+                                                     j["n_avalanches"].get<long>()),
+                                     j["n_avalanches"].get<long>())
+                             .c_str()
+                       : "-",
+                   j.contains("stop_reason")
+                       ? ("  stopped: " + j["stop_reason"].get<std::string>()).c_str()
+                       : "",
+                   j.contains("unsettled") ? "  (opened unsettled: protocol.settle_timeout)" : "");
     }
     std::fprintf(stderr,
                  "silodem: %zu replicas, %ld steps in %.4g s wall (%.3g particle-steps/s over the "

@@ -152,23 +152,30 @@ int main(int argc, char** argv) {
                   "CSV with columns pi2, pi3, mean_avalanche, stderr_avalanche (a sweep's "
                   "points.csv)")
       ->required();
-  fit->add_option("--dim", fit_options.dim, "2: quasi-2D (alpha = 2); 3: 3D (alpha = 3)")
+  fit->add_option("--dim", fit_options.dim,
+                  "2: quasi-2D (alpha = 2); 3: 3D (alpha = 3); default: the table's dim column "
+                  "(a sweep's points.csv), else 2")
       ->capture_default_str();
   fit->add_option("--alpha", fit_options.alpha, "Use this exponent instead of the dimension's")
       ->check(finite_number(false));
   fit->add_flag("--free-alpha", fit_options.free_alpha,
                 "Fit the exponent too (starting from the dimension's), to test the law");
   fit->add_flag("--json", fit_options.json,
-                "Print {A, A_err, B, B_err, alpha, chi2_per_dof, n_points, residuals}");
+                "Print {A, A_err, B, B_err, cov_AB, alpha, chi2_per_dof, n_points, residuals, "
+                "points_left_out}");
 
   auto* plot = app.add_subcommand(
       "plot",
       "Figures of a sweep DIR into DIR/plots (scaling law with its fit, avalanche-size "
-      "distributions, discharge rate, a clogging arch)");
+      "distributions, discharge rate, a clogging arch), or of one silo run's DIR");
   std::string plot_dir;
   int plot_dim = 2;
-  plot->add_option("dir", plot_dir, "Output directory of silodem sweep")->required();
-  plot->add_option("--dim", plot_dim, "2: quasi-2D (alpha = 2); 3: 3D (alpha = 3)")
+  plot->add_option("dir", plot_dir,
+                   "Output directory of silodem sweep, or of one silo run (its distribution)")
+      ->required();
+  plot->add_option("--dim", plot_dim,
+                   "2: quasi-2D (alpha = 2); 3: 3D (alpha = 3); default: points.csv's dim "
+                   "column, else 2")
       ->capture_default_str();
 
   auto* convert = app.add_subcommand(
@@ -229,8 +236,11 @@ int main(int argc, char** argv) {
       }
       return silodem::run_sweep(plan, sweep_options, &ranks);
     }
-    if (*fit) return silodem::run_fit_command(fit_options);
-    if (*plot) return silodem::run_plot_command(plot_dir, plot_dim);
+    if (*fit) {
+      fit_options.dim_given = fit->count("--dim") > 0;
+      return silodem::run_fit_command(fit_options);
+    }
+    if (*plot) return silodem::run_plot_command(plot_dir, plot_dim, plot->count("--dim") > 0);
     if (*convert) {
       jn.J_given = convert->count("--J") > 0;
       jn.N_given = convert->count("--N") > 0;

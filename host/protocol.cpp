@@ -298,9 +298,14 @@ SampleStatistics sample_statistics(const std::vector<double>& x) {
   s.mean = sum / n;
   double ss = 0;
   for (double a : x) ss += (a - s.mean) * (a - s.mean);
-  s.std = n > 1 ? std::sqrt(ss / (n - 1)) : 0.0;
-  s.stderr_ = n > 1 ? s.std / std::sqrt(static_cast<double>(n)) : 0.0;
+  s.std = n > 1 ? std::sqrt(ss / (n - 1)) : std::nan("");
+  s.stderr_ = n > 1 ? s.std / std::sqrt(static_cast<double>(n)) : std::nan("");
   return s;
+}
+
+std::string mean_with_error(double mean, double stderr_, long n) {
+  if (std::isfinite(stderr_)) return fmt::format("{:.4g} +- {:.2g}", mean, stderr_);
+  return fmt::format("{:.4g} ({} avalanche{}: no error)", mean, n, n == 1 ? "" : "s");
 }
 
 AvalancheStatistics statistics(const std::vector<Avalanche>& all) {

@@ -164,10 +164,14 @@ struct AvalancheStatistics {
 AvalancheStatistics statistics(const std::vector<Avalanche>& all);
 
 // Mean, sample standard deviation (n - 1) and standard error of the mean of `x`; std and
-// stderr are 0 for fewer than two values.
+// stderr are NaN (unknown, null in JSON) for fewer than two values: one value has no scatter
+// to estimate them from, and 0 would claim an exact mean.
 struct SampleStatistics {
   double mean = 0, std = 0, stderr_ = 0;
 };
 SampleStatistics sample_statistics(const std::vector<double>& x);
+
+// "<s> +- error" for messages: "12.5 +- 3.1", or "12 (1 avalanche: no error)".
+std::string mean_with_error(double mean, double stderr_, long n);
 
 }  // namespace silodem

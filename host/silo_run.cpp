@@ -46,6 +46,11 @@ PreparedSilo prepare_silo(const Scene& scene) {
   grain.position = {0, 0, g.height - g.grain_diameter};
   grain.velocity = {0, 0, -scene.silo.fill_velocity};
   probe.grains = {grain};
+  // The fill may run under a gravity of its own: the fall is as fast as the stronger of the two.
+  const double fill_g = scene.silo.protocol.fill_gravity;
+  if (fill_g > std::sqrt(probe.gravity[0] * probe.gravity[0] + probe.gravity[1] * probe.gravity[1] +
+                         probe.gravity[2] * probe.gravity[2]))
+    probe.gravity = {0, 0, -fill_g};
   p.timestep = resolve_timestep(probe, scene.run.timestep, scene.run.force_timestep,
                                 timestep_policy(scene.run));
   p.system.timestep = p.timestep.timestep;
@@ -267,13 +272,13 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
         const bool before =
             proto.state() == ProtocolState::fill || proto.state() == ProtocolState::settle;
         const std::string what =
-            before ? fmt::format("grains {}/{}  kinetic energy {:.3g} J (settled below {:.3g})",
-                                 sim.grain_count(), scene.silo.protocol.grain_count,
-                                 sim.kinetic_energy(), scene.silo.protocol.settle_kinetic_energy)
-                   : fmt::format("avalanches {}/{}  <s> = {}", proto.counted(),
-                                 scene.silo.protocol.avalanches,
-                                 st.n > 0 ? fmt::format("{:.4g} +- {:.2g}", st.mean, st.stderr_)
-                                          : std::string("-"));
+            before
+                ? fmt::format("grains {}/{}  kinetic energy {:.3g} J (settled below {:.3g})",
+                              sim.grain_count(), scene.silo.protocol.grain_count,
+                              sim.kinetic_energy(), scene.silo.protocol.settle_kinetic_energy)
+                : fmt::format(
+                      "avalanches {}/{}  <s> = {}", proto.counted(), scene.silo.protocol.avalanches,
+                      st.n > 0 ? mean_with_error(st.mean, st.stderr_, st.n) : std::string("-"));
         std::fprintf(stderr, "  %-7s %s  t = %.4g s  %.3g particle-steps/s  ETA %s\n",
                      state_name(proto.state()), what.c_str(), sim.time(), rate,
                      format_duration(eta).c_str());
@@ -315,10 +320,11 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
   const AvalancheStatistics st = statistics(proto.avalanches());
   if (!quiet) {
     std::fprintf(stderr,
-                 "silodem: %ld avalanches (first %s): <s> = %.4g +- %.2g (std %.3g), flow rate "
-                 "%.4g grains/s\n",
-                 st.n, scene.silo.protocol.count_first ? "counted" : "not counted", st.mean,
-                 st.stderr_, st.std, st.mean_flow_rate);
+                 "silodem: %ld avalanches (first %s): <s> = %s%s, flow rate %.4g grains/s\n", st.n,
+                 scene.silo.protocol.count_first ? "counted" : "not counted",
+                 mean_with_error(st.mean, st.stderr_, st.n).c_str(),
+                 std::isfinite(st.std) ? fmt::format(" (std {:.3g})", st.std).c_str() : "",
+                 st.mean_flow_rate);
     std::fprintf(
         stderr, "silodem: %.4g s simulated in %.4g s wall (%.3g particle-steps/s); outputs in %s\n",
         sim.time(), wall, j["particle_steps_per_second"].get<double>(), dir.c_str());

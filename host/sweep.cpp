@@ -87,6 +87,12 @@ void only_keys(const toml::table& t, const std::string& where,
     }
 }
 
+// A number of a summary.json: NaN where it is missing or null (an unknown error).
+double number_or_nan(const nlohmann::json& j, const char* key) {
+  const auto it = j.find(key);
+  return it != j.end() && it->is_number() ? it->get<double>() : std::nan("");
+}
+
 double number(const toml::table& t, const std::string& key, const std::string& where) {
   const toml::node* n = t.get(key);
   if (!n) throw SweepError(fmt::format("{}: missing key '{}'", where, key));
@@ -458,6 +464,7 @@ SweepPlan load_sweep(const std::string& path, const std::vector<std::string>& ex
         fmt::format("sweep.base = '{}': a sweep needs a silo scene (kind = "
                     "\"silo_quasi2d\" or \"silo3d\"), not \"{}\"",
                     plan.base_path, base_scene.kind));
+  plan.dim = base_scene.kind == "silo3d" ? 3 : 2;
   plan.base_seed = static_cast<long>(base_scene.silo.seed);
   if (const toml::node* s = sw->get("seed")) {
     if (!s->as_integer() || s->as_integer()->get() < 0)
@@ -585,6 +592,7 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
   const std::vector<std::string> stats = {"replicas_done",
                                           "replicas_failed",
                                           "replicas_unsettled",
+                                          "dim",
                                           "pi2",
                                           "pi3",
                                           "mean_avalanche",
@@ -598,6 +606,17 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
   header.insert(header.end(), stats.begin(), stats.end());
   header.push_back("backend");
   std::map<std::string, std::vector<double>> num;
+  // An axis whose values are not all numbers (true, 'open') goes into sweep.h5 as the text
+  // points.csv has, not as NaN.
+  std::map<std::string, std::vector<std::string>> text;
+  for (const SweepAxis& a : plan.axes)
+    for (const std::string& v : a.values) {
+      double x = 0;
+      if (!parse_number(v, x)) {
+        text[a.key];
+        break;
+      }
+    }
   std::vector<std::string> backend;
   std::string csv;
   for (size_t i = 0; i < header.size(); ++i) csv += (i ? "," : "") + header[i];
@@ -639,6 +658,7 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
         {"replicas_done", static_cast<double>(done)},
         {"replicas_failed", static_cast<double>(failed)},
         {"replicas_unsettled", static_cast<double>(unsettled)},
+        {"dim", static_cast<double>(plan.dim)},
         {"pi2", pi2},
         {"pi3", pi3},
         {"mean_avalanche", any ? st.mean : NAN},
@@ -651,12 +671,14 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
         {"complete", complete ? 1.0 : 0.0}};
     csv += fmt::format("{}", k);
     for (size_t a = 0; a < plan.axes.size(); ++a) {
-      csv += "," + plan.points[k].values[a];
-      double v = NAN;
-      try {
-        v = std::stod(plan.points[k].values[a]);
-      } catch (const std::exception&) {
+      const std::string& value = plan.points[k].values[a];
+      csv += "," + value;
+      if (text.count(plan.axes[a].key)) {
+        text[plan.axes[a].key].push_back(value);
+        continue;
       }
+      double v = NAN;
+      parse_number(value, v);
       num[plan.axes[a].key].push_back(v);
     }
     for (const std::string& c : stats) {
@@ -675,6 +697,7 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
   if (f < 0) throw std::runtime_error("cannot create " + tmp);
   const hid_t g = H5Gcreate2(f, "points", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
   for (const auto& [name, v] : num) h5_column(g, name, v);
+  for (const auto& [name, v] : text) h5_strings(g, name, v);
   h5_strings(g, "backend", backend);
   H5Gclose(g);
   H5Fclose(f);
@@ -886,13 +909,16 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
           const double el =
               std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
           const double eta = el / done_now * (todo.size() - done_now) / 1.0;
-          std::fprintf(stderr,
-                       "  %s[%zu/%zu] point %zu replica %d (%s): <s> = %.4g +- %.2g (%ld "
-                       "avalanches) in %.0f s%s; ETA %.0f s\n",
-                       who.c_str(), finished_before + done_now, mine_total, j.point, j.replica,
-                       desc.c_str(), s.value("mean_avalanche", kNaN),
-                       s.value("stderr_avalanche", kNaN), s.value("n_avalanches", 0L),
-                       s.value("wall_seconds", 0.0), code == 3 ? ", stopped early" : "", eta);
+          std::fprintf(
+              stderr,
+              "  %s[%zu/%zu] point %zu replica %d (%s): <s> = %s (%ld "
+              "avalanches) in %.0f s%s; ETA %.0f s\n",
+              who.c_str(), finished_before + done_now, mine_total, j.point, j.replica, desc.c_str(),
+              mean_with_error(number_or_nan(s, "mean_avalanche"),
+                              number_or_nan(s, "stderr_avalanche"), s.value("n_avalanches", 0L))
+                  .c_str(),
+              s.value("n_avalanches", 0L), s.value("wall_seconds", 0.0),
+              code == 3 ? ", stopped early" : "", eta);
         }
       } else if (code == 130 || code == 143 || g_sweep_signal != 0) {
         // Interrupted: its checkpoint is there for the next run of the sweep.

@@ -29,6 +29,7 @@ struct SweepPlan {
   // one table move together).
   std::vector<SweepAxis> axes;
   int replicas = 1;    // per point, unless an axis gives them per value
+  int dim = 2;         // of the base scene: 2 (silo_quasi2d) or 3 (silo3d)
   long base_seed = 1;  // replica r of point k runs with seed base_seed + 1000 k + r
   // > 0: the counted avalanches of each point, shared by its replicas (the first ones get one
   // more where they do not divide evenly); 0: each replica runs protocol.avalanches.

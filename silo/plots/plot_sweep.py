@@ -1,13 +1,20 @@
 #!/usr/bin/env python3
-"""Figures of a sweep (`silodem plot DIR` runs this; PNG and PDF of each in DIR/plots/):
+"""Figures of a sweep or of one silo run (`silodem plot DIR` runs this; PNG and PDF of each in
+DIR/plots/):
 
   scaling_law   ln(<s>+1) against (Pi2-1)^alpha, coloured by sqrt(Pi3), with the fitted plane's
                 lines at the sqrt(Pi3) of the points (fit from DIR/fit.json, if there)
   ccdf          the complementary cumulative distribution of avalanche sizes per point on a
                 log-linear axis, with the geometric law of the same mean (a straight line)
+  histogram     the avalanche sizes per point in bins, on a log axis, with the counts the
+                geometric law of the same mean expects in each bin
   discharge     the mean flow rate during avalanches against D/d, coloured by gravity
   arch          a clog snapshot near the orifice: grains as circles, contact forces as lines
                 whose width follows the normal force (needs output.snapshot_at_clog = true)
+
+A sweep directory (DIR/points.csv) gives all five; a run directory (DIR/avalanches.csv, no
+points.csv) gives ccdf, histogram and arch for its one point. Replicas that blew up
+(blowup.json) or did not finish (no summary.json) are left out, as points.csv leaves them out.
 
 usage: plot_sweep.py DIR [--dim 2|3]
 """
@@ -29,8 +36,27 @@ d = sys.argv[1]
 dim = int(sys.argv[sys.argv.index("--dim") + 1]) if "--dim" in sys.argv else 2
 out = os.path.join(d, "plots")
 os.makedirs(out, exist_ok=True)
-rows = [r for r in csv.DictReader(open(os.path.join(d, "points.csv")))]
+single_run = not os.path.exists(os.path.join(d, "points.csv"))
+if single_run:
+    summary = json.load(open(os.path.join(d, "summary.json")))
+    # The run as a one-point table: its own directory is its only replica.
+    rows = [{"point": "0", "pi2": str(summary["pi2"]), "complete": "0"}]
+else:
+    rows = [r for r in csv.DictReader(open(os.path.join(d, "points.csv")))]
+    # A table written by hand (the columns fit reads) has neither point numbers nor a complete
+    # column: each row is a finished point of its own.
+    for i, r in enumerate(rows):
+        r.setdefault("point", str(i))
+        r.setdefault("complete", "1")
+        r.setdefault("mean_flow_rate", "nan")
 done = [r for r in rows if r["complete"] == "1" and r["mean_avalanche"] != "nan"]
+
+
+def replica_dirs(k):
+    """The replicas of point k whose runs finished: points.csv's own."""
+    dirs = [d] if single_run else sorted(glob.glob(os.path.join(d, "points", f"p{k:04d}", "r*")))
+    return [r for r in dirs if os.path.exists(os.path.join(r, "summary.json"))
+            and not os.path.exists(os.path.join(r, "blowup.json"))]
 fit = json.load(open(os.path.join(d, "fit.json"))) if os.path.exists(os.path.join(d, "fit.json")) else None
 alpha = fit["alpha"] if fit else float(dim)
 made = []
@@ -73,8 +99,11 @@ if done:
 sizes = {}
 for r in rows:
     k = int(r["point"])
-    for a in sorted(glob.glob(os.path.join(d, "points", f"p{k:04d}", "r*", "avalanches.csv"))):
-        sizes.setdefault(k, []).extend(int(x["size"]) for x in csv.DictReader(open(a)) if x["counted"] == "true")
+    for rep in replica_dirs(k):
+        a = os.path.join(rep, "avalanches.csv")
+        if os.path.exists(a):
+            sizes.setdefault(k, []).extend(
+                int(x["size"]) for x in csv.DictReader(open(a)) if x["counted"] == "true")
 if sizes:
     fig, ax = plt.subplots(figsize=(6, 4.5))
     cmap = plt.get_cmap("plasma")
@@ -84,7 +113,8 @@ if sizes:
         s = sorted(s)
         n = len(s)
         colour = cmap(i / max(1, len(sizes) - 1))
-        ax.step(s, [(n - j) / n for j in range(n)], where="post", color=colour, lw=1,
+        # P(S >= s) = (n - j)/n from just above the size before the j-th up to the j-th.
+        ax.step([0] + s, [1] + [(n - j) / n for j in range(n)], where="pre", color=colour, lw=1,
                 label=f"point {k}: <s> = {sum(s) / n:.3g}" if len(sizes) <= 12 else None)
         m = sum(s) / n
         p = m / (m + 1)  # geometric law n(s) = p^s (1-p): P(S >= s) = p^s
@@ -98,8 +128,33 @@ if sizes:
     fig.tight_layout()
     save(fig, "ccdf")
 
+    # The same sizes in bins: counts against what the geometric law of the same mean expects.
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for i, (k, s) in enumerate(sorted(sizes.items())):
+        if not s:
+            continue
+        n, top = len(s), max(s)
+        width = max(1, math.ceil((top + 1) / 20))  # about 20 bins of whole sizes
+        edges = list(range(0, top + width + 1, width))
+        counts = [sum(1 for v in s if a <= v < b) for a, b in zip(edges[:-1], edges[1:])]
+        colour = cmap(i / max(1, len(sizes) - 1))
+        label = f"point {k}: {n} avalanches" if len(sizes) <= 12 else None
+        ax.stairs(counts, edges, color=colour, lw=1, label=label)
+        m = sum(s) / n
+        p = m / (m + 1)  # expected in [a, b): n (P(S >= a) - P(S >= b)) = n (p^a - p^b)
+        expected = [n * (p ** a - p ** b) for a, b in zip(edges[:-1], edges[1:])]
+        ax.stairs(expected, edges, color=colour, lw=0.6, ls="--")
+    ax.set_yscale("log")
+    ax.set_xlabel("avalanche size s (grains)")
+    ax.set_ylabel("avalanches per bin")
+    ax.set_title("dashed: what the geometric law of the same mean expects per bin", fontsize=9)
+    if len(sizes) <= 12:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    save(fig, "histogram")
+
 # Discharge rate against the orifice.
-flowing = [r for r in rows if r["mean_flow_rate"] not in ("nan", "0")]
+flowing = [] if single_run else [r for r in rows if r["mean_flow_rate"] not in ("nan", "0")]
 if flowing:
     fig, ax = plt.subplots(figsize=(6, 4.5))
     gkey = next((k for k in rows[0] if k.endswith("gravity")), None)
@@ -122,7 +177,9 @@ arch = None
 if h5py:
     for r in sorted(rows, key=lambda r: f(r, "pi2")):
         k = int(r["point"])
-        for h5 in sorted(glob.glob(os.path.join(d, "points", f"p{k:04d}", "r*", "particles.h5"))):
+        for h5 in [os.path.join(rep, "particles.h5") for rep in replica_dirs(k)]:
+            if not os.path.exists(h5):
+                continue
             with h5py.File(h5, "r") as fh:
                 for key in sorted(fh["snapshots"].keys(), key=int):
                     if "contacts" in fh["snapshots"][key]:

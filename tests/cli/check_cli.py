@@ -439,8 +439,20 @@ def analysis():
     r = run(["fit", pts, "--dim", "2", "--json"])
     check(r.returncode == 0, f"fit failed: {r.stderr}")
     j = json.loads(r.stdout)
-    for k in ("A", "A_err", "B", "B_err", "alpha", "chi2_per_dof", "n_points"):
+    for k in ("A", "A_err", "B", "B_err", "cov_AB", "alpha", "chi2_per_dof", "n_points"):
         check(k in j, f"fit --json lacks {k}")
+    # cov(A, B) from the weighted normal equations, computed here independently.
+    rows_fit = [l.split(",") for l in open(pts).read().splitlines()[1:]]
+    S = [[0.0, 0.0], [0.0, 0.0]]
+    for p2, p3, m, e in ((float(a), float(b), float(c), float(d)) for a, b, c, d in rows_fit):
+        w = ((m + 1) / e) ** 2
+        x = ((p2 - 1) ** 2, math.sqrt(p3))
+        for i_ in (0, 1):
+            for k_ in (0, 1):
+                S[i_][k_] += w * x[i_] * x[k_]
+    det = S[0][0] * S[1][1] - S[0][1] ** 2
+    check(abs(j["cov_AB"] - (-S[0][1] / det)) < 1e-9 * abs(S[0][1] / det) and
+          abs(j["A_err"] - math.sqrt(S[1][1] / det)) < 1e-9 * j["A_err"], f"cov_AB: {j}")
     check(abs(j["A"] - A) < 1e-9 and abs(j["B"] - B) < 1e-6, f"fit gave {j}")
     check(j["alpha"] == 2 and j["n_points"] == 12, f"fit gave {j}")
     r = run(["fit", pts, "--dim", "4"])
@@ -476,6 +488,12 @@ def analysis():
     out = list(csv.DictReader(r.stdout.splitlines()))
     check(r.returncode == 0 and abs(float(out[0]["mean_avalanche_err"]) - 0.04) < 1e-12 and
           math.isnan(float(out[1]["mean_avalanche_err"])), f"convert-jn blank J_err: {r.stdout} {r.stderr}")
+    # A J_err that is not a number stops with its cell named, and no table is printed half.
+    with open(jn, "w") as f:
+        f.write("J,N,J_err\n0.75,2,0.01\n0.75,2,abc\n")
+    r = run(["convert-jn", "--csv", jn])
+    check(r.returncode == 2 and "jn.csv:3: column 'J_err' = 'abc'" in r.stderr and r.stdout == "",
+          f"convert-jn bad J_err: {r.returncode} {r.stdout} {r.stderr}")
     # A sweep's table: the unfinished row is left out, and said so.
     swept = os.path.join(work, "points_swept.csv")
     lines = open(pts).read().splitlines()
@@ -483,9 +501,24 @@ def analysis():
         f.write(lines[0] + ",complete\n" + "".join(l + ",1\n" for l in lines[1:]) + "5.0,1e-4,nan,nan,0\n")
     r = run(["fit", swept, "--dim", "2", "--json"])
     j = json.loads(r.stdout) if r.returncode == 0 else {}
-    check(r.returncode == 0 and j["n_points"] == 12 and j["points_left_out"] == [swept + ":14"] and
-          "1 unfinished point (complete = 0) left out: " + swept + ":14" in r.stderr,
+    check(r.returncode == 0 and j["n_points"] == 12 and j["points_left_out"] == [swept + ":14 (complete = 0)"] and
+          "1 point left out: " + swept + ":14 (complete = 0)" in r.stderr,
           f"fit of a sweep table with an unfinished row: {r.returncode} {r.stdout[-200:]} {r.stderr}")
+    # Points with no error to weigh them by (one avalanche: nan; sizes all equal: 0) are left
+    # out by name, and the others fitted as without them; a stderr that is not a number stops.
+    with open(swept, "a") as f:
+        f.write("5.0,1e-4,3,nan,1\n5.0,1e-4,0,0,1\n")
+    r = run(["fit", swept, "--dim", "2", "--json"])
+    j2 = json.loads(r.stdout) if r.returncode == 0 else {}
+    check(r.returncode == 0 and j2["n_points"] == 12 and j2["A"] == j["A"] and
+          j2["points_left_out"][1:] == [swept + ":15 (stderr_avalanche = nan: unknown, fewer than two avalanches)",
+                                        swept + ":16 (stderr_avalanche = 0: no scatter among its sizes)"],
+          f"fit with unweighable points: {r.returncode} {r.stdout[-300:]} {r.stderr}")
+    with open(swept, "a") as f:
+        f.write("5.0,1e-4,3,abc,1\n")
+    r = run(["fit", swept, "--dim", "2"])
+    check(r.returncode == 2 and ":17: column 'stderr_avalanche' = 'abc'" in r.stderr,
+          f"fit with a stderr that is not a number: {r.returncode} {r.stderr}")
 
 
 def tiny_sweep(name, body):
@@ -532,24 +565,67 @@ def sweep():
         check(abs(f["points/mean_avalanche"][1] - float(rows[1]["mean_avalanche"])) < 1e-9, "sweep.h5 <s>")
     r = run(["fit", os.path.join(full, "points.csv")])
     check(r.returncode == 2 and "at least 3 points" in r.stderr, f"fit of 2 points: {r.stderr}")
+    # The table says its geometry: a --dim of the other one is refused.
+    check(all(x["dim"] == "2" for x in rows), f"dim column: {[x['dim'] for x in rows]}")
+    r = run(["fit", os.path.join(full, "points.csv"), "--dim", "3"])
+    check(r.returncode == 2 and "a table of quasi-2D silos (column dim = 2)" in r.stderr,
+          f"fit --dim 3 of a quasi-2D table: {r.stderr}")
     # The figures (two points: no fit to draw, said so; the tiny silo keeps clog snapshots).
     r = run(["plot", full])
     check(r.returncode == 0 and "no fit drawn" in r.stderr, f"plot: {r.returncode} {r.stderr}")
-    for name in ("scaling_law", "ccdf", "discharge", "arch"):
+    for name in ("scaling_law", "ccdf", "histogram", "discharge", "arch"):
         for ext in ("png", "pdf"):
             path = os.path.join(full, "plots", f"{name}.{ext}")
             check(os.path.exists(path) and os.path.getsize(path) > 5000, f"no {path}")
+    # One run's directory: its distribution and arch. A directory name with a quote in it is
+    # only a name (the script runs without a shell).
+    quoted = os.path.join(work, "it's a run")
+    shutil.rmtree(quoted, ignore_errors=True)
+    shutil.copytree(os.path.join(full, "points", "p0001", "r0"), quoted)
+    r = run(["plot", quoted])
+    check(r.returncode == 0, f"plot of one run: {r.returncode} {r.stderr}")
+    for name in ("ccdf", "histogram", "arch"):
+        path = os.path.join(quoted, "plots", f"{name}.png")
+        check(os.path.exists(path) and os.path.getsize(path) > 5000, f"no {path}")
+    check(not os.path.exists(os.path.join(quoted, "plots", "scaling_law.png")), "one run: a scaling law")
+    nothing = os.path.join(work, "not_a_run")
+    os.makedirs(nothing, exist_ok=True)
+    r = run(["plot", nothing])
+    check(r.returncode == 2 and "neither a sweep directory" in r.stderr, f"plot of {nothing}: {r.stderr}")
+    # A points table written by hand (the columns fit reads): the scaling law with its fit.
+    hand = os.path.join(work, "hand_table")
+    os.makedirs(hand, exist_ok=True)
+    with open(os.path.join(hand, "points.csv"), "w") as f:
+        f.write("pi2,pi3,mean_avalanche,stderr_avalanche\n2,1e-5,10,1\n3,1e-5,50,4\n4,1e-4,200,20\n"
+                "3,1e-4,40,3\n")
+    r = run(["plot", hand])
+    check(r.returncode == 0 and os.path.exists(os.path.join(hand, "fit.json")) and
+          os.path.exists(os.path.join(hand, "plots", "scaling_law.png")), f"plot of a hand table: {r.stderr}")
     # protocol.settle_timeout = "open": the point whose settle reached its cap runs on, and
     # points.csv counts its replica as unsettled.
+    # Its axis moves two keys together, one of them not a number (count_first at its default):
+    # a column each in points.csv, and in sweep.h5 the text as written, not NaN.
     spec_u, unsettled = tiny_sweep("sweep_unsettled",
                                    'replicas = 1\n[sweep.set]\n"protocol.avalanches" = 1\n'
                                    '"protocol.settle_timeout" = "open"\n[[axis]]\n'
-                                   'key = "protocol.settle_max_time"\nvalues = [20, 0.02]\n')
+                                   'keys = ["protocol.settle_max_time", "protocol.count_first"]\n'
+                                   'values = [[20, false], [0.02, false]]\n')
     r = run(["sweep", spec_u, "--quiet"], unsettled)
     check(r.returncode == 0, f"sweep with settle_timeout = open failed ({r.returncode}): {r.stderr}")
     rows_u = list(csv.DictReader(open(os.path.join(unsettled, "points.csv"))))
     check([(x["replicas_unsettled"], x["complete"]) for x in rows_u] == [("0", "1"), ("1", "1")],
           f"replicas_unsettled: {[(x['replicas_unsettled'], x['complete']) for x in rows_u]}")
+    # One avalanche has no standard error: unknown (null), not 0.
+    s = json.load(open(os.path.join(unsettled, "points", "p0000", "r0", "summary.json")))
+    check(s["n_avalanches"] == 1 and s["stderr_avalanche"] is None and s["std_avalanche"] is None,
+          f"one avalanche's error: {s['n_avalanches']} {s['stderr_avalanche']} {s['std_avalanche']}")
+    check(rows_u[0]["stderr_avalanche"] == "nan", f"points.csv error of one avalanche: {rows_u[0]}")
+    check([(x["protocol.settle_max_time"], x["protocol.count_first"], x["dim"]) for x in rows_u] ==
+          [("20", "false", "2"), ("0.02", "false", "2")], f"points.csv axis columns: {rows_u}")
+    with h5py.File(os.path.join(unsettled, "sweep.h5"), "r") as f:
+        check([v.decode() if isinstance(v, bytes) else v for v in f["points/protocol.count_first"][:]]
+              == ["false", "false"] and list(f["points/protocol.settle_max_time"][:]) == [20, 0.02],
+              "sweep.h5 axis columns")
 
     # Spread over two MPI ranks (one point each): the same avalanches as the serial sweep.
     spread = os.path.join(work, "sweep_mpi")

@@ -156,6 +156,24 @@ TEST(ConvertJN, ErrorIsTheSlopeTimesTheErrorOfJ) {
   }
 }
 
+// J/N below 1e-154: (1 - q)^2 underflows in double, while <s> ~ N/J and its error
+// ~ J_err N / J^2 are still in range (J_err = 0: exactly 0, not 0 x infinity).
+TEST(ConvertJN, TinyJKeepsItsErrorInRange) {
+  const AvalancheFromJ a = convert_jn(1e-200, 10, 1e-201);
+  EXPECT_NEAR(a.mean_avalanche / 1e201, 1.0, 1e-12);
+  EXPECT_NEAR(a.mean_avalanche_err / 1e200, 1.0, 1e-12);  // 1e-201 x 10 / 1e-400
+  const AvalancheFromJ b = convert_jn(1e-300, 5, 0);
+  EXPECT_NEAR(b.mean_avalanche / 5e300, 1.0, 1e-12);
+  EXPECT_EQ(b.mean_avalanche_err, 0.0);
+  try {
+    convert_jn(1e-320, 1e300, 0);
+    ADD_FAILURE() << "an <s> of 1e620 was returned";
+  } catch (const AnalysisError& e) {
+    EXPECT_NE(std::string(e.what()).find("10^620.0, beyond the range"), std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(ConvertJN, LimitsAndBadInput) {
   try {
     convert_jn(0, 100);

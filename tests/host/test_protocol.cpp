@@ -461,6 +461,15 @@ TEST(Statistics, AgainstHandComputedValues) {
   EXPECT_NEAR(s.mean_flow_rate, 20.0 / 3.75, 1e-14);
   v[0].counted = true;  // count_first
   EXPECT_DOUBLE_EQ(statistics(v).mean, 24.0);
+  // One counted avalanche has no scatter to estimate an error from: unknown, not 0.
+  v.resize(2);
+  v[0].counted = false;
+  const AvalancheStatistics one = statistics(v);
+  EXPECT_EQ(one.n, 1);
+  EXPECT_EQ(one.mean, 3.0);
+  EXPECT_TRUE(std::isnan(one.std) && std::isnan(one.stderr_));
+  EXPECT_EQ(mean_with_error(one.mean, one.stderr_, one.n), "3 (1 avalanche: no error)");
+  EXPECT_EQ(mean_with_error(s.mean, s.stderr_, s.n), "5 +- 1.8");
 }
 
 }  // namespace

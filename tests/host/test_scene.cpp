@@ -313,5 +313,22 @@ TEST(Scene, SyntaxErrorsGiveTheLine) {
   EXPECT_NE(msg.find("test.toml:2"), std::string::npos) << msg;
 }
 
+// The fastest impact of a silo is a free fall through its domain: under protocol.fill_gravity
+// when the fill runs under a stronger gravity than the scene's, so that the Hertz limit and the
+// "auto" step are those of the fill's impacts. Over the same height, v scales as sqrt(g).
+TEST(Silo, FastestImpactIsTheFallUnderTheStrongerOfTheTwoGravities) {
+  const std::string scene =
+      "[scene]\nkind = \"silo_quasi2d\"\ngravity = 9.81\n[run]\ntimestep = \"auto\"\n";
+  auto impact = [&](const std::vector<std::string>& set) {
+    return prepare_silo(parse_scene(scene, "test", ".", set)).timestep;
+  };
+  const TimestepReport plain = impact({});
+  const TimestepReport strong_fill = impact({"protocol.fill_gravity=980"});
+  const TimestepReport weak_fill = impact({"protocol.fill_gravity=1"});
+  EXPECT_NEAR(strong_fill.impact_speed / plain.impact_speed, std::sqrt(980 / 9.81), 1e-12);
+  EXPECT_EQ(weak_fill.impact_speed, plain.impact_speed);  // the scene's 9.81 is the stronger
+  EXPECT_LT(strong_fill.hertz_time, plain.hertz_time);
+}
+
 }  // namespace
 }  // namespace silodem
