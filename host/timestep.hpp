@@ -20,7 +20,9 @@ double hertz_max_overlap(double m_eff, double r_eff, double e_star, double v);
 
 struct TimestepPolicy {
   // A step is refused above max_fraction_rayleigh * t_R or above t_c / min_steps_per_contact:
-  // restitution leaves its 1 % band between 0.2 and 0.35 t_R (perf/RESULTS.md, accuracy).
+  // restitution leaves its 1 % band between 0.2 and 0.35 t_R (perf/RESULTS.md, accuracy),
+  // 12 to 6.9 steps per contact; every impact measured broke below 2.3 steps per contact
+  // (perf/RESULTS.md, stability sweep, "per Hertz contact time").
   double max_fraction_rayleigh = 0.2;
   double min_steps_per_contact = 10.0;
   // "auto" takes the smaller of these: the step `silodem accuracy` recommends for the
