@@ -593,12 +593,22 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     return 1;
   }
   if (stopping) {
+    // One record: `run --replicas`'s directory, which `resume` continues as an ensemble. One
+    // per member (`silodem ensemble DIR...`): the same command again; `resume` of one of them
+    // would run that one alone.
+    std::string continue_command =
+        "silodem resume " + fs::path(records.front()).parent_path().string();
+    if (records.size() > 1) {
+      continue_command = "silodem ensemble";
+      for (const std::string& rec : records)
+        continue_command += " " + fs::path(rec).parent_path().string();
+    }
     std::fprintf(stderr,
                  "silodem: ensemble %s at step %ld; every unfinished replica has its checkpoint; "
-                 "continue with: silodem resume %s\n",
+                 "continue with: %s\n",
                  stop_signal ? fmt::format("interrupted (signal {})", stop_signal).c_str()
                              : "stopped as asked",
-                 sim.ensemble_step_count(), fs::path(records.front()).parent_path().c_str());
+                 sim.ensemble_step_count(), continue_command.c_str());
     return stop_signal ? 128 + stop_signal : (blown_up_count(m) > 0 ? kExitBlowUp : 0);
   }
   if (!quiet) {
@@ -607,7 +617,9 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
       std::fprintf(stderr, "  replica %3d  <s> = %s%s%s\n", k,
                    j.contains("mean_avalanche")
                        ? fmt::format("{} ({} avalanches)",
-                                     mean_with_error(j["mean_avalanche"].get<double>(),
+                                     mean_with_error(j["mean_avalanche"].is_number()
+                                                         ? j["mean_avalanche"].get<double>()
+                                                         : std::nan(""),
                                                      j["stderr_avalanche"].is_number()
                                                          ? j["stderr_avalanche"].get<double>()
                                                          : std::nan(""),

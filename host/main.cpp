@@ -9,13 +9,16 @@
 #include <iostream>
 
 #include <fmt/core.h>
+#include <set>
 #include <sstream>
 #include <stdexcept>
 
 #include "host/analysis_cli.hpp"
 #include "host/ensemble.hpp"
+#include "host/output.hpp"
 #include "host/run.hpp"
 #include "host/scene.hpp"
+#include "host/silo_device.hpp"
 #include "host/silo_run.hpp"
 #include "host/sweep.hpp"
 #include "kernels/simulation.hpp"
@@ -91,6 +94,10 @@ int main(int argc, char** argv) {
                   "Silo scenes: run N independent silos as one ensemble on the device, each with "
                   "seed + k (unless protocol.seed is a list) and its outputs in DIR/replica_KKK")
       ->check(CLI::Range(1, 1 << 20));
+  bool overwrite = false;
+  run->add_flag("--overwrite", overwrite,
+                "Replace an earlier run in the output directory (otherwise refused: a finished "
+                "run, or one to continue with silodem resume)");
   common(run);
 
   auto* accuracy = app.add_subcommand(
@@ -234,6 +241,7 @@ int main(int argc, char** argv) {
         std::printf("%s", silodem::describe_sweep(plan).c_str());
         return 0;
       }
+      silodem::prepare_out_dir(sweep_options.out_dir, "--out");
       return silodem::run_sweep(plan, sweep_options, &ranks);
     }
     if (*fit) {
@@ -274,9 +282,16 @@ int main(int argc, char** argv) {
     }
   } report{options.base.profile};
   try {
-    if (*accuracy)
+    if (*accuracy) {
+      try {
+        silodem::prepare_out_dir(accuracy_out, "--out");
+      } catch (const std::invalid_argument& e) {
+        std::fprintf(stderr, "silodem: error: %s\n", e.what());
+        return 2;
+      }
       return silodem::run_accuracy_command(accuracy_scene, overrides, accuracy_out, accuracy_quick,
                                            options.base.quiet);
+    }
     if (*resume) {
       const std::filesystem::path d(resume_dir);
       if (!std::filesystem::exists(d / "checkpoint.h5") &&
@@ -285,6 +300,17 @@ int main(int argc, char** argv) {
       return silodem::resume_silo(resume_dir, options);
     }
     if (options.base.out_dir.empty()) options.base.out_dir = "silodem-out";
+    // Once the scene has passed its checks (bad input leaves no directory behind), before
+    // anything runs.
+    auto out_ready = [&] {
+      try {
+        silodem::prepare_out_dir(options.base.out_dir, "--out", true, overwrite);
+        return true;
+      } catch (const std::invalid_argument& e) {
+        std::fprintf(stderr, "silodem: error: %s\n", e.what());
+        return false;
+      }
+    };
     auto scene_with = [&](const std::vector<std::string>& sets_given) {
       if (!scene_path.empty()) return silodem::load_scene(scene_path, sets_given);
       // The README's first command: the quasi-2D reference silo, a few avalanches.
@@ -312,6 +338,7 @@ int main(int argc, char** argv) {
         m.overrides = s;
         members.push_back(std::move(m));
       }
+      if (!out_ready()) return 2;
       return silodem::run_silo_ensemble(
           members, {(std::filesystem::path(options.base.out_dir) / "ensemble.json").string()},
           options, false);
@@ -319,8 +346,13 @@ int main(int argc, char** argv) {
     if (*ensemble) {
       std::vector<silodem::EnsembleMember> members;
       std::vector<std::string> records;
+      std::set<std::string> seen;
       for (const std::string& d : ensemble_dirs) {
         const std::filesystem::path dir(d);
+        // One directory twice would be two replicas writing the same files.
+        if (!seen.insert(std::filesystem::weakly_canonical(dir).string()).second)
+          throw std::invalid_argument(
+              fmt::format("{} is given twice: each replica needs a directory of its own", d));
         silodem::EnsembleMember m;
         m.dir = d;
         if (!std::filesystem::exists(dir / "summary.json") &&
@@ -332,7 +364,11 @@ int main(int argc, char** argv) {
       return silodem::run_silo_ensemble(members, records, options, true);
     }
     silodem::Scene scene = scene_with(overrides);
-    if (scene.is_silo) return silodem::run_silo(scene, options);
+    if (scene.is_silo) {
+      silodem::prepare_silo(scene);  // its time-step checks, before the directory
+      if (!out_ready()) return 2;
+      return silodem::run_silo(scene, options);
+    }
     // A particle run has no checkpoint: these would be silently ignored.
     for (const char* silo_only : {"--checkpoint-every", "--stop-after-steps"})
       if (run->count(silo_only) > 0)
@@ -341,6 +377,7 @@ int main(int argc, char** argv) {
                         "runs its run.duration in one go",
                         silo_only));
     const silodem::PreparedRun prepared = silodem::prepare_run(scene);
+    if (!out_ready()) return 2;
     return silodem::run_particles(prepared, options.base);
   } catch (const std::invalid_argument& e) {
     std::fprintf(stderr, "silodem: error in %s: %s\n", where.c_str(), e.what());

@@ -1,8 +1,11 @@
 #include "host/output.hpp"
 
 #include <hdf5.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <numeric>
@@ -197,6 +200,40 @@ void SnapshotWriter::write_xdmf() const {
   }
   x += "  </Grid>\n </Domain>\n</Xdmf>\n";
   write_text_atomically(xdmf_path(), x);
+}
+
+void prepare_out_dir(const std::string& dir, const char* option, bool refuse_earlier_run,
+                     bool overwrite) {
+  const fs::path d(dir);
+  std::error_code ec;
+  if (fs::exists(d, ec) && !fs::is_directory(d, ec))
+    throw std::invalid_argument(
+        fmt::format("{} {}: exists and is not a directory; give a directory", option, dir));
+  fs::create_directories(d, ec);
+  if (ec)
+    throw std::invalid_argument(
+        fmt::format("{} {}: cannot make the directory: {}", option, dir, ec.message()));
+  if (access(dir.c_str(), W_OK | X_OK) != 0)
+    throw std::invalid_argument(
+        fmt::format("{} {}: the directory is not writable: {}", option, dir, std::strerror(errno)));
+  if (!refuse_earlier_run || overwrite) return;
+  for (const char* mark : {"checkpoint.h5", "summary.json", "blowup.json", "ensemble.json"})
+    if (fs::exists(d / mark))
+      throw std::invalid_argument(fmt::format(
+          "{} {} holds an earlier run ({}){}: give another {}, or --overwrite to replace it",
+          option, dir, mark,
+          std::string(mark) == "checkpoint.h5" || std::string(mark) == "ensemble.json"
+              ? fmt::format("; continue it with `silodem resume {}`", dir)
+              : "",
+          option));
+}
+
+void write_run_scene(const std::string& dir, const std::string& source,
+                     const std::string& resolved_toml) {
+  const fs::path target = fs::path(dir) / "scene.toml";
+  std::error_code ec;
+  if (fs::exists(source, ec) && fs::equivalent(source, target, ec)) return;
+  write_text_atomically(target.string(), resolved_toml);
 }
 
 void write_text_atomically(const std::string& path, const std::string& text) {

@@ -42,6 +42,20 @@ class SnapshotWriter {
 };
 
 // Writes to a temporary name and renames, so a reader never sees half a file.
+// The output directory of a command, made and checked before anything runs: a path that is a
+// file, cannot be made or is not writable is refused (std::invalid_argument naming `option`).
+// With `refuse_earlier_run`, so is a directory that holds an earlier run (summary.json,
+// checkpoint.h5, blowup.json or ensemble.json), unless `overwrite`: a `run` typed for a
+// `resume` must not wipe a long run.
+void prepare_out_dir(const std::string& dir, const char* option, bool refuse_earlier_run = false,
+                     bool overwrite = false);
+
+// DIR/scene.toml: the scene a run ran, --set applied (as ensembles and sweeps keep it), so a
+// finished directory says what it holds; `silodem run DIR/scene.toml` runs it again. Not
+// written over the scene file the run was read from.
+void write_run_scene(const std::string& dir, const std::string& source,
+                     const std::string& resolved_toml);
+
 void write_text_atomically(const std::string& path, const std::string& text);
 void write_json_atomically(const std::string& path, const nlohmann::json& j);
 

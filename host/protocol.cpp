@@ -292,7 +292,7 @@ void Protocol::restore(const nlohmann::json& j) {
 SampleStatistics sample_statistics(const std::vector<double>& x) {
   SampleStatistics s;
   const size_t n = x.size();
-  if (n == 0) return s;
+  if (n == 0) return {std::nan(""), std::nan(""), std::nan("")};  // no mean either
   double sum = 0;
   for (double a : x) sum += a;
   s.mean = sum / n;
@@ -304,6 +304,7 @@ SampleStatistics sample_statistics(const std::vector<double>& x) {
 }
 
 std::string mean_with_error(double mean, double stderr_, long n) {
+  if (n == 0 || std::isnan(mean)) return "-";
   if (std::isfinite(stderr_)) return fmt::format("{:.4g} +- {:.2g}", mean, stderr_);
   return fmt::format("{:.4g} ({} avalanche{}: no error)", mean, n, n == 1 ? "" : "s");
 }

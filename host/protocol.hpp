@@ -165,13 +165,13 @@ AvalancheStatistics statistics(const std::vector<Avalanche>& all);
 
 // Mean, sample standard deviation (n - 1) and standard error of the mean of `x`; std and
 // stderr are NaN (unknown, null in JSON) for fewer than two values: one value has no scatter
-// to estimate them from, and 0 would claim an exact mean.
+// to estimate them from, and 0 would claim an exact mean. No values: the mean is NaN too.
 struct SampleStatistics {
   double mean = 0, std = 0, stderr_ = 0;
 };
 SampleStatistics sample_statistics(const std::vector<double>& x);
 
-// "<s> +- error" for messages: "12.5 +- 3.1", or "12 (1 avalanche: no error)".
+// "<s> +- error" for messages: "12.5 +- 3.1", "12 (1 avalanche: no error)", or "-" for none.
 std::string mean_with_error(double mean, double stderr_, long n);
 
 }  // namespace silodem

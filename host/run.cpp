@@ -148,6 +148,7 @@ int run_particles(const PreparedRun& run, const RunOptions& options) {
   fs::create_directories(options.out_dir);
   const fs::path summary_path = fs::path(options.out_dir) / "summary.json";
   fs::remove(summary_path);  // a stale summary must not make a half-done run look complete
+  write_run_scene(options.out_dir, run.scene.source, run.scene.resolved_toml);
   SnapshotWriter writer(options.out_dir);
   writer.write(sim.snapshot());
 
@@ -223,7 +224,8 @@ int run_particles(const PreparedRun& run, const RunOptions& options) {
                  {"gravitational", e.gravitational},
                  {"total", e.total()}};
   j["momentum"] = p;
-  j["outputs"] = {{"particles", "particles.h5"}, {"xdmf", "particles.xdmf"}};
+  j["outputs"] = {
+      {"particles", "particles.h5"}, {"xdmf", "particles.xdmf"}, {"scene", "scene.toml"}};
   write_json_atomically(summary_path.string(), j);
   if (!options.quiet)
     std::fprintf(stderr, "silodem: done in %.3g s wall, %.3g particle-steps/s; outputs in %s\n",

@@ -838,10 +838,16 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
     throw SceneError(fmt::format(
         "scene.kind = \"{}\": allowed values are particles, silo_quasi2d, silo3d", kind));
   }
-  // The record (and a resumed run) must find the recommendation from anywhere.
+  // The record (and a resumed run) must find the recommendation and the grains from anywhere.
   if (!sc.run.recommendation.empty())
     if (toml::table* run = root["run"].as_table())
       run->insert_or_assign("recommendation", fs::absolute(sc.run.recommendation).string());
+  if (toml::table* scene_table = root["scene"].as_table())
+    if (auto file = (*scene_table)["grains_file"].value<std::string>()) {
+      fs::path p = *file;
+      if (p.is_relative()) p = fs::path(base_dir) / p;
+      scene_table->insert_or_assign("grains_file", fs::absolute(p).lexically_normal().string());
+    }
   std::ostringstream o;
   o << root;
   sc.resolved_toml = o.str();

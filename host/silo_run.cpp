@@ -179,8 +179,10 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
   j["reinjected"] = dev.reinjected();
   if (resumed_from_step > 0) j["resumed_from_step"] = resumed_from_step;
   j["seed"] = scene.silo.seed;
-  j["outputs"] = {
-      {"avalanches", "avalanches.csv"}, {"particles", "particles.h5"}, {"xdmf", "particles.xdmf"}};
+  j["outputs"] = {{"avalanches", "avalanches.csv"},
+                  {"particles", "particles.h5"},
+                  {"xdmf", "particles.xdmf"},
+                  {"scene", "scene.toml"}};
   write_json_atomically((fs::path(dir) / "summary.json").string(), j);
   return j;
 }
@@ -201,6 +203,7 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
     fs::remove(fs::path(dir) / "checkpoint.h5");
     fs::remove(fs::path(dir) / "avalanches.csv");
   }
+  if (!resumed) write_run_scene(dir, scene.source, scene.resolved_toml);
   SnapshotWriter writer(dir, "particles", resumed, clock.resumed_from_step);
   dev.set_writer(&writer);
   std::signal(SIGINT, on_signal);
@@ -319,12 +322,15 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
   fs::remove(fs::path(dir) / "checkpoint.h5");
   const AvalancheStatistics st = statistics(proto.avalanches());
   if (!quiet) {
-    std::fprintf(stderr,
-                 "silodem: %ld avalanches (first %s): <s> = %s%s, flow rate %.4g grains/s\n", st.n,
-                 scene.silo.protocol.count_first ? "counted" : "not counted",
-                 mean_with_error(st.mean, st.stderr_, st.n).c_str(),
-                 std::isfinite(st.std) ? fmt::format(" (std {:.3g})", st.std).c_str() : "",
-                 st.mean_flow_rate);
+    if (st.n == 0)  // stopped before the first counted avalanche: no mean; the reason follows
+      std::fprintf(stderr, "silodem: no avalanche counted\n");
+    else
+      std::fprintf(stderr,
+                   "silodem: %ld avalanches (first %s): <s> = %s%s, flow rate %.4g grains/s\n",
+                   st.n, scene.silo.protocol.count_first ? "counted" : "not counted",
+                   mean_with_error(st.mean, st.stderr_, st.n).c_str(),
+                   std::isfinite(st.std) ? fmt::format(" (std {:.3g})", st.std).c_str() : "",
+                   st.mean_flow_rate);
     std::fprintf(
         stderr, "silodem: %.4g s simulated in %.4g s wall (%.3g particle-steps/s); outputs in %s\n",
         sim.time(), wall, j["particle_steps_per_second"].get<double>(), dir.c_str());

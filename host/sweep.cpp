@@ -736,6 +736,7 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
     ReplicaState state;
   };
   std::vector<Job> todo, failed_before;
+  std::vector<std::string> stopped_before;  // finished in an earlier session, but short
   size_t finished_before = 0, mine_total = 0, run_index = 0;
   for (size_t k = 0; k < plan.points.size(); ++k)
     for (int r = 0; r < plan.points[k].replicas; ++r) {
@@ -747,6 +748,14 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
         ++finished_before;
         // Not run again (it would blow up the same way), and not forgotten either.
         if (s == ReplicaState::failed) failed_before.push_back({k, r, s});
+        // A run that stopped early (complete = false) still makes the sweep's status 3.
+        if (s == ReplicaState::finished) {
+          const nlohmann::json sm = nlohmann::json::parse(read_file((d / "summary.json").string()));
+          if (!sm.value("complete", true))
+            stopped_before.push_back(
+                fmt::format("point {} replica {}: stopped early in an earlier session: {}", k, r,
+                            sm.value("stop_reason", std::string("?"))));
+        }
         continue;
       }
       if (s == ReplicaState::fresh) {
@@ -784,7 +793,9 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
                     "it again",
                     j.point, j.replica, blow_up_summary(d), (d / "blowup.json").string()));
   }
-  bool stopped_early = false;
+  bool stopped_early = !stopped_before.empty();
+  if (!o.quiet)
+    for (const std::string& m : stopped_before) std::fprintf(stderr, "  %s\n", m.c_str());
   size_t next = 0, done_now = 0;
   const auto t0 = std::chrono::steady_clock::now();
   auto last_progress = t0;

@@ -81,6 +81,26 @@ def outputs():
         for it in items:
             fname, path = it.split(":", 1)
             check(fname == "particles.h5" and path in f, f"xdmf points at missing {it}")
+        final = g["position"][:]
+    # The directory keeps the scene it ran, --set applied: run from anywhere, it is that run.
+    again = os.path.join(work, "good_again")
+    shutil.rmtree(again, ignore_errors=True)
+    check(summary["outputs"].get("scene") == "scene.toml", f"summary outputs: {summary['outputs']}")
+    r = run(["run", os.path.join(out, "scene.toml"), "--quiet"], again)
+    check(r.returncode == 0, f"run of the kept scene.toml: {r.returncode} {r.stderr}")
+    with h5py.File(os.path.join(again, "particles.h5"), "r") as f:
+        last = max(f["snapshots"].keys(), key=int)
+        check((f[f"snapshots/{last}/position"][:] == final).all(), "the kept scene ran otherwise")
+    # A second run into the first's directory is refused, and leaves it as it was.
+    r = run(["run", example, "--quiet"], out)
+    check(r.returncode == 2 and "holds an earlier run (summary.json)" in r.stderr and "--overwrite" in r.stderr
+          and os.path.exists(os.path.join(out, "summary.json")), f"run over a run: {r.returncode} {r.stderr}")
+    # An --out that is a file is refused before anything runs.
+    afile = os.path.join(work, "a_file")
+    open(afile, "w").close()
+    for cmd in (["run", example, "--quiet"], ["sweep", os.path.join(source, "silo", "sweeps", "quasi2d_reference.toml")]):
+        r = run(cmd, afile)
+        check(r.returncode == 2 and "exists and is not a directory" in r.stderr, f"{cmd[0]} --out a file: {r.returncode} {r.stderr}")
 
 
 BAD = [
@@ -304,7 +324,13 @@ def silo():
     r = run(["run", tiny_silo, "--quiet", "--stop-after-steps", "2000"], stale)
     check(r.returncode == 0 and os.path.exists(os.path.join(stale, "checkpoint.h5")),
           f"stale: no checkpoint ({r.returncode}) {r.stderr}")
-    r = run(["run", tiny_silo, "--quiet", "--set", "run.timestep=3e-4", "--set",
+    # A plain run into it is refused (it would wipe a run meant for resume), files untouched;
+    # with --overwrite it replaces it.
+    r = run(["run", tiny_silo, "--quiet"], stale)
+    check(r.returncode == 2 and "holds an earlier run (checkpoint.h5)" in r.stderr and
+          f"silodem resume {stale}" in r.stderr and os.path.exists(os.path.join(stale, "checkpoint.h5")),
+          f"run into a directory with a checkpoint: {r.returncode} {r.stderr}")
+    r = run(["run", tiny_silo, "--quiet", "--overwrite", "--set", "run.timestep=3e-4", "--set",
              "run.force_timestep=true"], stale)
     check(r.returncode == 4 and os.path.exists(os.path.join(stale, "blowup.json")),
           f"stale: the forced step did not blow up ({r.returncode}) {r.stderr}")
@@ -603,6 +629,16 @@ def sweep():
           os.path.exists(os.path.join(hand, "plots", "scaling_law.png")), f"plot of a hand table: {r.stderr}")
     # protocol.settle_timeout = "open": the point whose settle reached its cap runs on, and
     # points.csv counts its replica as unsettled.
+    # A run that stops early (a flow that does not clog within max_avalanche_time) makes the
+    # sweep's status 3, and so does a rerun that finds it done, naming it.
+    spec_s, short = tiny_sweep("sweep_short", '[sweep.set]\n"protocol.max_avalanche_time" = 0.01\n'
+                               '[[axis]]\nkey = "scene.gravity"\nvalues = [98.1]\n')
+    r = run(["sweep", spec_s], short)
+    check(r.returncode == 3 and "stopped early" in r.stderr and "<s> = - (0 avalanches)" in r.stderr,
+          f"sweep with a run stopped early: {r.returncode} {r.stderr}")
+    r = run(["sweep", spec_s], short)
+    check(r.returncode == 3 and "stopped early in an earlier session: flow: no clog" in r.stderr,
+          f"rerun of a sweep with a run stopped early: {r.returncode} {r.stderr}")
     # Its axis moves two keys together, one of them not a number (count_first at its default):
     # a column each in points.csv, and in sweep.h5 the text as written, not NaN.
     spec_u, unsettled = tiny_sweep("sweep_unsettled",
@@ -986,6 +1022,18 @@ def ensemble():
         check(r.returncode == 2, f"{args}: exit {r.returncode}, expected 2")
         check(all(w in r.stderr for w in words), f"{args}: message lacks {words}: {r.stderr}")
         check(not os.path.exists(os.path.join(out, "ensemble.json")), f"{args}: wrote outputs")
+    # `silodem ensemble A B` stopped: the command to go on is the same ensemble (a resume of A
+    # would run A alone); one directory given twice is refused.
+    pair = [os.path.join(work, f"ensemble_pair_{k}") for k in range(2)]
+    for d in pair:
+        shutil.rmtree(d, ignore_errors=True)
+        os.makedirs(d)
+        shutil.copy(tiny_silo, os.path.join(d, "scene.toml"))
+    r = run(["ensemble"] + pair + ["--stop-after-steps", "2000"])
+    check(r.returncode == 0 and f"continue with: silodem ensemble {pair[0]} {pair[1]}" in r.stderr,
+          f"stopped ensemble of two directories: {r.returncode} {r.stderr}")
+    r = run(["ensemble", pair[0], pair[0] + "/"])
+    check(r.returncode == 2 and "given twice" in r.stderr, f"ensemble D D: {r.returncode} {r.stderr}")
     # An ensemble of a particle scene: said so, not an error about the seeds it adds.
     for extra in ([], ["--set", 'scene.kind="particles"']):
         scene = example if not extra else tiny_silo
