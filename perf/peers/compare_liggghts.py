@@ -103,7 +103,7 @@ def run_liggghts(args, deck, workdir):
 
 def run_silodem(args, scene_toml, out):
     env = dict(os.environ, OMP_NUM_THREADS=str(args.threads), OMP_PROC_BIND="false")
-    r = subprocess.run([args.silodem, "run", scene_toml, "--quiet", "--out", out], env=env,
+    r = subprocess.run([args.silodem, "run", scene_toml, "--quiet", "--overwrite", "--out", out], env=env,
                        capture_output=True, text=True)
     if r.returncode != 0:
         sys.exit(f"silodem failed:\n{r.stderr}")

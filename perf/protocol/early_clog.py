@@ -36,7 +36,7 @@ for D in a.orifices.split(","):
                 "--set", "output.snapshot_at_clog=false"]
         if early:
             sets += ["--set", f"protocol.early_clog_kinetic_energy={threshold}"]
-        subprocess.run([a.silodem, "run", a.scene, "--out", out, "--quiet"] + sets, check=True)
+        subprocess.run([a.silodem, "run", a.scene, "--out", out, "--quiet", "--overwrite"] + sets, check=True)
         s = json.load(open(os.path.join(out, "summary.json")))
         st = s["state_time"]
         total = sum(st.values())
