@@ -10,6 +10,7 @@
 #include <fstream>
 #include <numeric>
 #include <stdexcept>
+#include <vector>
 
 #include <fmt/core.h>
 
@@ -204,18 +205,24 @@ void SnapshotWriter::write_xdmf() const {
 
 void prepare_out_dir(const std::string& dir, const char* option, bool refuse_earlier_run,
                      bool overwrite) {
-  const fs::path d(dir);
+  const fs::path d = fs::absolute(dir);
   std::error_code ec;
   if (fs::exists(d, ec) && !fs::is_directory(d, ec))
     throw std::invalid_argument(
         fmt::format("{} {}: exists and is not a directory; give a directory", option, dir));
+  // Made to see that it can be, then unmade: input found bad later must leave no directory
+  // behind (the run makes it again). access() alone would let root through into /proc.
+  std::vector<fs::path> made;
+  for (fs::path p = d; !fs::exists(p, ec) && p.has_parent_path() && p.parent_path() != p;
+       p = p.parent_path())
+    made.push_back(p);
   fs::create_directories(d, ec);
-  if (ec)
+  const bool writable = !ec && access(d.c_str(), W_OK | X_OK) == 0;
+  const std::string why = ec ? ec.message() : std::strerror(errno);
+  for (const fs::path& p : made) fs::remove(p, ec);  // deepest first; only if still empty
+  if (!writable)
     throw std::invalid_argument(
-        fmt::format("{} {}: cannot make the directory: {}", option, dir, ec.message()));
-  if (access(dir.c_str(), W_OK | X_OK) != 0)
-    throw std::invalid_argument(
-        fmt::format("{} {}: the directory is not writable: {}", option, dir, std::strerror(errno)));
+        fmt::format("{} {}: cannot make or write the directory: {}", option, dir, why));
   if (!refuse_earlier_run || overwrite) return;
   for (const char* mark : {"checkpoint.h5", "summary.json", "blowup.json", "ensemble.json"})
     if (fs::exists(d / mark))

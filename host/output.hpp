@@ -42,8 +42,9 @@ class SnapshotWriter {
 };
 
 // Writes to a temporary name and renames, so a reader never sees half a file.
-// The output directory of a command, made and checked before anything runs: a path that is a
-// file, cannot be made or is not writable is refused (std::invalid_argument naming `option`).
+// The output directory of a command, checked before anything runs (and not made: the run
+// makes it): a path that is a file, or that could not be made or written, is refused
+// (std::invalid_argument naming `option`).
 // With `refuse_earlier_run`, so is a directory that holds an earlier run (summary.json,
 // checkpoint.h5, blowup.json or ensemble.json), unless `overwrite`: a `run` typed for a
 // `resume` must not wipe a long run.

@@ -174,6 +174,7 @@ def bad_input():
           f"run --help: exit {r.returncode}, Kokkos's banner or no options: {r.stdout[:300]}")
     # The same large step is run when forced.
     out = os.path.join(work, "forced")
+    shutil.rmtree(out, ignore_errors=True)
     r = run(["run", example, "--quiet", "--set", "run.duration=0.002", "--set", "run.timestep=5e-5",
              "--set", "run.force_timestep=true"], out)
     check(r.returncode == 0, f"forced step refused: {r.stderr}")
