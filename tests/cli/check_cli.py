@@ -814,6 +814,7 @@ def sweep():
           abs(float(rows[1]["longest_replica_seconds"]) - max(own)) < 1e-9 * max(own),
           f"point 1 cost columns {rows[1]} against its replicas' {own}")
     alone = os.path.join(work, "sweep_share_alone")
+    shutil.rmtree(alone, ignore_errors=True)
     r = run(["run", tiny_silo, "--quiet", "--set", "scene.gravity=150", "--set", "protocol.seed=1008",
              "--set", "protocol.avalanches=2"], alone)
     check(r.returncode == 0, f"run alone failed: {r.stderr}")
