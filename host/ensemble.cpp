@@ -617,12 +617,8 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
       std::fprintf(stderr, "  replica %3d  <s> = %s%s%s\n", k,
                    j.contains("mean_avalanche")
                        ? fmt::format("{} ({} avalanches)",
-                                     mean_with_error(j["mean_avalanche"].is_number()
-                                                         ? j["mean_avalanche"].get<double>()
-                                                         : std::nan(""),
-                                                     j["stderr_avalanche"].is_number()
-                                                         ? j["stderr_avalanche"].get<double>()
-                                                         : std::nan(""),
+                                     mean_with_error(number_or_nan(j, "mean_avalanche"),
+                                                     number_or_nan(j, "stderr_avalanche"),
                                                      j["n_avalanches"].get<long>()),
                                      j["n_avalanches"].get<long>())
                              .c_str()

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -241,6 +242,11 @@ void write_run_scene(const std::string& dir, const std::string& source,
   std::error_code ec;
   if (fs::exists(source, ec) && fs::equivalent(source, target, ec)) return;
   write_text_atomically(target.string(), resolved_toml);
+}
+
+double number_or_nan(const nlohmann::json& j, const char* key) {
+  const auto it = j.find(key);
+  return it != j.end() && it->is_number() ? it->get<double>() : std::nan("");
 }
 
 void write_text_atomically(const std::string& path, const std::string& text) {

@@ -57,6 +57,10 @@ void prepare_out_dir(const std::string& dir, const char* option, bool refuse_ear
 void write_run_scene(const std::string& dir, const std::string& source,
                      const std::string& resolved_toml);
 
+// A number of a summary.json: NaN where it is missing or null (an unknown error, a mean of
+// no avalanches).
+double number_or_nan(const nlohmann::json& j, const char* key);
+
 void write_text_atomically(const std::string& path, const std::string& text);
 void write_json_atomically(const std::string& path, const nlohmann::json& j);
 

@@ -87,12 +87,6 @@ void only_keys(const toml::table& t, const std::string& where,
     }
 }
 
-// A number of a summary.json: NaN where it is missing or null (an unknown error).
-double number_or_nan(const nlohmann::json& j, const char* key) {
-  const auto it = j.find(key);
-  return it != j.end() && it->is_number() ? it->get<double>() : std::nan("");
-}
-
 double number(const toml::table& t, const std::string& key, const std::string& where) {
   const toml::node* n = t.get(key);
   if (!n) throw SweepError(fmt::format("{}: missing key '{}'", where, key));

@@ -730,6 +730,15 @@ void Engine::allocate(int n) {
 }
 
 // Writes grains[k] into slot offset + k, in replica r; masses and inertias from its material.
+void Engine::check_diameter(const GrainSpec& g) const {
+  const double max_d = 2.0 * max_radius_;
+  // max_radius_ is stored in the device scalar: allow its rounding (float builds).
+  if (g.diameter > max_d * (1 + 8 * std::numeric_limits<real>::epsilon()))
+    throw std::invalid_argument(
+        "grain " + std::to_string(g.id) + " of diameter " + std::to_string(g.diameter) +
+        " m is larger than the cell grid was made for (" + std::to_string(max_d) + " m)");
+}
+
 void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset, int r) {
   const int n = static_cast<int>(grains.size());
   if (n == 0) return;
@@ -744,14 +753,9 @@ void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset, int
   auto hii = Kokkos::create_mirror_view(staged.inv_inertia);
   auto hid = Kokkos::create_mirror_view(staged.id);
   const double rho = rep_[r].grain_material.density;
-  const double max_d = 2.0 * max_radius_;
   for (int i = 0; i < n; ++i) {
     const GrainSpec& g = grains[i];
-    // max_radius_ is stored in the device scalar: allow its rounding (float builds).
-    if (g.diameter > max_d * (1 + 8 * std::numeric_limits<real>::epsilon()))
-      throw std::invalid_argument(
-          "grain " + std::to_string(g.id) + " of diameter " + std::to_string(g.diameter) +
-          " m is larger than the cell grid was made for (" + std::to_string(max_d) + " m)");
+    check_diameter(g);
     const double rad = 0.5 * g.diameter;
     const double m = rho * 4.0 / 3.0 * kPi * rad * rad * rad;
     for (int a = 0; a < 3; ++a) {
@@ -1223,14 +1227,7 @@ void Engine::read_drift_watch() {
   DriftWatch& w = drift_seen_();
   if (w.latest.displacement2 == Kokkos::Experimental::infinity_v<real> ||
       w.worst_before_latest == Kokkos::Experimental::infinity_v<real>) {
-    if (replica_count() == 1) report_deep_contact();
-    try {
-      report_deep_contact();
-    } catch (const BlowUpError& e) {
-      if (!rep_[e.replica].failed) fail_replica(e);
-    }
-    Kokkos::deep_copy(exec_, deep_.seen, DeepContactWatch::none);
-    exec_.fence("silodem::Engine::read_drift_watch::clear_deep");
+    report_and_clear_deep_contact();
     // The others' displacements are hidden behind the flag: rebuild now, which is always
     // safe, and count nothing as late.
     w.latest.displacement2 = Kokkos::Experimental::infinity_v<real>;
@@ -1646,31 +1643,31 @@ void Engine::check_health() {
   throw_blow_up(BlowUpCause::energy_jump, what.str(), grains, s);
 }
 
-void Engine::report_flagged_deep_contact() {
-  if (deep_.seen.data() == nullptr) return;
-  unsigned long long seen = 0;
-  exec_.fence("silodem::Engine::report_flagged_deep_contact");
-  Kokkos::deep_copy(seen, deep_.seen);
-  if (seen == DeepContactWatch::none) return;
+void Engine::report_and_clear_deep_contact() {
   if (replica_count() == 1) report_deep_contact();
   try {
     report_deep_contact();
   } catch (const BlowUpError& e) {
     if (!rep_[e.replica].failed) fail_replica(e);
   }
+  // Ordered on exec_ before the next pass that may raise it again.
   Kokkos::deep_copy(exec_, deep_.seen, DeepContactWatch::none);
-  exec_.fence("silodem::Engine::report_flagged_deep_contact::clear");
+}
+
+void Engine::report_flagged_deep_contact() {
+  if (deep_.seen.data() == nullptr) return;
+  unsigned long long seen = 0;
+  Kokkos::deep_copy(seen, deep_.seen);  // blocking: after the passes that may raise it
+  if (seen != DeepContactWatch::none) report_and_clear_deep_contact();
 }
 
 void Engine::check_new_grains(const std::vector<GrainSpec>& grains) const {
-  const double max_d = 2.0 * max_radius_;
   const Vec3 lo = domain_min_, hi = domain_max_;
   for (const GrainSpec& g : grains) {
-    // max_radius_ is stored in the device scalar: allow its rounding (float builds).
-    if (!(g.diameter > 0) || g.diameter > max_d * (1 + 8 * std::numeric_limits<real>::epsilon()))
-      throw std::invalid_argument(
-          "grain " + std::to_string(g.id) + " of diameter " + std::to_string(g.diameter) +
-          " m: the cell grid was made for diameters in (0, " + std::to_string(max_d) + "] m");
+    if (!(g.diameter > 0))
+      throw std::invalid_argument("grain " + std::to_string(g.id) + " of diameter " +
+                                  std::to_string(g.diameter) + " m: must be > 0");
+    check_diameter(g);
     for (int a = 0; a < 3; ++a) {
       const double x = g.position[a];
       const double l = a == 0 ? lo.x : (a == 1 ? lo.y : lo.z);

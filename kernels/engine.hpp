@@ -188,6 +188,11 @@ class Engine {
   // it before anything re-sorts or appends them. Throws for one system; in an ensemble the
   // replica it names is frozen.
   void report_flagged_deep_contact();
+  // The report of a raised flag (throws for one system, freezes the replica in an ensemble),
+  // then the flag lowered.
+  void report_and_clear_deep_contact();
+  // A grain larger than the cell grid was made for: throws, naming it.
+  void check_diameter(const GrainSpec& g) const;
   // Grains for add_grains that the engine could not take: too large for the cell grid, not
   // finite, or outside the domain along an axis that is not periodic. Throws, naming the grain,
   // before anything has changed.

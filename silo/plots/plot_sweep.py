@@ -104,6 +104,20 @@ for r in rows:
         if os.path.exists(a):
             sizes.setdefault(k, []).extend(
                 int(x["size"]) for x in csv.DictReader(open(a)) if x["counted"] == "true")
+
+
+def finish_distribution(fig, ax, ylabel, title, name):
+    """The log axis, labels and legend (a legend for 12 points at most) of a size figure."""
+    ax.set_yscale("log")
+    ax.set_xlabel("avalanche size s (grains)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    if len(sizes) <= 12:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    save(fig, name)
+
+
 if sizes:
     fig, ax = plt.subplots(figsize=(6, 4.5))
     cmap = plt.get_cmap("plasma")
@@ -119,14 +133,8 @@ if sizes:
         m = sum(s) / n
         p = m / (m + 1)  # geometric law n(s) = p^s (1-p): P(S >= s) = p^s
         ax.plot([0, s[-1]], [1, p ** s[-1]], color=colour, lw=0.6, ls="--")
-    ax.set_yscale("log")
-    ax.set_xlabel("avalanche size s (grains)")
-    ax.set_ylabel("P(S ≥ s)")
-    ax.set_title("dashed: geometric law of the same mean (SPEC §5)", fontsize=9)
-    if len(sizes) <= 12:
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    save(fig, "ccdf")
+    finish_distribution(fig, ax, "P(S ≥ s)", "dashed: geometric law of the same mean (SPEC §5)",
+                        "ccdf")
 
     # The same sizes in bins: counts against what the geometric law of the same mean expects.
     fig, ax = plt.subplots(figsize=(6, 4.5))
@@ -144,14 +152,9 @@ if sizes:
         p = m / (m + 1)  # expected in [a, b): n (P(S >= a) - P(S >= b)) = n (p^a - p^b)
         expected = [n * (p ** a - p ** b) for a, b in zip(edges[:-1], edges[1:])]
         ax.stairs(expected, edges, color=colour, lw=0.6, ls="--")
-    ax.set_yscale("log")
-    ax.set_xlabel("avalanche size s (grains)")
-    ax.set_ylabel("avalanches per bin")
-    ax.set_title("dashed: what the geometric law of the same mean expects per bin", fontsize=9)
-    if len(sizes) <= 12:
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    save(fig, "histogram")
+    finish_distribution(fig, ax, "avalanches per bin",
+                        "dashed: what the geometric law of the same mean expects per bin",
+                        "histogram")
 
 # Discharge rate against the orifice.
 flowing = [] if single_run else [r for r in rows if r["mean_flow_rate"] not in ("nan", "0")]
