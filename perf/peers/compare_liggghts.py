@@ -10,7 +10,7 @@ LIGGGHTS is not part of silodem: point --liggghts at a binary built elsewhere (s
 ../shared/peers/liggghts/README.md).
 
 usage: compare_liggghts.py --liggghts BIN --deck DECK --silodem BIN --work DIR
-                           [--ranks 2] [--threads 2] [--pairs 3] [--skin 0.2]
+                           [--ranks 2] [--threads 2] [--pairs 3] [--skin 0.2] [--profile]
 
 DECK is in.silo3d or in.silo2d. Prints a table and writes DIR/compare.json.
 """
@@ -98,7 +98,30 @@ def run_liggghts(args, deck, workdir):
     if len(loops) < 2:
         sys.exit("no settle Loop time in the LIGGGHTS output")
     t, _, n, atoms = loops[1]  # fill, settle, discharge
-    return int(atoms) * int(n) / float(t), float(t) * 1e3 / int(n)
+    return int(atoms) * int(n) / float(t), float(t) * 1e3 / int(n), settle_breakdown(r.stdout, int(n))
+
+
+def settle_breakdown(stdout, steps):
+    """LIGGGHTS's own split of the settle loop (averaged over ranks), in microseconds per step."""
+    blocks = re.split(r"Loop time of ", stdout)
+    if len(blocks) < 3:
+        return {}
+    times = re.findall(r"^(\w+)\s+time \(%\) = ([0-9.eE+-]+) \(", blocks[2], re.M)
+    return {name: 1e6 * float(t) / steps for name, t in times}
+
+
+def silodem_profile(args, scene_toml, out):
+    """One more silodem run with --profile: time per kernel, in microseconds per step."""
+    env = dict(os.environ, OMP_NUM_THREADS=str(args.threads), OMP_PROC_BIND="false")
+    r = subprocess.run([args.silodem, "run", scene_toml, "--quiet", "--overwrite", "--profile",
+                        "--out", out], env=env, capture_output=True, text=True)
+    if r.returncode != 0:
+        sys.exit(f"silodem failed:\n{r.stderr}")
+    steps = json.load(open(os.path.join(out, "summary.json")))["steps"]
+    kernels = {}
+    for name, seconds in re.findall(r"^\s+(\S+)\s+([0-9.eE+-]+) s\s", r.stderr, re.M):
+        kernels[name] = 1e6 * float(seconds) / steps
+    return kernels
 
 
 def run_silodem(args, scene_toml, out):
@@ -121,6 +144,9 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--pairs", type=int, default=3)
     ap.add_argument("--skin", type=float, default=0.2, help="silodem skin in diameters")
+    ap.add_argument("--profile", action="store_true",
+                    help="after the pairs, one silodem run with --profile; print it beside "
+                         "LIGGGHTS's own split of its settle loop")
     args = ap.parse_args()
     kind = "3d" if "3d" in os.path.basename(args.deck) else "2d"
     scene = SCENES[kind]
@@ -137,10 +163,11 @@ def main():
     with open(deck, "w") as f:
         f.write(text)
 
-    lig, sil = [], []
+    lig, sil, lig_split = [], [], []
     for k in range(args.pairs):
-        rate, ms = run_liggghts(args, deck, args.work)
+        rate, ms, split = run_liggghts(args, deck, args.work)
         lig.append((rate, ms))
+        lig_split.append(split)
         print(f"pair {k}: LIGGGHTS {args.ranks} ranks  {rate:.4g} particle-steps/s  {ms:.3f} ms/step",
               flush=True)
         if k == 0:
@@ -154,11 +181,25 @@ def main():
         print(f"pair {k}: silodem {args.threads} threads {rate:.4g} particle-steps/s  {ms:.3f} ms/step "
               f"({summary['steps']} steps, {summary['neighbour_rebuilds']} rebuilds)", flush=True)
     med = lambda v: statistics.median(x[0] for x in v)
+    profile = {}
+    if args.profile:
+        # After the pairs, so that the fenced kernel timer never touches a timed run.
+        profile = silodem_profile(args, os.path.join(args.work, "settle.toml"),
+                                  os.path.join(args.work, "silodem_profile"))
+        names = sorted({k for s in lig_split for k in s})
+        print("LIGGGHTS's split of the settle loop (us per step, median of the pairs): " +
+              ", ".join(f"{k} {statistics.median(s.get(k, 0.0) for s in lig_split):.1f}"
+                        for k in names))
+        print("silodem --profile (us per step): " +
+              ", ".join(f"{k.removeprefix('silodem::')} {v:.1f}"
+                        for k, v in sorted(profile.items(), key=lambda kv: -kv[1])[:8]))
     result = dict(scene=kind, ranks=args.ranks, threads=args.threads, skin=args.skin,
                   liggghts_particle_steps_per_second=[x[0] for x in lig],
                   silodem_particle_steps_per_second=[x[0] for x in sil],
                   ratio_of_medians=med(sil) / med(lig),
-                  ratio_of_best=max(x[0] for x in sil) / max(x[0] for x in lig))
+                  ratio_of_best=max(x[0] for x in sil) / max(x[0] for x in lig),
+                  liggghts_settle_split_us_per_step=lig_split,
+                  silodem_profile_us_per_step=profile)
     json.dump(result, open(os.path.join(args.work, "compare.json"), "w"), indent=2)
     print(f"settle {kind}: silodem/LIGGGHTS = {result['ratio_of_medians']:.2f} (medians), "
           f"{result['ratio_of_best']:.2f} (best of each)")
