@@ -762,12 +762,17 @@ std::vector<GrainSpec> read_grains_csv(const std::string& path) {
     while (!s.empty() && s.front() == ' ') s.erase(s.begin());
     return s;
   };
-  const std::string expected = "id,diameter,x,y,z,vx,vy,vz,wx,wy,wz";
+  // Velocities and spins may be left out together: such grains start at rest, as a [[grains]]
+  // table without them does.
+  const std::string full = "id,diameter,x,y,z,vx,vy,vz,wx,wy,wz";
+  const std::string at_rest = "id,diameter,x,y,z";
   std::string header;
   for (char c : trim(line))
     if (c != ' ') header += c;
-  if (header != expected)
-    throw SceneError(fmt::format("{}: header is '{}', expected '{}'", path, trim(line), expected));
+  if (header != full && header != at_rest)
+    throw SceneError(fmt::format("{}: header is '{}', expected '{}' or '{}' (grains at rest)", path,
+                                 trim(line), full, at_rest));
+  const size_t columns = header == full ? 11 : 5;
   std::vector<GrainSpec> out;
   long lineno = 1;
   while (std::getline(in, line)) {
@@ -776,11 +781,11 @@ std::vector<GrainSpec> read_grains_csv(const std::string& path) {
     std::vector<std::string> cells;
     std::stringstream ss(line);
     for (std::string c; std::getline(ss, c, ',');) cells.push_back(trim(c));
-    if (cells.size() != 11)
-      throw SceneError(
-          fmt::format("{}:{}: {} columns, expected 11 ({})", path, lineno, cells.size(), expected));
-    double v[11];
-    for (int k = 0; k < 11; ++k) {
+    if (cells.size() != columns)
+      throw SceneError(fmt::format("{}:{}: {} columns, expected {} ({})", path, lineno,
+                                   cells.size(), columns, header));
+    double v[11] = {};
+    for (size_t k = 0; k < columns; ++k) {
       try {
         size_t used = 0;
         v[k] = std::stod(cells[k], &used);

@@ -215,15 +215,34 @@ TEST(Scene, GrainsFromCsvRelativeToTheSceneFile) {
   ASSERT_EQ(sc.system.grains.size(), 2u);
   EXPECT_DOUBLE_EQ(sc.system.grains[1].velocity[2], -1.0);
   EXPECT_DOUBLE_EQ(sc.system.grains[1].angular_velocity[2], 3.0);
+  // Positions alone: the grains start at rest.
   {
     std::ofstream c(dir / "grains.csv");
-    c << "id,diameter,x,y,z\n1,0.01,0,0,0\n";
+    c << "id,diameter,x,y,z\n1,0.01,0,0,0.05\n2,0.012,0.02,0,0.05\n";
   }
-  try {
-    load_scene((dir / "scene.toml").string());
-    FAIL();
-  } catch (const SceneError& e) {
-    EXPECT_NE(std::string(e.what()).find("header"), std::string::npos);
+  const Scene rest = load_scene((dir / "scene.toml").string());
+  ASSERT_EQ(rest.system.grains.size(), 2u);
+  EXPECT_DOUBLE_EQ(rest.system.grains[1].diameter, 0.012);
+  EXPECT_DOUBLE_EQ(rest.system.grains[1].position[0], 0.02);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_EQ(rest.system.grains[1].velocity[k], 0.0);
+    EXPECT_EQ(rest.system.grains[1].angular_velocity[k], 0.0);
+  }
+  for (const char* bad :
+       {"id,diameter,x,y\n1,0.01,0,0\n", "id,diameter,x,y,z\n1,0.01,0,0,0.05,0,0,0,0,0,0\n"}) {
+    {
+      std::ofstream c(dir / "grains.csv");
+      c << bad;
+    }
+    try {
+      load_scene((dir / "scene.toml").string());
+      FAIL() << bad;
+    } catch (const SceneError& e) {
+      const std::string what = e.what();
+      EXPECT_TRUE(what.find("header") != std::string::npos ||
+                  what.find(":2: 11 columns, expected 5") != std::string::npos)
+          << what;
+    }
   }
   {
     std::ofstream c(dir / "grains.csv");
