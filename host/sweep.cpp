@@ -34,6 +34,7 @@
 #include "host/run.hpp"
 #include "host/scene.hpp"
 #include "host/silo_device.hpp"
+#include "kernels/simulation.hpp"
 
 namespace fs = std::filesystem;
 
@@ -767,6 +768,13 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
                  "time with %d threads each; outputs in %s\n",
                  who.c_str(), run_summary(plan).c_str(), mine_total, finished_before, todo.size(),
                  o.jobs, threads, o.out_dir.c_str());
+  // More threads than cores changes no result, only how long each run takes.
+  if (!o.quiet && Runtime::backend() == "OpenMP" && o.jobs * threads > cores)
+    std::fprintf(stderr,
+                 "silodem sweep: warning: %d runs at a time with %d threads each want %d cores; "
+                 "this machine has %d, so the runs will take turns on them (results are the "
+                 "same, timings slower). Lower --jobs or --threads to fit.\n",
+                 o.jobs, threads, o.jobs * threads, cores);
   std::signal(SIGINT, on_sweep_signal);
   std::signal(SIGTERM, on_sweep_signal);
   // What one child process runs: one run, or (--ensemble) up to that many runs, fresh or

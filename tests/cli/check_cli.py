@@ -805,6 +805,16 @@ def sweep():
     rows = list(csv.DictReader(open(os.path.join(share, "points.csv"))))
     check([(x["replicas_done"], x["n_avalanches"]) for x in rows] == [("1", "5"), ("2", "5")],
           f"shared points.csv: {rows}")
+    # A rerun of the finished sweep runs nothing; asked for more threads than there are cores
+    # it says so, and with one thread it does not.
+    cores = os.cpu_count()
+    r = run(["sweep", sspec, "--jobs", "1", "--threads", str(cores + 1)], share)
+    check(r.returncode == 0 and "0 to run" in r.stderr and
+          f"want {cores + 1} cores; this machine has {cores}" in r.stderr,
+          f"oversubscribed rerun ({r.returncode}): {r.stderr}")
+    r = run(["sweep", sspec, "--jobs", "1", "--threads", "1"], share)
+    check(r.returncode == 0 and "0 to run" in r.stderr and "warning" not in r.stderr,
+          f"rerun on one thread ({r.returncode}): {r.stderr}")
     own = []
     for rep, n in ((0, 3), (1, 2)):
         s = json.load(open(os.path.join(share, "points", "p0001", f"r{rep}", "summary.json")))
