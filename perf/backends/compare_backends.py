@@ -16,20 +16,31 @@ import os
 
 
 def load(d):
-    groups = {}
-    unfinished = []
+    """Each finished replica (its directory name) -> its orifice, counted avalanches and backend."""
+    reps, unfinished = {}, []
     for rep in sorted(glob.glob(os.path.join(d, "replica_*"))):
+        name = os.path.basename(rep)
         if not os.path.exists(os.path.join(rep, "summary.json")):
-            unfinished.append(os.path.basename(rep))  # a run cut off before this one finished
+            unfinished.append(name)  # a run cut off before this one finished
             continue
         s = json.load(open(os.path.join(rep, "summary.json")))
         rows = [r for r in csv.DictReader(open(os.path.join(rep, "avalanches.csv")))
                 if r["counted"] == "true"]
-        g = groups.setdefault(round(s["pi2"], 6), {"sizes": [], "flows": [], "backend": s["backend"]})
-        g["sizes"] += [int(r["size"]) for r in rows]
-        g["flows"].append([(int(r["size"]), float(r["duration"])) for r in rows])
+        reps[name] = {"pi2": round(s["pi2"], 6), "backend": s["backend"],
+                      "sizes": [int(r["size"]) for r in rows],
+                      "flows": [(int(r["size"]), float(r["duration"])) for r in rows]}
     if unfinished:
-        print(f"{d}: left out {len(unfinished)} unfinished replicas: {' '.join(unfinished)}")
+        print(f"{d}: {len(unfinished)} unfinished replicas: {' '.join(unfinished)}")
+    return reps
+
+
+def group(reps, names):
+    groups = {}
+    for n in names:
+        r = reps[n]
+        g = groups.setdefault(r["pi2"], {"sizes": [], "flows": [], "backend": r["backend"]})
+        g["sizes"] += r["sizes"]
+        g["flows"].append(r["flows"])
     return groups
 
 
@@ -58,7 +69,14 @@ def main():
     ap.add_argument("--min-size", type=int, default=50)
     ap.add_argument("--json", action="store_true")
     o = ap.parse_args()
-    A, B = load(o.a), load(o.b)
+    ra_, rb_ = load(o.a), load(o.b)
+    # The same replicas on both sides: the ones a cut-off run finishes first are those with the
+    # shortest runs, so pooling all of one side against some of the other would bias both.
+    both = sorted(set(ra_) & set(rb_))
+    left = sorted(set(ra_) ^ set(rb_))
+    if left:
+        print(f"compared on the {len(both)} replicas finished in both; left out: {' '.join(left)}")
+    A, B = group(ra_, both), group(rb_, both)
     out = []
     for pi2 in sorted(set(A) & set(B)):
         a, b = A[pi2], B[pi2]

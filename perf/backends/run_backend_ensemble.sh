@@ -16,7 +16,8 @@ for k in $(seq 0 31); do
   seeds+=($((101 + k)))
 done
 list() { local IFS=,; echo "[$*]"; }
-"$silodem" run "$src/tests/cli/tiny_silo.toml" --replicas 32 --out "$out" --quiet \
+# exec: a timeout around this script then stops silodem itself, not just the shell.
+exec "$silodem" run "$src/tests/cli/tiny_silo.toml" --replicas 32 --out "$out" --quiet \
   --set "scene.orifice_diameter=$(list "${orifice[@]}")" \
   --set "protocol.avalanches=$(list "${avalanches[@]}")" \
   --set "protocol.seed=$(list "${seeds[@]}")"

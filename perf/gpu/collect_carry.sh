@@ -34,4 +34,8 @@ done | sort -u | while read -r lib; do
   base=$(basename "$lib")
   [[ $base =~ $skip ]] || cp -L "$lib" "$dest/lib/"
 done
+# The source tree the builds were configured from: the tests read its scene files
+# (device_env.sh links that path to the device's copy of the tree).
+build=${1%%:*}
+sed -n 's/^CMAKE_HOME_DIRECTORY:INTERNAL=//p' "$build/CMakeCache.txt" > "$dest/source_dir"
 du -sh "$dest"/*

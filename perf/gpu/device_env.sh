@@ -4,12 +4,21 @@
 #           brings back at most 8 files, so many small ones travel as one)
 #   B       the carried build's programs, .carry/$BUILD/bin (BUILD=double; see collect_carry.sh)
 #   SETTLE  the settle threshold override, SETTLE_J=1e-6 J unless set
-# Unpacks .carry.tar.xz if .carry/ is not there yet, and stops if a program lacks a library.
+# Unpacks .carry.tar.xz afresh (a warm device machine keeps an earlier call's .carry/, which
+# may hold older programs), and stops if a program lacks a library.
 set -u
 final=${OUT:-gpu-out}
 out=$(mktemp -d)
 mkdir -p "$final"
-[ -d .carry ] || [ ! -f .carry.tar.xz ] || tar -xJf .carry.tar.xz
+[ ! -f .carry.tar.xz ] || { rm -rf .carry && tar -xJf .carry.tar.xz; }
+# The tests read scene files from the source tree they were built in (SILODEM_SOURCE_DIR,
+# compiled in); here that tree is this copy, wherever it lies.
+if [ -f .carry/source_dir ]; then
+  src=$(cat .carry/source_dir)
+  if [ ! -e "$src/silo/scenes/quasi2d.toml" ] && [ "$src" != "$PWD" ]; then
+    mkdir -p "$(dirname "$src")" && ln -sfn "$PWD" "$src"
+  fi
+fi
 export LD_LIBRARY_PATH=$PWD/.carry/lib:${LD_LIBRARY_PATH:-}
 B=.carry/${BUILD:-double}/bin
 SETTLE="--set protocol.settle_kinetic_energy=${SETTLE_J:-1e-6}"

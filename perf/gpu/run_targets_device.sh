@@ -12,16 +12,18 @@
 # sweep from the start for SWEEP_S seconds (run_sweep_device.sh, grid 100), for issue 6's
 # one-hour estimate.
 # Results: $OUT/targets.tar.gz, packed after every stage.
-# usage (device): [SILO_S=30] [ENS_S=90] [PROF_S=40] [LAYOUT=64:8] [VARIANTS=0] [SWEEP_S=0]
+# usage (device): [SILO_S=30] [ENS_S=90] [PROF_S=40] [PACKING_S=120 per 1 M benchmark]
+#   [LAYOUT=64:8] [VARIANTS=0] [SWEEP_S=0]
 #   perf/gpu/run_targets_device.sh
 . "$(dirname "$0")/device_env.sh"
-$B/silodem info > "$out/info.txt" 2>&1
-$B/silodem_bench_bandwidth --mib 2048 --repeat 20 > "$out/bandwidth.txt" 2>&1
+timeout 30 $B/silodem info > "$out/info.txt" 2>&1
+# Caps on programs that have not run on a GPU yet: a hang must not take the rest of the call.
+timeout -k 10 90 $B/silodem_bench_bandwidth --mib 2048 --repeat 20 > "$out/bandwidth.txt" 2>&1
 echo "bandwidth: exit $? $(tail -1 "$out/bandwidth.txt")"
 pack targets
 for what in "packing:" "discharge:--orifice 8"; do
   name=${what%%:*}
-  ( time $B/silodem_bench_packing --grains 1000000 --steps 2000 --settle-steps 15000 --repeat 3 \
+  ( time timeout -k 10 "${PACKING_S:-120}" $B/silodem_bench_packing --grains 1000000 --steps 2000 --settle-steps 15000 --repeat 3 \
       --profile ${what#*:} ) > "$out/bench_${name}_1M.txt" 2>&1
   echo "$name 1M: exit $?"
   grep -E "^repeat|^\{" "$out/bench_${name}_1M.txt"
