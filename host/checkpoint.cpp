@@ -1,9 +1,13 @@
 #include "host/checkpoint.hpp"
 
+#include <fmt/format.h>
 #include <hdf5.h>
 
 #include <filesystem>
 #include <stdexcept>
+
+#include "host/h5_id.hpp"
+#include "host/output.hpp"
 
 namespace silodem {
 
@@ -12,11 +16,6 @@ namespace fs = std::filesystem;
 namespace {
 
 constexpr int kFormat = 1;
-
-hid_t ok(hid_t h, const std::string& what) {
-  if (h < 0) throw std::runtime_error("checkpoint: " + what + " failed");
-  return h;
-}
 
 template <class T>
 hid_t h5type();
@@ -36,47 +35,50 @@ hid_t h5type<int>() {
 template <class T>
 void put(hid_t f, const char* name, const std::vector<T>& v) {
   const hsize_t n = v.size();
-  const hid_t space = ok(H5Screate_simple(1, &n, nullptr), name);
-  const hid_t d =
-      ok(H5Dcreate2(f, name, h5type<T>(), space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
+  const std::string what = std::string("checkpoint: ") + name;
+  H5Id space(H5Screate_simple(1, &n, nullptr), H5Sclose, what);
+  H5Id d(H5Dcreate2(f, name, h5type<T>(), space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose,
+         what);
   if (n > 0 && H5Dwrite(d, h5type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) < 0)
     throw std::runtime_error(std::string("checkpoint: writing ") + name + " failed");
-  H5Dclose(d);
-  H5Sclose(space);
+  d.close();
+  space.close();
 }
 
 template <class T>
 std::vector<T> get(hid_t f, const char* name) {
-  const hid_t d = ok(H5Dopen2(f, name, H5P_DEFAULT), std::string("reading ") + name);
-  const hid_t space = H5Dget_space(d);
+  const std::string what = std::string("checkpoint: reading ") + name;
+  H5Id d(H5Dopen2(f, name, H5P_DEFAULT), H5Dclose, what);
+  H5Id space(H5Dget_space(d), H5Sclose, what);
   const hssize_t n = H5Sget_simple_extent_npoints(space);
+  if (n < 0) throw std::runtime_error(what + " failed");
   std::vector<T> v(static_cast<size_t>(n));
   if (n > 0 && H5Dread(d, h5type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) < 0)
-    throw std::runtime_error(std::string("checkpoint: reading ") + name + " failed");
-  H5Sclose(space);
-  H5Dclose(d);
+    throw std::runtime_error(what + " failed");
   return v;
 }
 
 void put_text(hid_t f, const char* name, const std::string& s) {
-  std::vector<char> bytes(s.begin(), s.end());
-  const hsize_t n = bytes.size();
-  const hid_t space = ok(H5Screate_simple(1, &n, nullptr), name);
-  const hid_t d =
-      ok(H5Dcreate2(f, name, H5T_NATIVE_CHAR, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
-  if (n > 0) H5Dwrite(d, H5T_NATIVE_CHAR, H5S_ALL, H5S_ALL, H5P_DEFAULT, bytes.data());
-  H5Dclose(d);
-  H5Sclose(space);
+  const hsize_t n = s.size();
+  const std::string what = std::string("checkpoint: ") + name;
+  H5Id space(H5Screate_simple(1, &n, nullptr), H5Sclose, what);
+  H5Id d(H5Dcreate2(f, name, H5T_NATIVE_CHAR, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+         H5Dclose, what);
+  if (n > 0 && H5Dwrite(d, H5T_NATIVE_CHAR, H5S_ALL, H5S_ALL, H5P_DEFAULT, s.data()) < 0)
+    throw std::runtime_error(std::string("checkpoint: writing ") + name + " failed");
+  d.close();
+  space.close();
 }
 
 std::string get_text(hid_t f, const char* name) {
-  const hid_t d = ok(H5Dopen2(f, name, H5P_DEFAULT), std::string("reading ") + name);
-  const hid_t space = H5Dget_space(d);
+  const std::string what = std::string("checkpoint: reading ") + name;
+  H5Id d(H5Dopen2(f, name, H5P_DEFAULT), H5Dclose, what);
+  H5Id space(H5Dget_space(d), H5Sclose, what);
   const hssize_t n = H5Sget_simple_extent_npoints(space);
+  if (n < 0) throw std::runtime_error(what + " failed");
   std::string s(static_cast<size_t>(n), '\0');
-  if (n > 0) H5Dread(d, H5T_NATIVE_CHAR, H5S_ALL, H5S_ALL, H5P_DEFAULT, s.data());
-  H5Sclose(space);
-  H5Dclose(d);
+  if (n > 0 && H5Dread(d, H5T_NATIVE_CHAR, H5S_ALL, H5S_ALL, H5P_DEFAULT, s.data()) < 0)
+    throw std::runtime_error(what + " failed");
   return s;
 }
 
@@ -94,11 +96,11 @@ std::vector<Vec3d> unflat(const std::vector<double>& v) {
 
 }  // namespace
 
-void write_checkpoint(const std::string& path, const Checkpoint& c) {
-  const std::string tmp = path + ".tmp";
-  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-  const hid_t f =
-      ok(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), "creating " + tmp);
+namespace {
+
+void write_checkpoint_file(const std::string& tmp, const Checkpoint& c) {
+  H5Id f(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
+         "checkpoint: creating " + tmp);
   const EngineState& e = c.engine;
   nlohmann::json meta = c.meta;
   meta["format"] = kFormat;
@@ -141,7 +143,27 @@ void write_checkpoint(const std::string& path, const Checkpoint& c) {
   put(f, "list_springs", e.list_springs);
   put(f, "reinject_ids", e.reinject_ids);
   if (H5Fflush(f, H5F_SCOPE_GLOBAL) < 0) throw std::runtime_error("checkpoint: flush failed");
-  H5Fclose(f);
+  f.close();
+}
+
+}  // namespace
+
+void write_checkpoint(const std::string& path, const Checkpoint& c) {
+  const std::string tmp = path + ".tmp";
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  try {
+    write_checkpoint_file(tmp, c);
+    // On disk before it replaces the last good checkpoint.
+    sync_file(tmp);
+  } catch (const std::runtime_error& e) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw std::runtime_error(fmt::format(
+        "{}, writing {}{}; {}", e.what(), tmp, write_failure_hint(tmp),
+        fs::exists(path, ec)
+            ? "the earlier " + path + " is as it was: `silodem resume` continues from it"
+            : "there is no earlier checkpoint"));
+  }
   fs::rename(tmp, path);
 }
 
@@ -152,6 +174,8 @@ Checkpoint read_checkpoint(const std::string& path) {
   if (f < 0) throw std::invalid_argument(path + " is not an HDF5 checkpoint");
   Checkpoint c;
   try {
+    if (H5Lexists(f, "meta", H5P_DEFAULT) <= 0 || H5Lexists(f, "scene", H5P_DEFAULT) <= 0)
+      throw std::invalid_argument(path + " is an HDF5 file but not a silodem checkpoint");
     c.meta = nlohmann::json::parse(get_text(f, "meta"));
     if (c.meta.value("format", 0) != kFormat)
       throw std::invalid_argument(path + ": checkpoint format " +

@@ -1,4 +1,5 @@
 // silodem command line.
+#include <hdf5.h>
 #include <CLI/CLI.hpp>
 
 #include <cmath>
@@ -53,6 +54,10 @@ CLI::Validator finite_number(bool zero_allowed) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Every HDF5 file is closed where it is written, even when a write fails. A file whose close
+  // failed (a full disk) stays registered, and HDF5's exit handler then crashes on it
+  // (1.10): without that handler a failed run exits with its own status.
+  H5dont_atexit();
   CLI::App app{"silodem: DEM for silo discharge and clogging studies"};
   app.require_subcommand(1);
   app.set_version_flag("--version", SILODEM_VERSION_STRING);
@@ -267,6 +272,10 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "silodem %s: error: %s\n",
                    *sweep ? "sweep" : (*fit ? "fit" : (*plot ? "plot" : "convert-jn")), e.what());
     return 2;
+  } catch (const std::exception& e) {  // what failed while it ran: a write, a damaged file
+    std::fprintf(stderr, "silodem %s: error: %s\n",
+                 *sweep ? "sweep" : (*fit ? "fit" : (*plot ? "plot" : "convert-jn")), e.what());
+    return 1;
   }
   const std::string given = *accuracy ? accuracy_scene : scene_path;
   const std::string where = *resume     ? resume_dir

@@ -1,6 +1,8 @@
 #include "host/output.hpp"
 
+#include <fcntl.h>
 #include <hdf5.h>
+#include <sys/statvfs.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -10,10 +12,13 @@
 #include <filesystem>
 #include <fstream>
 #include <numeric>
+#include <sstream>
 #include <stdexcept>
 #include <vector>
 
 #include <fmt/core.h>
+
+#include "host/h5_id.hpp"
 
 namespace silodem {
 
@@ -24,28 +29,25 @@ namespace {
 void check(herr_t e, const std::string& what) {
   if (e < 0) throw std::runtime_error("HDF5: " + what + " failed");
 }
-hid_t checked(hid_t h, const std::string& what) {
-  if (h < 0) throw std::runtime_error("HDF5: " + what + " failed");
-  return h;
-}
 
 void dataset(hid_t group, const char* name, hid_t type, const void* data, hsize_t rows,
              hsize_t cols) {
   const hsize_t dims[2] = {rows, cols};
-  const hid_t space = checked(H5Screate_simple(cols > 1 ? 2 : 1, dims, nullptr), "H5Screate");
-  const hid_t d =
-      checked(H5Dcreate2(group, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
+  H5Id space(H5Screate_simple(cols > 1 ? 2 : 1, dims, nullptr), H5Sclose, "HDF5: H5Screate");
+  H5Id d(H5Dcreate2(group, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose,
+         std::string("HDF5: dataset ") + name);
   if (rows > 0) check(H5Dwrite(d, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), name);
-  H5Dclose(d);
-  H5Sclose(space);
+  d.close();
+  space.close();
 }
 
 void attribute(hid_t obj, const char* name, hid_t type, const void* value) {
-  const hid_t space = checked(H5Screate(H5S_SCALAR), "H5Screate");
-  const hid_t a = checked(H5Acreate2(obj, name, type, space, H5P_DEFAULT, H5P_DEFAULT), name);
+  H5Id space(H5Screate(H5S_SCALAR), H5Sclose, "HDF5: H5Screate");
+  H5Id a(H5Acreate2(obj, name, type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
+         std::string("HDF5: attribute ") + name);
   check(H5Awrite(a, type, value), name);
-  H5Aclose(a);
-  H5Sclose(space);
+  a.close();
+  space.close();
 }
 
 std::vector<double> flatten(const std::vector<Vec3d>& v, const std::vector<std::size_t>& order) {
@@ -63,45 +65,59 @@ SnapshotWriter::SnapshotWriter(std::string dir, std::string stem, bool append,
   fs::create_directories(dir_);
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   if (append && fs::exists(h5_path())) {
-    const hid_t f =
-        checked(H5Fopen(h5_path().c_str(), H5F_ACC_RDWR, H5P_DEFAULT), "opening " + h5_path());
+    const std::string damaged = fmt::format(
+        "{}: not a snapshot series this run can continue (damaged?); move it away and resume "
+        "again to start a new series from the checkpoint",
+        h5_path());
+    H5Id f(H5Fopen(h5_path().c_str(), H5F_ACC_RDWR, H5P_DEFAULT), H5Fclose,
+           "HDF5: opening " + h5_path());
     bool dropping = false;
+    auto read_attribute = [&](hid_t g, const char* name, hid_t type, void* value) {
+      if (H5Aexists(g, name) <= 0) throw std::runtime_error(damaged);
+      H5Id at(H5Aopen(g, name, H5P_DEFAULT), H5Aclose, damaged);
+      if (H5Aread(at, type, value) < 0) throw std::runtime_error(damaged);
+      at.close();
+    };
     for (int k = 0;; ++k) {
       const std::string name = "/snapshots/" + std::to_string(k);
+      if (H5Lexists(f, "/snapshots", H5P_DEFAULT) <= 0) throw std::runtime_error(damaged);
       if (H5Lexists(f, name.c_str(), H5P_DEFAULT) <= 0) break;
-      const hid_t g = H5Gopen2(f, name.c_str(), H5P_DEFAULT);
       std::int64_t step = 0;
-      const hid_t sa = H5Aopen(g, "step", H5P_DEFAULT);
-      H5Aread(sa, H5T_NATIVE_INT64, &step);
-      H5Aclose(sa);
-      dropping = dropping || step > keep_through_step;
+      double t = 0;
+      hssize_t n = -1;
+      {
+        H5Id g(H5Gopen2(f, name.c_str(), H5P_DEFAULT), H5Gclose, damaged);
+        read_attribute(g, "step", H5T_NATIVE_INT64, &step);
+        dropping = dropping || step > keep_through_step;
+        if (!dropping) {
+          read_attribute(g, "time", H5T_NATIVE_DOUBLE, &t);
+          if (H5Lexists(g, "id", H5P_DEFAULT) <= 0) throw std::runtime_error(damaged);
+          H5Id d(H5Dopen2(g, "id", H5P_DEFAULT), H5Dclose, damaged);
+          H5Id sp(H5Dget_space(d), H5Sclose, damaged);
+          n = H5Sget_simple_extent_npoints(sp);
+          if (n < 0) throw std::runtime_error(damaged);
+        }
+      }
       if (dropping) {
-        H5Gclose(g);
         check(H5Ldelete(f, name.c_str(), H5P_DEFAULT), "dropping " + name);
         continue;
       }
-      double t = 0;
-      const hid_t a = H5Aopen(g, "time", H5P_DEFAULT);
-      H5Aread(a, H5T_NATIVE_DOUBLE, &t);
-      H5Aclose(a);
-      const hid_t d = H5Dopen2(g, "id", H5P_DEFAULT);
-      const hid_t sp = H5Dget_space(d);
-      const auto n = static_cast<std::size_t>(H5Sget_simple_extent_npoints(sp));
-      H5Sclose(sp);
-      H5Dclose(d);
-      H5Gclose(g);
-      entries_.push_back({k, t, n, step});
+      entries_.push_back({k, t, static_cast<std::size_t>(n), step});
     }
-    H5Fclose(f);
+    f.close();
     write_xdmf();
     return;
   }
-  const hid_t f = checked(H5Fcreate(h5_path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT),
-                          "creating " + h5_path());
-  const hid_t g = checked(H5Gcreate2(f, "snapshots", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
-                          "creating /snapshots");
-  H5Gclose(g);
-  H5Fclose(f);
+  try {
+    H5Id f(H5Fcreate(h5_path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
+           "HDF5: creating " + h5_path());
+    H5Id g(H5Gcreate2(f, "snapshots", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
+           "HDF5: creating /snapshots");
+    g.close();
+    f.close();
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(e.what() + write_failure_hint(h5_path()));
+  }
   write_xdmf();
 }
 
@@ -113,6 +129,8 @@ std::string SnapshotWriter::xdmf_path() const {
 }
 
 int SnapshotWriter::write(const GrainSnapshot& s, const std::vector<ContactRecord>* contacts) {
+  // HDF5's error printing is switched per thread, and ensemble replicas write from their own.
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   const int index = count();
   const std::size_t n = s.id.size();
   std::vector<std::size_t> order(n);
@@ -125,44 +143,50 @@ int SnapshotWriter::write(const GrainSnapshot& s, const std::vector<ContactRecor
     id[k] = s.id[order[k]];
     radius[k] = s.radius[order[k]];
   }
-  const hid_t f =
-      checked(H5Fopen(h5_path().c_str(), H5F_ACC_RDWR, H5P_DEFAULT), "opening " + h5_path());
-  const std::string name = "/snapshots/" + std::to_string(index);
-  const hid_t g = checked(H5Gcreate2(f, name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), name);
-  attribute(g, "time", H5T_NATIVE_DOUBLE, &s.time);
-  attribute(g, "step", H5T_NATIVE_INT64, &s.step);
-  dataset(g, "id", H5T_NATIVE_INT64, id.data(), n, 1);
-  dataset(g, "radius", H5T_NATIVE_DOUBLE, radius.data(), n, 1);
-  dataset(g, "position", H5T_NATIVE_DOUBLE, flatten(s.position, order).data(), n, 3);
-  dataset(g, "velocity", H5T_NATIVE_DOUBLE, flatten(s.velocity, order).data(), n, 3);
-  dataset(g, "angular_velocity", H5T_NATIVE_DOUBLE, flatten(s.angular_velocity, order).data(), n,
-          3);
-  if (contacts) {
-    const hid_t c =
-        checked(H5Gcreate2(g, "contacts", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), "contacts");
-    const std::size_t m = contacts->size();
-    std::vector<std::int64_t> a(m), b(m);
-    std::vector<double> fn(3 * m), ft(3 * m), ov(m);
-    for (std::size_t k = 0; k < m; ++k) {
-      const ContactRecord& r = (*contacts)[k];
-      a[k] = r.id_a;
-      b[k] = r.id_b;
-      ov[k] = r.overlap;
-      for (int q = 0; q < 3; ++q) {
-        fn[3 * k + q] = r.normal_force[q];
-        ft[3 * k + q] = r.tangential_force[q];
+  try {
+    H5Id f(H5Fopen(h5_path().c_str(), H5F_ACC_RDWR, H5P_DEFAULT), H5Fclose,
+           "HDF5: opening " + h5_path());
+    const std::string name = "/snapshots/" + std::to_string(index);
+    H5Id g(H5Gcreate2(f, name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
+           "HDF5: " + name);
+    attribute(g, "time", H5T_NATIVE_DOUBLE, &s.time);
+    attribute(g, "step", H5T_NATIVE_INT64, &s.step);
+    dataset(g, "id", H5T_NATIVE_INT64, id.data(), n, 1);
+    dataset(g, "radius", H5T_NATIVE_DOUBLE, radius.data(), n, 1);
+    dataset(g, "position", H5T_NATIVE_DOUBLE, flatten(s.position, order).data(), n, 3);
+    dataset(g, "velocity", H5T_NATIVE_DOUBLE, flatten(s.velocity, order).data(), n, 3);
+    dataset(g, "angular_velocity", H5T_NATIVE_DOUBLE, flatten(s.angular_velocity, order).data(), n,
+            3);
+    if (contacts) {
+      H5Id c(H5Gcreate2(g, "contacts", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
+             "HDF5: contacts");
+      const std::size_t m = contacts->size();
+      std::vector<std::int64_t> a(m), b(m);
+      std::vector<double> fn(3 * m), ft(3 * m), ov(m);
+      for (std::size_t k = 0; k < m; ++k) {
+        const ContactRecord& r = (*contacts)[k];
+        a[k] = r.id_a;
+        b[k] = r.id_b;
+        ov[k] = r.overlap;
+        for (int q = 0; q < 3; ++q) {
+          fn[3 * k + q] = r.normal_force[q];
+          ft[3 * k + q] = r.tangential_force[q];
+        }
       }
+      dataset(c, "id_a", H5T_NATIVE_INT64, a.data(), m, 1);
+      dataset(c, "id_b", H5T_NATIVE_INT64, b.data(), m, 1);
+      dataset(c, "overlap", H5T_NATIVE_DOUBLE, ov.data(), m, 1);
+      dataset(c, "normal_force", H5T_NATIVE_DOUBLE, fn.data(), m, 3);
+      dataset(c, "tangential_force", H5T_NATIVE_DOUBLE, ft.data(), m, 3);
+      c.close();
     }
-    dataset(c, "id_a", H5T_NATIVE_INT64, a.data(), m, 1);
-    dataset(c, "id_b", H5T_NATIVE_INT64, b.data(), m, 1);
-    dataset(c, "overlap", H5T_NATIVE_DOUBLE, ov.data(), m, 1);
-    dataset(c, "normal_force", H5T_NATIVE_DOUBLE, fn.data(), m, 3);
-    dataset(c, "tangential_force", H5T_NATIVE_DOUBLE, ft.data(), m, 3);
-    H5Gclose(c);
+    g.close();
+    check(H5Fflush(f, H5F_SCOPE_GLOBAL), "flush of " + h5_path());
+    f.close();
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(fmt::format("writing snapshot {} into {}: {}{}", index, h5_path(),
+                                         e.what(), write_failure_hint(h5_path())));
   }
-  H5Gclose(g);
-  check(H5Fflush(f, H5F_SCOPE_GLOBAL), "flush");
-  H5Fclose(f);
   entries_.push_back({index, s.time, n, s.step});
   write_xdmf();
   return index;
@@ -249,16 +273,63 @@ double number_or_nan(const nlohmann::json& j, const char* key) {
   return it != j.end() && it->is_number() ? it->get<double>() : std::nan("");
 }
 
+std::string write_failure_hint(const std::string& path) {
+  std::error_code ec;
+  fs::path dir = fs::absolute(path, ec).parent_path();
+  while (!dir.empty() && !fs::exists(dir, ec) && dir.has_parent_path() && dir.parent_path() != dir)
+    dir = dir.parent_path();
+  struct statvfs v {};
+  if (statvfs(dir.c_str(), &v) != 0) return "";
+  if (v.f_flag & ST_RDONLY) return fmt::format(" ({} is on a read-only file system)", dir.string());
+  const double free_bytes = static_cast<double>(v.f_bavail) * static_cast<double>(v.f_frsize);
+  if (free_bytes < 64.0 * 1024 * 1024)
+    return fmt::format(" (the file system holding {} has {:.3g} MB free)", dir.string(),
+                       free_bytes / 1e6);
+  return "";
+}
+
+void sync_file(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY);
+  if (fd < 0 || ::fsync(fd) != 0) {
+    const std::string why = std::strerror(errno);
+    if (fd >= 0) ::close(fd);
+    throw std::runtime_error(
+        fmt::format("syncing {} to disk failed: {}{}", path, why, write_failure_hint(path)));
+  }
+  ::close(fd);
+}
+
 void write_text_atomically(const std::string& path, const std::string& text) {
   const std::string tmp = path + ".tmp";
+  bool written = false;
   {
     std::ofstream o(tmp, std::ios::trunc);
-    if (!o) throw std::runtime_error("cannot write " + tmp);
-    o << text;
-    o.flush();
-    if (!o) throw std::runtime_error("writing " + tmp + " failed");
+    if (o) {
+      o << text;
+      o.close();
+      written = !o.fail();
+    }
+  }
+  if (!written) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw std::runtime_error(fmt::format("writing {} failed{}", path, write_failure_hint(path)));
   }
   fs::rename(tmp, path);
+}
+
+nlohmann::json read_json_file(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::invalid_argument(fmt::format("cannot open {}", path));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  try {
+    return nlohmann::json::parse(ss.str());
+  } catch (const nlohmann::json::exception& e) {
+    throw std::invalid_argument(fmt::format(
+        "{} is not valid JSON (damaged, or cut short?): {}; repair it or move its run away", path,
+        e.what()));
+  }
 }
 
 void write_json_atomically(const std::string& path, const nlohmann::json& j) {

@@ -61,7 +61,22 @@ void write_run_scene(const std::string& dir, const std::string& source,
 // no avalanches).
 double number_or_nan(const nlohmann::json& j, const char* key);
 
+// What the file system says about a failed write into `path`: that it is read-only, or how
+// little space it has left (with the leading space and parentheses); "" when it says nothing.
+std::string write_failure_hint(const std::string& path);
+
+// fsync of a finished file, before it is renamed over an older one that it replaces: a crash
+// after the rename must not leave an empty file in place of a good one. Throws
+// std::runtime_error naming the path.
+void sync_file(const std::string& path);
+
+// A failed write leaves no temporary file behind and throws std::runtime_error naming the path
+// and what the file system says (write_failure_hint).
 void write_text_atomically(const std::string& path, const std::string& text);
 void write_json_atomically(const std::string& path, const nlohmann::json& j);
+
+// A JSON file silodem wrote (summary.json, ensemble.json, plan.json, ...); one that cannot be
+// read or parsed (damaged, or cut short) is std::invalid_argument naming the file.
+nlohmann::json read_json_file(const std::string& path);
 
 }  // namespace silodem

@@ -29,6 +29,7 @@
 #endif
 
 #include "host/csv_table.hpp"
+#include "host/h5_id.hpp"
 #include "host/output.hpp"
 #include "host/protocol.hpp"
 #include "host/run.hpp"
@@ -298,7 +299,7 @@ enum class ReplicaState { fresh, resumable, finished, failed };
 
 // "blew up at its step N (cause)", from the run's blowup.json.
 std::string blow_up_summary(const fs::path& dir) {
-  const nlohmann::json b = nlohmann::json::parse(read_file((dir / "blowup.json").string()));
+  const nlohmann::json b = read_json_file((dir / "blowup.json").string());
   return fmt::format("blew up at its step {} ({})", b.value("step", -1L),
                      b.value("cause", std::string("?")));
 }
@@ -329,28 +330,32 @@ std::vector<Avalanche> read_avalanches(const fs::path& csv) {
 
 void h5_column(hid_t g, const std::string& name, const std::vector<double>& v) {
   const hsize_t n = v.size();
-  const hid_t space = H5Screate_simple(1, &n, nullptr);
-  const hid_t d =
-      H5Dcreate2(g, name.c_str(), H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-  if (d < 0) throw std::runtime_error("sweep.h5: cannot create dataset " + name);
-  if (n > 0) H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data());
-  H5Dclose(d);
-  H5Sclose(space);
+  const std::string what = "sweep.h5: dataset " + name;
+  H5Id space(H5Screate_simple(1, &n, nullptr), H5Sclose, what);
+  H5Id d(
+      H5Dcreate2(g, name.c_str(), H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+      H5Dclose, what);
+  if (n > 0 && H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) < 0)
+    throw std::runtime_error(what + ": writing failed");
+  d.close();
+  space.close();
 }
 
 void h5_strings(hid_t g, const std::string& name, const std::vector<std::string>& v) {
   const hsize_t n = v.size();
-  const hid_t type = H5Tcopy(H5T_C_S1);
+  const std::string what = "sweep.h5: dataset " + name;
+  H5Id type(H5Tcopy(H5T_C_S1), H5Tclose, what);
   H5Tset_size(type, H5T_VARIABLE);
-  const hid_t space = H5Screate_simple(1, &n, nullptr);
-  const hid_t d = H5Dcreate2(g, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-  if (d < 0) throw std::runtime_error("sweep.h5: cannot create dataset " + name);
+  H5Id space(H5Screate_simple(1, &n, nullptr), H5Sclose, what);
+  H5Id d(H5Dcreate2(g, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose,
+         what);
   std::vector<const char*> p;
   for (const std::string& s : v) p.push_back(s.c_str());
-  if (n > 0) H5Dwrite(d, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, p.data());
-  H5Dclose(d);
-  H5Sclose(space);
-  H5Tclose(type);
+  if (n > 0 && H5Dwrite(d, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, p.data()) < 0)
+    throw std::runtime_error(what + ": writing failed");
+  d.close();
+  space.close();
+  type.close();
 }
 
 }  // namespace
@@ -632,7 +637,7 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
         complete = false;
         continue;
       }
-      const nlohmann::json s = nlohmann::json::parse(read_file((d / "summary.json").string()));
+      const nlohmann::json s = read_json_file((d / "summary.json").string());
       ++done;
       unsettled += s.contains("unsettled");
       complete = complete && s.value("complete", false);
@@ -688,14 +693,21 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
   write_text_atomically((fs::path(out) / "points.csv").string(), csv);
   const std::string h5 = (fs::path(out) / "sweep.h5").string(), tmp = h5 + ".tmp";
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
-  const hid_t f = H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT);
-  if (f < 0) throw std::runtime_error("cannot create " + tmp);
-  const hid_t g = H5Gcreate2(f, "points", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT);
-  for (const auto& [name, v] : num) h5_column(g, name, v);
-  for (const auto& [name, v] : text) h5_strings(g, name, v);
-  h5_strings(g, "backend", backend);
-  H5Gclose(g);
-  H5Fclose(f);
+  try {
+    H5Id f(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
+           "sweep.h5: creating " + tmp);
+    H5Id g(H5Gcreate2(f, "points", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
+           "sweep.h5: /points");
+    for (const auto& [name, v] : num) h5_column(g, name, v);
+    for (const auto& [name, v] : text) h5_strings(g, name, v);
+    h5_strings(g, "backend", backend);
+    g.close();
+    f.close();
+  } catch (const std::runtime_error& e) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw std::runtime_error(e.what() + write_failure_hint(tmp));
+  }
   fs::rename(tmp, h5);
 }
 
@@ -716,7 +728,7 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
   const nlohmann::json mine = plan_record(plan);
   // Every rank checks before any writes, so that all agree.
   const bool existed = fs::exists(record);
-  if (existed && nlohmann::json::parse(read_file(record.string())) != mine)
+  if (existed && read_json_file(record.string()) != mine)
     throw SweepError(fmt::format(
         "{} holds another sweep (its plan.json differs from this one in base, replicas, seed "
         "or points): give another --out, or remove it to start over",
@@ -745,7 +757,7 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
         if (s == ReplicaState::failed) failed_before.push_back({k, r, s});
         // A run that stopped early (complete = false) still makes the sweep's status 3.
         if (s == ReplicaState::finished) {
-          const nlohmann::json sm = nlohmann::json::parse(read_file((d / "summary.json").string()));
+          const nlohmann::json sm = read_json_file((d / "summary.json").string());
           if (!sm.value("complete", true))
             stopped_before.push_back(
                 fmt::format("point {} replica {}: stopped early in an earlier session: {}", k, r,
@@ -810,7 +822,7 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
     if (!fs::exists(f)) return;
     nlohmann::json p;
     try {
-      p = nlohmann::json::parse(read_file(f.string()));
+      p = read_json_file(f.string());
     } catch (const std::exception&) {
       return;  // being replaced: the next report reads it
     }
@@ -897,8 +909,7 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
       // line of a finished one.
       std::optional<nlohmann::json> summary_read;
       auto summary = [&]() -> const nlohmann::json& {
-        if (!summary_read)
-          summary_read = nlohmann::json::parse(read_file((d / "summary.json").string()));
+        if (!summary_read) summary_read = read_json_file((d / "summary.json").string());
         return *summary_read;
       };
       if (o.ensemble > 0 && code < 128) {

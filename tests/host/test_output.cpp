@@ -1,6 +1,9 @@
 // Snapshot files read back through the HDF5 library; the XDMF index points at them.
 #include <gtest/gtest.h>
 #include <hdf5.h>
+#include <sys/resource.h>
+
+#include <csignal>
 
 #include <filesystem>
 #include <fstream>
@@ -140,6 +143,71 @@ TEST(Checkpoint, EngineStateThatIsNotInTheGrainsComesBack) {
     EXPECT_FALSE(back.engine.rebuild_pending);
     EXPECT_EQ(back.engine.steps, 1234);
   }
+  fs::remove_all(dir);
+}
+
+// A write that the disk cannot take (here a file-size limit, as a full disk would) must fail
+// loudly and leave the last good checkpoint in place. HDF5 reports it only when the datasets
+// and the file are closed: every dataset below is smaller than its 64 KiB sieve buffer, so
+// none of it reaches the disk at H5Dwrite.
+TEST(Checkpoint, AWriteTheDiskCannotTakeFailsAndKeepsTheEarlierOne) {
+  const fs::path dir = fs::temp_directory_path() / "silodem_checkpoint_full";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  Checkpoint c;
+  c.scene_toml = "[scene]\n";
+  c.scene_source = "test";
+  EngineState& e = c.engine;
+  e.steps = 1234;
+  e.wall_features = 1;
+  const int n = 2000;  // 48 kB per vector field
+  for (int i = 0; i < n; ++i) {
+    e.id.push_back(i);
+    e.radius.push_back(0.005);
+    e.position.push_back({0.01 * i, 0.5, 0.25});
+  }
+  e.velocity = e.angular_velocity = e.force = e.torque = e.position_at_build = e.position;
+  e.wall_spring = std::vector<double>(3 * n, 1e-6);
+  const std::string path = (dir / "checkpoint.h5").string();
+  write_checkpoint(path, c);
+  const auto size_before = fs::file_size(path);
+  ASSERT_GT(size_before, 300000u);
+
+  e.steps = 5678;
+  struct rlimit before {};
+  ASSERT_EQ(getrlimit(RLIMIT_FSIZE, &before), 0);
+  const auto old_handler = std::signal(SIGXFSZ, SIG_IGN);  // EFBIG instead of a signal
+  struct rlimit small = before;
+  small.rlim_cur = 100000;
+  ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &small), 0);
+  std::string what;
+  try {
+    write_checkpoint(path, c);
+  } catch (const std::runtime_error& err) {
+    what = err.what();
+  }
+  // The snapshot series fails the same way, naming the file.
+  std::string snapshot_what;
+  try {
+    SnapshotWriter w((dir / "series").string());
+    GrainSnapshot s;
+    s.id = e.id;
+    s.radius = e.radius;
+    s.position = s.velocity = s.angular_velocity = e.position;
+    w.write(s);
+    w.write(s);
+  } catch (const std::runtime_error& err) {
+    snapshot_what = err.what();
+  }
+  setrlimit(RLIMIT_FSIZE, &before);
+  std::signal(SIGXFSZ, old_handler);
+
+  EXPECT_NE(what.find("the earlier " + path + " is as it was"), std::string::npos) << what;
+  EXPECT_FALSE(fs::exists(path + ".tmp"));
+  EXPECT_EQ(fs::file_size(path), size_before);
+  EXPECT_EQ(read_checkpoint(path).engine.steps, 1234);
+  EXPECT_NE(snapshot_what.find("particles.h5"), std::string::npos) << snapshot_what;
+  EXPECT_NE(what.find("failed"), std::string::npos) << what;
   fs::remove_all(dir);
 }
 
