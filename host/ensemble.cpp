@@ -111,10 +111,7 @@ long blown_up_count(const std::vector<Member>& m) {
 }
 
 nlohmann::json read_json(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return nlohmann::json::parse(ss.str());
+  return read_json_file(p.string());
 }
 
 }  // namespace
@@ -220,6 +217,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     if (me.restored) {
       const Checkpoint c = read_checkpoint((dir / "checkpoint.h5").string());
       me.scene = parse_scene(c.scene_toml, c.scene_source, me.dir);
+      if (me.scene.is_silo) reconcile_run_scene(me.dir, me.scene);
     }
     if (!me.scene.is_silo)
       throw std::invalid_argument(
@@ -538,13 +536,20 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
   bool complete = failure.empty();
   nlohmann::json listed = nlohmann::json::array();
   int exit_code = 0;
+  std::vector<int> failed_members;
   for (int k = 0; k < n; ++k) {
     const Member& me = m[k];
     psteps += me.finished_before ? 0.0 : me.particle_steps;
     const bool ok = !me.aborted && me.error.empty();
     complete = complete && ok;
     if (!ok && !me.aborted && exit_code == 0) exit_code = 3;
-    if (me.blown_up) exit_code = kExitBlowUp;
+    if (me.blown_up && exit_code != 1) exit_code = kExitBlowUp;
+    // Stopped by an error of its own (its outputs could not be written, say), not by the
+    // ensemble's stop: the run failed, whatever the others did.
+    if (me.aborted && !me.blown_up && !me.error.empty()) {
+      exit_code = 1;
+      failed_members.push_back(k);
+    }
     nlohmann::json j = listing[k];
     j["complete"] = ok;
     if (me.blown_up) j["blew_up"] = true;
@@ -586,7 +591,10 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                    {"members", listed}};
   if (!failure.empty()) e["stop_reason"] = failure;
   e["replicas_blown_up"] = blown_up_count(m);
-  if (stopping) e["stop_reason"] = "stopped with a checkpoint of every unfinished replica";
+  if (stopping)
+    e["stop_reason"] = failed_members.empty()
+                           ? "stopped with a checkpoint of every unfinished replica"
+                           : "stopped; the replicas that failed have no new checkpoint";
   for (const std::string& rec : records) write_json_atomically(rec, e);
   if (!failure.empty()) {
     std::fprintf(stderr, "silodem: ensemble failed: %s\n", failure.c_str());
@@ -603,12 +611,24 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
       for (const std::string& rec : records)
         continue_command += " " + fs::path(rec).parent_path().string();
     }
-    std::fprintf(stderr,
-                 "silodem: ensemble %s at step %ld; every unfinished replica has its checkpoint; "
-                 "continue with: %s\n",
+    std::string failed;
+    for (int k : failed_members) {
+      failed += fmt::format(" {}", k);
+      std::fprintf(stderr, "silodem: replica %d failed: %s\n", k, m[k].error.c_str());
+    }
+    std::fprintf(stderr, "silodem: ensemble %s at step %ld; %s; continue with: %s\n",
                  stop_signal ? fmt::format("interrupted (signal {})", stop_signal).c_str()
                              : "stopped as asked",
-                 sim.ensemble_step_count(), continue_command.c_str());
+                 sim.ensemble_step_count(),
+                 failed_members.empty()
+                     ? "every unfinished replica has its checkpoint"
+                     : fmt::format("replicas{} failed (above) and continue from their last "
+                                   "checkpoint, or from the start if they had none; the other "
+                                   "unfinished replicas have theirs",
+                                   failed)
+                           .c_str(),
+                 continue_command.c_str());
+    if (!failed_members.empty()) return 1;
     return stop_signal ? 128 + stop_signal : (blown_up_count(m) > 0 ? kExitBlowUp : 0);
   }
   if (!quiet) {

@@ -2,9 +2,11 @@
 
 #include "kernels/simulation.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 #include <sstream>
 #include <unordered_set>
@@ -751,6 +753,43 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
 }
 
 }  // namespace
+
+namespace {
+
+void flatten_toml(const toml::table& t, const std::string& prefix,
+                  std::map<std::string, std::string>& out) {
+  for (const auto& [key, node] : t) {
+    const std::string name =
+        prefix.empty() ? std::string(key.str()) : prefix + "." + std::string(key.str());
+    if (const toml::table* sub = node.as_table()) {
+      flatten_toml(*sub, name, out);
+    } else {
+      std::ostringstream o;
+      node.visit([&](const auto& v) { o << v; });
+      out[name] = o.str();
+    }
+  }
+}
+
+}  // namespace
+
+std::vector<std::string> differing_scene_keys(const std::string& toml_a,
+                                              const std::string& toml_b) {
+  std::map<std::string, std::string> a, b;
+  try {
+    flatten_toml(toml::parse(toml_a), "", a);
+    flatten_toml(toml::parse(toml_b), "", b);
+  } catch (const toml::parse_error&) {
+    return {"(the whole file: it is not valid TOML)"};
+  }
+  std::vector<std::string> keys;
+  for (const auto& [k, v] : a)
+    if (const auto it = b.find(k); it == b.end() || it->second != v) keys.push_back(k);
+  for (const auto& [k, v] : b)
+    if (a.find(k) == a.end()) keys.push_back(k);
+  std::sort(keys.begin(), keys.end());
+  return keys;
+}
 
 std::vector<GrainSpec> read_grains_csv(const std::string& path) {
   std::ifstream in(path);

@@ -67,7 +67,13 @@ Scene load_scene(const std::string& path, const std::vector<std::string>& overri
 Scene parse_scene(const std::string& text, const std::string& source, const std::string& base_dir,
                   const std::vector<std::string>& overrides = {});
 
-// Reads grains from CSV with the header id,diameter,x,y,z,vx,vy,vz,wx,wy,wz.
+// The keys (table.key, dotted) whose values differ between two scenes' TOML texts, or that
+// one has and the other lacks; empty when they say the same. A text that does not parse gives
+// {"(the whole file: it is not valid TOML)"}.
+std::vector<std::string> differing_scene_keys(const std::string& toml_a, const std::string& toml_b);
+
+// Reads grains from CSV with the header id,diameter,x,y,z,vx,vy,vz,wx,wy,wz, or
+// id,diameter,x,y,z (at rest).
 std::vector<GrainSpec> read_grains_csv(const std::string& path);
 
 }  // namespace silodem

@@ -93,6 +93,34 @@ std::string avalanches_csv(const std::vector<Avalanche>& all) {
 
 }  // namespace
 
+void reconcile_run_scene(const std::string& dir, const Scene& checkpoint_scene) {
+  const fs::path file = fs::path(dir) / "scene.toml";
+  if (fs::exists(file)) {
+    std::vector<std::string> keys;
+    try {
+      std::ifstream in(file);
+      std::stringstream text;
+      text << in.rdbuf();
+      // Resolved as the run resolved its own: paths inside made absolute.
+      keys = differing_scene_keys(parse_scene(text.str(), file.string(), dir).resolved_toml,
+                                  checkpoint_scene.resolved_toml);
+    } catch (const std::invalid_argument& e) {
+      keys = {fmt::format("(the whole file: {})", e.what())};
+    }
+    if (keys.empty()) return;
+    std::string listed;
+    for (size_t k = 0; k < keys.size() && k < 6; ++k) listed += (k ? ", " : "") + keys[k];
+    if (keys.size() > 6) listed += fmt::format(" and {} more", keys.size() - 6);
+    std::fprintf(stderr,
+                 "silodem: warning: %s is not the scene of the checkpoint in %s (it differs in "
+                 "%s): the resume goes on with the checkpoint's scene, written to %s; the file "
+                 "found there is kept as %s.replaced\n",
+                 file.c_str(), dir.c_str(), listed.c_str(), file.c_str(), file.c_str());
+    fs::rename(file, fs::path(file.string() + ".replaced"));
+  }
+  write_text_atomically(file.string(), checkpoint_scene.resolved_toml);
+}
+
 void write_avalanches_so_far(const std::string& dir, const Protocol& proto) {
   write_text_atomically((fs::path(dir) / "avalanches.csv").string(),
                         avalanches_csv(proto.avalanches()));
@@ -134,11 +162,13 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
   const double pi2 = g.orifice_diameter / g.grain_diameter;
   const double pi3 = m.density * g.gravity * g.grain_diameter / m.youngs_modulus;
   const int r = dev.replica();
+  // The avalanche list first: small, and the result; a disk that fills up on the large
+  // snapshot below must not take it along.
+  write_text_atomically((fs::path(dir) / "avalanches.csv").string(),
+                        avalanches_csv(proto.avalanches()));
   // The final state, unless the run ended at a clog whose snapshot (with its contacts) was
   // just written at this very step.
   if (writer.last_step() != sim.step_count(r)) writer.write(sim.snapshot(r));
-  write_text_atomically((fs::path(dir) / "avalanches.csv").string(),
-                        avalanches_csv(proto.avalanches()));
   const AvalancheStatistics st = statistics(proto.avalanches());
   const auto times = proto.state_time();
   nlohmann::json state_time;
@@ -231,85 +261,99 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
   std::string error;
   int exit_code = 0;
   bool more = true;
-  while (more) {
-    try {
-      more = proto.advance();
-    } catch (const ProtocolError& e) {
-      error = e.what();
-      more = false;
-    } catch (const BlowUpError& e) {
-      write_avalanches_so_far(dir, proto);
-      return report_blow_up(dir, sim, e);
-    }
-    if (last_state == ProtocolState::settle && proto.state() == ProtocolState::flow) {
-      writer.write(sim.snapshot());  // the settled pile, orifice just opened
-      if (!proto.unsettled().empty())
+  // A write that fails on the way (a clog snapshot on a full disk, say) ends the run; the
+  // avalanches so far are kept first, where they still fit.
+  try {
+    while (more) {
+      try {
+        more = proto.advance();
+      } catch (const ProtocolError& e) {
+        error = e.what();
+        more = false;
+      } catch (const BlowUpError& e) {
+        write_avalanches_so_far(dir, proto);
+        return report_blow_up(dir, sim, e);
+      }
+      if (last_state == ProtocolState::settle && proto.state() == ProtocolState::flow) {
+        writer.write(sim.snapshot());  // the settled pile, orifice just opened
+        if (!proto.unsettled().empty())
+          std::fprintf(stderr,
+                       "silodem: warning: settle: %s. The orifice opens anyway "
+                       "(protocol.settle_timeout = \"open\"); summary.json records settled = "
+                       "false\n",
+                       proto.unsettled().c_str());
+      }
+      last_state = proto.state();
+      const auto now = Clock::now();
+      if (!quiet && (std::chrono::duration<double>(now - last_report).count() >=
+                         options.base.progress_interval ||
+                     !more)) {
+        last_report = now;
+        const AvalancheStatistics st = statistics(proto.avalanches());
+        const double rate = dev.particle_steps() / std::max(dev.compute_seconds(), 1e-12);
+        const long done = proto.counted() - counted_at_start;
+        const double per = done > 0 ? (clock.wall() - wall_at_start) / done : NAN;
+        const double eta = per * (scene.silo.protocol.avalanches - proto.counted());
+        if (json_progress) {
+          nlohmann::json p{{"state", state_name(proto.state())},
+                           {"avalanches", proto.counted()},
+                           {"avalanches_target", scene.silo.protocol.avalanches},
+                           {"mean_avalanche", st.mean},
+                           {"stderr_avalanche", st.stderr_},
+                           {"simulated_time", sim.time()},
+                           {"particle_steps_per_second", rate},
+                           {"eta_seconds", std::isfinite(eta) ? eta : -1.0}};
+          std::fprintf(stderr, "%s\n", p.dump().c_str());
+        } else {
+          const bool before =
+              proto.state() == ProtocolState::fill || proto.state() == ProtocolState::settle;
+          const std::string what =
+              before ? fmt::format("grains {}/{}  kinetic energy {:.3g} J (settled below {:.3g})",
+                                   sim.grain_count(), scene.silo.protocol.grain_count,
+                                   sim.kinetic_energy(), scene.silo.protocol.settle_kinetic_energy)
+                     : fmt::format("avalanches {}/{}  <s> = {}", proto.counted(),
+                                   scene.silo.protocol.avalanches,
+                                   st.n > 0 ? mean_with_error(st.mean, st.stderr_, st.n)
+                                            : std::string("-"));
+          std::fprintf(stderr, "  %-7s %s  t = %.4g s  %.3g particle-steps/s  ETA %s\n",
+                       state_name(proto.state()), what.c_str(), sim.time(), rate,
+                       format_duration(eta).c_str());
+        }
+      }
+      if (!more) break;
+      if (g_signal != 0) {
+        save_silo_checkpoint(dir, scene, sim, dev, proto, clock.wall());
+        write_avalanches_so_far(dir, proto);  // readable without the checkpoint
+        const int sig = g_signal;
         std::fprintf(stderr,
-                     "silodem: warning: settle: %s. The orifice opens anyway "
-                     "(protocol.settle_timeout = \"open\"); summary.json records settled = "
-                     "false\n",
-                     proto.unsettled().c_str());
-    }
-    last_state = proto.state();
-    const auto now = Clock::now();
-    if (!quiet && (std::chrono::duration<double>(now - last_report).count() >=
-                       options.base.progress_interval ||
-                   !more)) {
-      last_report = now;
-      const AvalancheStatistics st = statistics(proto.avalanches());
-      const double rate = dev.particle_steps() / std::max(dev.compute_seconds(), 1e-12);
-      const long done = proto.counted() - counted_at_start;
-      const double per = done > 0 ? (clock.wall() - wall_at_start) / done : NAN;
-      const double eta = per * (scene.silo.protocol.avalanches - proto.counted());
-      if (json_progress) {
-        nlohmann::json p{{"state", state_name(proto.state())},
-                         {"avalanches", proto.counted()},
-                         {"avalanches_target", scene.silo.protocol.avalanches},
-                         {"mean_avalanche", st.mean},
-                         {"stderr_avalanche", st.stderr_},
-                         {"simulated_time", sim.time()},
-                         {"particle_steps_per_second", rate},
-                         {"eta_seconds", std::isfinite(eta) ? eta : -1.0}};
-        std::fprintf(stderr, "%s\n", p.dump().c_str());
-      } else {
-        const bool before =
-            proto.state() == ProtocolState::fill || proto.state() == ProtocolState::settle;
-        const std::string what =
-            before
-                ? fmt::format("grains {}/{}  kinetic energy {:.3g} J (settled below {:.3g})",
-                              sim.grain_count(), scene.silo.protocol.grain_count,
-                              sim.kinetic_energy(), scene.silo.protocol.settle_kinetic_energy)
-                : fmt::format(
-                      "avalanches {}/{}  <s> = {}", proto.counted(), scene.silo.protocol.avalanches,
-                      st.n > 0 ? mean_with_error(st.mean, st.stderr_, st.n) : std::string("-"));
-        std::fprintf(stderr, "  %-7s %s  t = %.4g s  %.3g particle-steps/s  ETA %s\n",
-                     state_name(proto.state()), what.c_str(), sim.time(), rate,
-                     format_duration(eta).c_str());
+                     "silodem: interrupted (signal %d) at t = %.6g s; checkpoint written to %s; "
+                     "continue with: silodem resume %s\n",
+                     sig, sim.time(), (fs::path(dir) / "checkpoint.h5").c_str(), dir.c_str());
+        return 128 + sig;
+      }
+      if (options.checkpoint_every > 0 &&
+          std::chrono::duration<double>(now - last_checkpoint).count() >=
+              options.checkpoint_every) {
+        save_silo_checkpoint(dir, scene, sim, dev, proto, clock.wall());
+        last_checkpoint = Clock::now();
+      }
+      if (options.stop_after_steps > 0 && sim.step_count() >= options.stop_after_steps) {
+        save_silo_checkpoint(dir, scene, sim, dev, proto, clock.wall());
+        write_avalanches_so_far(dir, proto);
+        if (!quiet)
+          std::fprintf(
+              stderr,
+              "silodem: stopped after step %ld as asked; continue with: silodem resume %s\n",
+              sim.step_count(), dir.c_str());
+        return 0;
       }
     }
-    if (!more) break;
-    if (g_signal != 0) {
-      save_silo_checkpoint(dir, scene, sim, dev, proto, clock.wall());
-      const int sig = g_signal;
-      std::fprintf(stderr,
-                   "silodem: interrupted (signal %d) at t = %.6g s; checkpoint written to %s; "
-                   "continue with: silodem resume %s\n",
-                   sig, sim.time(), (fs::path(dir) / "checkpoint.h5").c_str(), dir.c_str());
-      return 128 + sig;
+  } catch (const std::runtime_error&) {
+    try {
+      write_avalanches_so_far(dir, proto);
+    } catch (const std::exception&) {
     }
-    if (options.checkpoint_every > 0 &&
-        std::chrono::duration<double>(now - last_checkpoint).count() >= options.checkpoint_every) {
-      save_silo_checkpoint(dir, scene, sim, dev, proto, clock.wall());
-      last_checkpoint = Clock::now();
-    }
-    if (options.stop_after_steps > 0 && sim.step_count() >= options.stop_after_steps) {
-      save_silo_checkpoint(dir, scene, sim, dev, proto, clock.wall());
-      if (!quiet)
-        std::fprintf(stderr,
-                     "silodem: stopped after step %ld as asked; continue with: silodem resume %s\n",
-                     sim.step_count(), dir.c_str());
-      return 0;
-    }
+    throw;
   }
   if (error.empty() && !proto.stop_reason().empty()) error = proto.stop_reason();
   if (!error.empty()) exit_code = 3;
@@ -363,6 +407,7 @@ int resume_silo(const std::string& dir, const SiloRunOptions& options) {
   const Checkpoint c = read_checkpoint(path);
   const Scene scene = parse_scene(c.scene_toml, c.scene_source, dir);
   if (!scene.is_silo) throw std::invalid_argument(path + " is not a silo run");
+  reconcile_run_scene(dir, scene);
   const PreparedSilo prep = prepare_silo(scene);
   Simulation sim(prep.system, c.engine);
   SiloDevice dev(sim, scene.silo);

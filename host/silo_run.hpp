@@ -39,6 +39,11 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
                                   double compute_seconds, double particle_steps,
                                   long resumed_from_step = 0);
 int resume_silo(const std::string& dir, const SiloRunOptions& options);
+// Before a resume: the checkpoint's scene is the one that goes on. A DIR/scene.toml that says
+// otherwise (edited by hand, or the checkpoint came from another run) is kept as
+// DIR/scene.toml.replaced, with a warning naming the keys that differ, and the checkpoint's
+// scene written in its place, so that the directory goes on saying what it holds.
+void reconcile_run_scene(const std::string& dir, const Scene& checkpoint_scene);
 // DIR/avalanches.csv with the protocol's avalanches so far (also of a run that blew up).
 void write_avalanches_so_far(const std::string& dir, const Protocol& proto);
 

@@ -23,7 +23,9 @@ blowup:    a forced step far above the stability limit stops with status 4, a me
 import json
 import math
 import os
+import resource
 import shutil
+import signal
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -288,13 +290,30 @@ def silo():
         check(r.returncode == 0, f"stop-after-steps failed: {r.stderr}")
         check(os.path.exists(os.path.join(part, "checkpoint.h5")), "no checkpoint written")
         check(not os.path.exists(os.path.join(part, "summary.json")), "an interrupted run wrote summary.json")
+        # The avalanches so far are readable without the checkpoint: the head of the full list.
+        so_far = open(os.path.join(part, "avalanches.csv")).read().splitlines()
+        check(len(so_far) >= 1 and so_far == a.splitlines()[:len(so_far)],
+              f"stopped at {stop}: avalanches.csv {so_far} is not the head of the full list")
         # As if killed well after its checkpoint: the snapshot file already holds what the run
         # wrote after it (here the whole uninterrupted series). The resume must drop those and
         # write them once.
         for ext in ("h5", "xdmf"):
             shutil.copy(os.path.join(full, f"particles.{ext}"), os.path.join(part, f"particles.{ext}"))
+        # The first time, DIR/scene.toml edited by hand before the resume: the checkpoint's
+        # scene goes on, says a warning naming the key, and takes the file's place.
+        scene_file = os.path.join(part, "scene.toml")
+        kept = open(scene_file).read()
+        if stop == 45000:
+            open(scene_file, "w").write(kept.replace("avalanches = ", "avalanches = 1", 1))
         r = subprocess.run([silodem, "resume", part, "--quiet"], capture_output=True, text=True, timeout=600)
         check(r.returncode == 0, f"resume failed: {r.stderr}")
+        if stop == 45000:
+            check("protocol.avalanches" in r.stderr and "scene.toml.replaced" in r.stderr and
+                  os.path.exists(scene_file + ".replaced") and open(scene_file).read() == kept,
+                  f"an edited scene.toml was not named and replaced: {r.stderr}")
+        else:
+            check("warning" not in r.stderr and not os.path.exists(scene_file + ".replaced"),
+                  f"a plain resume warned about its scene.toml: {r.stderr}")
         b = open(os.path.join(part, "avalanches.csv")).read()
         check(a == b, f"resumed at {stop}: avalanche list differs from the uninterrupted one:\n" + a + "\n---\n" + b)
         s2 = json.load(open(os.path.join(part, "summary.json")))
@@ -357,6 +376,46 @@ def silo():
     r = subprocess.run([silodem, "resume", sig, "--quiet"], capture_output=True, text=True, timeout=600)
     check(r.returncode == 0, f"resume after SIGINT failed: {r.stderr}")
     check(open(os.path.join(sig, "avalanches.csv")).read() == a, "resume after SIGINT differs")
+
+    # A disk that fills up (a file-size limit stands in for it): the run fails with exit 1
+    # and a message naming the file, never a crash; the avalanches so far are kept; a
+    # checkpoint that does not fit leaves no half file and says so.
+    def small_disk(limit):
+        def apply():
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG, not death by signal
+            resource.setrlimit(resource.RLIMIT_FSIZE,
+                               (limit, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+        return apply
+    # Limits from a run stopped at step 45 000: its particles.h5 fits, its checkpoint (larger)
+    # does not, and the later snapshots of a full run do not either.
+    ref = os.path.join(work, "full_disk_reference")
+    shutil.rmtree(ref, ignore_errors=True)
+    r = run(["run", tiny_silo, "--quiet", "--stop-after-steps", "45000"], ref)
+    series = os.path.getsize(os.path.join(ref, "particles.h5"))
+    ckpt = os.path.getsize(os.path.join(ref, "checkpoint.h5"))
+    check(r.returncode == 0 and ckpt > series + 2000, f"reference for the full disk: {series} {ckpt}")
+    for what, args, limit in (("snapshot", [], series + 1000),
+                              ("checkpoint", ["--stop-after-steps", "45000"], (series + ckpt) // 2),
+                              ("ensemble", ["--replicas", "2"], series + 1000)):
+        out = os.path.join(work, f"full_disk_{what}")
+        shutil.rmtree(out, ignore_errors=True)
+        r = subprocess.run([silodem, "run", tiny_silo, "--quiet", "--out", out] + args,
+                           capture_output=True, text=True, timeout=600, preexec_fn=small_disk(limit))
+        check(r.returncode == 1 and "failed" in r.stderr and "HDF5-DIAG" not in r.stderr,
+              f"full disk at the {what}: exit {r.returncode}, {r.stderr[-600:]}")
+        check(not any(f.endswith(".tmp") for _, _, fs_ in os.walk(out) for f in fs_),
+              f"full disk at the {what}: a temporary file was left: {list(os.walk(out))}")
+        if what == "snapshot":
+            so_far = (open(os.path.join(out, "avalanches.csv")).read().splitlines()
+                      if os.path.exists(os.path.join(out, "avalanches.csv")) else [])
+            check("particles.h5" in r.stderr and len(so_far) >= 1 and
+                  so_far == a.splitlines()[:len(so_far)] and
+                  not os.path.exists(os.path.join(out, "summary.json")),
+                  f"full disk at a snapshot: {r.stderr[-400:]} {os.listdir(out)} {so_far}")
+        if what == "checkpoint":
+            check("there is no earlier checkpoint" in r.stderr and
+                  not os.path.exists(os.path.join(out, "checkpoint.h5")),
+                  f"full disk at the checkpoint: {r.stderr[-400:]} {os.listdir(out)}")
 
     # Silo input errors, before anything runs.
     for args, must in [(["--set", "scene.orifice_diameter=0.2"], "scene.orifice_diameter"),
@@ -815,6 +874,15 @@ def sweep():
     r = run(["sweep", sspec, "--jobs", "1", "--threads", "1"], share)
     check(r.returncode == 0 and "0 to run" in r.stderr and "warning" not in r.stderr,
           f"rerun on one thread ({r.returncode}): {r.stderr}")
+    # A member's summary.json cut short (a full disk, a crash of the machine): the rerun names
+    # the file and stops with exit 2, not an abort.
+    member = os.path.join(share, "points", "p0000", "r0", "summary.json")
+    whole = open(member).read()
+    open(member, "w").write(whole[:len(whole) // 2])
+    r = run(["sweep", sspec, "--quiet", "--jobs", "1", "--threads", "1"], share)
+    check(r.returncode == 2 and member in r.stderr and "not valid JSON" in r.stderr,
+          f"a damaged member summary ({r.returncode}): {r.stderr}")
+    open(member, "w").write(whole)
     own = []
     for rep, n in ((0, 3), (1, 2)):
         s = json.load(open(os.path.join(share, "points", "p0001", f"r{rep}", "summary.json")))
