@@ -69,8 +69,9 @@ SnapshotWriter::SnapshotWriter(std::string dir, std::string stem, bool append,
         "{}: not a snapshot series this run can continue (damaged?); move it away and resume "
         "again to start a new series from the checkpoint",
         h5_path());
-    H5Id f(H5Fopen(h5_path().c_str(), H5F_ACC_RDWR, H5P_DEFAULT), H5Fclose,
-           "HDF5: opening " + h5_path());
+    const hid_t opened = H5Fopen(h5_path().c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    if (opened < 0) throw std::runtime_error(damaged);
+    H5Id f(opened, H5Fclose, damaged);
     bool dropping = false;
     auto read_attribute = [&](hid_t g, const char* name, hid_t type, void* value) {
       if (H5Aexists(g, name) <= 0) throw std::runtime_error(damaged);

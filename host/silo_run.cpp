@@ -229,9 +229,16 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
   // continue the old checkpoint, and a sweep reads blowup.json as this run's failure.
   for (const char* stale : {"blowup.json", "blowup.h5", "blowup.xdmf"})
     fs::remove(fs::path(dir) / stale);
+  if (resumed && !fs::exists(fs::path(dir) / "particles.h5"))
+    std::fprintf(stderr,
+                 "silodem: warning: %s/particles.h5 is missing: the snapshot series starts anew "
+                 "at the checkpoint's step %ld (the snapshots before it are gone)\n",
+                 dir.c_str(), clock.resumed_from_step);
   if (!resumed) {
-    fs::remove(fs::path(dir) / "checkpoint.h5");
-    fs::remove(fs::path(dir) / "avalanches.csv");
+    // A fresh run (into a new directory, or one given --overwrite): an ensemble's record left
+    // there would make `resume DIR` continue that ensemble instead of this run.
+    for (const char* stale : {"checkpoint.h5", "avalanches.csv", "ensemble.json", "progress.json"})
+      fs::remove(fs::path(dir) / stale);
   }
   if (!resumed) write_run_scene(dir, scene.source, scene.resolved_toml);
   SnapshotWriter writer(dir, "particles", resumed, clock.resumed_from_step);

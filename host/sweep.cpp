@@ -649,6 +649,15 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
       pi3 = s.value("pi3", kNaN);
       be = s.value("backend", "");
       const auto a = read_avalanches(d / "avalanches.csv");
+      // The two files of one run must tell the same story: a list cut short (or replaced)
+      // would change the point's <s> without a trace.
+      const long listed =
+          std::count_if(a.begin(), a.end(), [](const Avalanche& v) { return v.counted; });
+      if (s.contains("n_avalanches") && s["n_avalanches"].get<long>() != listed)
+        throw SweepError(fmt::format(
+            "{}: {} counted avalanches, but its summary.json says {}: the run's files do not "
+            "match; rerun that point (remove {})",
+            (d / "avalanches.csv").string(), listed, s["n_avalanches"].get<long>(), d.string()));
       all.insert(all.end(), a.begin(), a.end());
     }
     const AvalancheStatistics st = statistics(all);

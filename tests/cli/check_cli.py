@@ -394,6 +394,22 @@ def silo():
     series = os.path.getsize(os.path.join(ref, "particles.h5"))
     ckpt = os.path.getsize(os.path.join(ref, "checkpoint.h5"))
     check(r.returncode == 0 and ckpt > series + 2000, f"reference for the full disk: {series} {ckpt}")
+    # A resume without its snapshot series says that the series starts anew.
+    os.remove(os.path.join(ref, "particles.h5"))
+    r = subprocess.run([silodem, "resume", ref, "--quiet"], capture_output=True, text=True, timeout=600)
+    check(r.returncode == 0 and "particles.h5 is missing" in r.stderr,
+          f"resume without particles.h5 ({r.returncode}): {r.stderr}")
+    # A single run with --overwrite over an ensemble's directory replaces its record, so that
+    # `resume` would continue this run, not the old ensemble.
+    ens_dir = os.path.join(work, "overwritten_ensemble")
+    shutil.rmtree(ens_dir, ignore_errors=True)
+    r = run(["run", tiny_silo, "--quiet", "--replicas", "2", "--stop-after-steps", "20000"], ens_dir)
+    check(r.returncode == 0 and os.path.exists(os.path.join(ens_dir, "ensemble.json")),
+          f"stopped ensemble ({r.returncode}): {r.stderr}")
+    r = run(["run", tiny_silo, "--quiet", "--overwrite", "--stop-after-steps", "20000"], ens_dir)
+    check(r.returncode == 0 and not os.path.exists(os.path.join(ens_dir, "ensemble.json")) and
+          os.path.exists(os.path.join(ens_dir, "checkpoint.h5")),
+          f"single run over an ensemble's directory: {r.stderr} {os.listdir(ens_dir)}")
     for what, args, limit in (("snapshot", [], series + 1000),
                               ("checkpoint", ["--stop-after-steps", "45000"], (series + ckpt) // 2),
                               ("ensemble", ["--replicas", "2"], series + 1000)):
@@ -883,6 +899,14 @@ def sweep():
     check(r.returncode == 2 and member in r.stderr and "not valid JSON" in r.stderr,
           f"a damaged member summary ({r.returncode}): {r.stderr}")
     open(member, "w").write(whole)
+    # Its avalanches.csv cut to one row: the table would pool a shorter list; it is refused.
+    listing = os.path.join(share, "points", "p0000", "r0", "avalanches.csv")
+    rows_text = open(listing).read()
+    open(listing, "w").write("".join(rows_text.splitlines(keepends=True)[:2]))
+    r = run(["sweep", sspec, "--quiet", "--jobs", "1", "--threads", "1"], share)
+    check(r.returncode == 2 and listing in r.stderr and "summary.json says" in r.stderr,
+          f"a member's cut avalanche list ({r.returncode}): {r.stderr}")
+    open(listing, "w").write(rows_text)
     own = []
     for rep, n in ((0, 3), (1, 2)):
         s = json.load(open(os.path.join(share, "points", "p0001", f"r{rep}", "summary.json")))
