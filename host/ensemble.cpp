@@ -443,89 +443,96 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
   // Stopping (a signal, or --stop-after-steps): a last checkpoint wave, then the end.
   bool stopping = false;
   int stop_signal = 0;
-  for (;;) {
-    long steps = std::numeric_limits<long>::max();
-    bool all_saved = true;
-    for (size_t q = 0; q < live.size(); ++q) {
-      const Member& me = m[live[q]];
-      if (me.done) {
-        sim.set_active(static_cast<int>(q), false);
-        continue;
+  // Whatever the coordinator meets (a progress file or blow-up report it cannot write, say)
+  // ends the ensemble as a failure: the replica threads must still be unwound and joined
+  // below, or their destructors would abort the process without a word.
+  try {
+    for (;;) {
+      long steps = std::numeric_limits<long>::max();
+      bool all_saved = true;
+      for (size_t q = 0; q < live.size(); ++q) {
+        const Member& me = m[live[q]];
+        if (me.done) {
+          sim.set_active(static_cast<int>(q), false);
+          continue;
+        }
+        steps = std::min(steps, me.remaining);
+        all_saved = all_saved && me.saved_wave == wave;
       }
-      steps = std::min(steps, me.remaining);
-      all_saved = all_saved && me.saved_wave == wave;
+      if (steps == std::numeric_limits<long>::max()) break;
+      if (stopping && all_saved) break;
+      if (!stopping && g_signal != 0) {
+        stop_signal = g_signal;
+        stopping = true;
+        ++wave;
+      }
+      long latest = 0;
+      for (size_t q = 0; q < live.size(); ++q)
+        latest = std::max(latest, sim.step_count(static_cast<int>(q)));
+      if (!stopping && options.stop_after_steps > 0 && latest >= options.stop_after_steps) {
+        stopping = true;
+        ++wave;
+      }
+      if (!stopping && options.checkpoint_every > 0 &&
+          std::chrono::duration<double>(Clock::now() - last_checkpoint).count() >=
+              options.checkpoint_every) {
+        last_checkpoint = Clock::now();
+        ++wave;
+      }
+      const auto c0 = Clock::now();
+      std::vector<ReplicaFailure> failed;
+      try {
+        ++advance_calls;
+        sim.advance(steps);
+      } catch (const ReplicaBlowUps& e) {
+        failed = e.failures;  // the others did every step
+      } catch (const BlowUpError& e) {
+        // An ensemble of one: the engine stopped at the check, as a single run does.
+        failed.push_back(failure_of(sim, e));
+      } catch (const std::exception& e) {
+        failure = e.what();
+        break;
+      }
+      compute_seconds += std::chrono::duration<double>(Clock::now() - c0).count();
+      // Each replica that blew up gets its report and stops; the ensemble goes on without it.
+      for (const ReplicaFailure& f : failed) {
+        const int k = live[static_cast<size_t>(f.replica)];
+        Member& me = m[k];
+        // Its thread waits for its turn: the protocol is whole and not in use.
+        write_avalanches_so_far(me.dir, *me.proto);
+        report_replica_blow_up(me.dir, f, quiet);
+        me.blown_up = true;
+        me.error = f.message;
+        if (!me.done) baton.hand_to(k);
+      }
+      for (size_t q = 0; q < live.size(); ++q) {
+        Member& me = m[live[q]];
+        if (me.done) continue;
+        me.remaining -= steps;
+        me.particle_steps += static_cast<double>(steps) * sim.grain_count(static_cast<int>(q));
+      }
+      for (int k : live)
+        if (!m[k].done && m[k].remaining == 0) serve(k);
+      if (std::chrono::duration<double>(Clock::now() - last_report).count() >=
+          options.base.progress_interval) {
+        last_report = Clock::now();
+        const nlohmann::json p = progress();
+        // Also when quiet: a sweep driver reads it to report on an ensemble that runs for hours.
+        write_json_atomically(progress_path.string(), p);
+        if (!quiet && json_progress) std::fprintf(stderr, "%s\n", p.dump().c_str());
+        if (!quiet && !json_progress)
+          std::fprintf(stderr,
+                       "  ensemble %ld/%zu done  avalanches %ld/%ld  step %ld  %.3g "
+                       "particle-steps/s\n",
+                       p["replicas_done"].get<long>(), live.size(), p["avalanches"].get<long>(),
+                       total_target, sim.ensemble_step_count(),
+                       p["particle_steps_per_second"].get<double>());
+      }
     }
-    if (steps == std::numeric_limits<long>::max()) break;
-    if (stopping && all_saved) break;
-    if (!stopping && g_signal != 0) {
-      stop_signal = g_signal;
-      stopping = true;
-      ++wave;
-    }
-    long latest = 0;
-    for (size_t q = 0; q < live.size(); ++q)
-      latest = std::max(latest, sim.step_count(static_cast<int>(q)));
-    if (!stopping && options.stop_after_steps > 0 && latest >= options.stop_after_steps) {
-      stopping = true;
-      ++wave;
-    }
-    if (!stopping && options.checkpoint_every > 0 &&
-        std::chrono::duration<double>(Clock::now() - last_checkpoint).count() >=
-            options.checkpoint_every) {
-      last_checkpoint = Clock::now();
-      ++wave;
-    }
-    const auto c0 = Clock::now();
-    std::vector<ReplicaFailure> failed;
-    try {
-      ++advance_calls;
-      sim.advance(steps);
-    } catch (const ReplicaBlowUps& e) {
-      failed = e.failures;  // the others did every step
-    } catch (const BlowUpError& e) {
-      // An ensemble of one: the engine stopped at the check, as a single run does.
-      failed.push_back(failure_of(sim, e));
-    } catch (const std::exception& e) {
-      failure = e.what();
-      break;
-    }
-    compute_seconds += std::chrono::duration<double>(Clock::now() - c0).count();
-    // Each replica that blew up gets its report and stops; the ensemble goes on without it.
-    for (const ReplicaFailure& f : failed) {
-      const int k = live[static_cast<size_t>(f.replica)];
-      Member& me = m[k];
-      // Its thread waits for its turn: the protocol is whole and not in use.
-      write_avalanches_so_far(me.dir, *me.proto);
-      report_replica_blow_up(me.dir, f, quiet);
-      me.blown_up = true;
-      me.error = f.message;
-      if (!me.done) baton.hand_to(k);
-    }
-    for (size_t q = 0; q < live.size(); ++q) {
-      Member& me = m[live[q]];
-      if (me.done) continue;
-      me.remaining -= steps;
-      me.particle_steps += static_cast<double>(steps) * sim.grain_count(static_cast<int>(q));
-    }
-    for (int k : live)
-      if (!m[k].done && m[k].remaining == 0) serve(k);
-    if (std::chrono::duration<double>(Clock::now() - last_report).count() >=
-        options.base.progress_interval) {
-      last_report = Clock::now();
-      const nlohmann::json p = progress();
-      // Also when quiet: a sweep driver reads it to report on an ensemble that runs for hours.
-      write_json_atomically(progress_path.string(), p);
-      if (!quiet && json_progress) std::fprintf(stderr, "%s\n", p.dump().c_str());
-      if (!quiet && !json_progress)
-        std::fprintf(stderr,
-                     "  ensemble %ld/%zu done  avalanches %ld/%ld  step %ld  %.3g "
-                     "particle-steps/s\n",
-                     p["replicas_done"].get<long>(), live.size(), p["avalanches"].get<long>(),
-                     total_target, sim.ensemble_step_count(),
-                     p["particle_steps_per_second"].get<double>());
-    }
+    write_json_atomically(progress_path.string(), progress());
+  } catch (const std::exception& e) {
+    failure = e.what();
   }
-  write_json_atomically(progress_path.string(), progress());
   // Whatever is still running is unwound: it ends at its next turn.
   abort = true;
   for (int k : live)

@@ -149,6 +149,8 @@ void save_silo_checkpoint(const std::string& dir, const Scene& scene, const Simu
   c.meta["driver"] = {{"wall_seconds", wall_seconds}};
   c.engine = sim.save_state(dev.replica());
   write_checkpoint((fs::path(dir) / "checkpoint.h5").string(), c);
+  // The same avalanches readable without the checkpoint.
+  write_avalanches_so_far(dir, proto);
 }
 
 nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
@@ -330,7 +332,6 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
       if (!more) break;
       if (g_signal != 0) {
         save_silo_checkpoint(dir, scene, sim, dev, proto, clock.wall());
-        write_avalanches_so_far(dir, proto);  // readable without the checkpoint
         const int sig = g_signal;
         std::fprintf(stderr,
                      "silodem: interrupted (signal %d) at t = %.6g s; checkpoint written to %s; "
@@ -346,7 +347,6 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
       }
       if (options.stop_after_steps > 0 && sim.step_count() >= options.stop_after_steps) {
         save_silo_checkpoint(dir, scene, sim, dev, proto, clock.wall());
-        write_avalanches_so_far(dir, proto);
         if (!quiet)
           std::fprintf(
               stderr,

@@ -26,7 +26,8 @@ class Protocol;
 class SnapshotWriter;
 struct PreparedSilo;
 // DIR/checkpoint.h5: everything to continue the device's replica alone (silodem resume DIR) or
-// in an ensemble (silodem ensemble DIR ...), bitwise.
+// in an ensemble (silodem ensemble DIR ...), bitwise; and DIR/avalanches.csv with the
+// avalanches so far.
 void save_silo_checkpoint(const std::string& dir, const Scene& scene, const Simulation& sim,
                           const SiloDevice& dev, const Protocol& proto, double wall_seconds);
 // The outputs of a silo run that has ended (or stopped early, `error`): the final snapshot,

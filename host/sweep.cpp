@@ -862,9 +862,22 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
                 {"--quiet", "--checkpoint-every", fmt::format("{}", o.checkpoint_every)});
     const std::string log = (d / "run.log").string();
     const std::string nthreads = std::to_string(threads);
+    // Until execv the child runs the sweep's own signal handler, which only sets a flag in
+    // its copy: a SIGTERM forwarded in that window would be lost and the run go on to its
+    // end. So the signals wait, blocked, until the child has its default handlers back.
+    sigset_t stop_signals, before;
+    sigemptyset(&stop_signals);
+    sigaddset(&stop_signals, SIGINT);
+    sigaddset(&stop_signals, SIGTERM);
+    sigprocmask(SIG_BLOCK, &stop_signals, &before);
     const pid_t pid = fork();
+    if (pid != 0) sigprocmask(SIG_SETMASK, &before, nullptr);
     if (pid < 0) throw std::runtime_error("fork failed");
     if (pid == 0) {
+      std::signal(SIGINT, SIG_DFL);
+      std::signal(SIGTERM, SIG_DFL);
+      if (g_sweep_signal != 0) _exit(128 + g_sweep_signal);
+      sigprocmask(SIG_SETMASK, &before, nullptr);  // a pending one now ends the child
       // A run must not outlive its sweep: if the driver dies, the run checkpoints and stops.
       prctl(PR_SET_PDEATHSIG, SIGTERM);
       if (getppid() != parent) _exit(143);

@@ -410,6 +410,14 @@ def silo():
     check(r.returncode == 0 and not os.path.exists(os.path.join(ens_dir, "ensemble.json")) and
           os.path.exists(os.path.join(ens_dir, "checkpoint.h5")),
           f"single run over an ensemble's directory: {r.stderr} {os.listdir(ens_dir)}")
+    # The ensemble's own progress.json cannot be written (a directory in the way of its
+    # temporary): the ensemble fails with exit 1 and the reason, not an abort.
+    blocked = os.path.join(work, "ensemble_progress_blocked")
+    shutil.rmtree(blocked, ignore_errors=True)
+    os.makedirs(os.path.join(blocked, "progress.json.tmp"))
+    r = run(["run", tiny_silo, "--quiet", "--replicas", "2"], blocked)
+    check(r.returncode == 1 and "progress.json" in r.stderr and "ensemble failed" in r.stderr,
+          f"ensemble whose progress cannot be written ({r.returncode}): {r.stderr}")
     for what, args, limit in (("snapshot", [], series + 1000),
                               ("checkpoint", ["--stop-after-steps", "45000"], (series + ckpt) // 2),
                               ("ensemble", ["--replicas", "2"], series + 1000)):
