@@ -18,6 +18,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// As silodem's main does, before any HDF5 call: the file whose close fails below stays
+// registered with HDF5 1.10, and its exit handler would crash on it after the tests passed.
+const int kNoHdf5ExitHandler = (H5dont_atexit(), 0);
+
 TEST(Output, SnapshotsAreOrderedByIdAndIndexedByXdmf) {
   const fs::path dir = fs::temp_directory_path() / "silodem_output_test";
   fs::remove_all(dir);
