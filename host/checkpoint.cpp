@@ -155,7 +155,8 @@ void write_checkpoint(const std::string& path, const Checkpoint& c) {
     write_checkpoint_file(tmp, c);
     // On disk before it replaces the last good checkpoint.
     sync_file(tmp);
-  } catch (const std::runtime_error& e) {
+    fs::rename(tmp, path);
+  } catch (const std::exception& e) {
     std::error_code ec;
     fs::remove(tmp, ec);
     throw std::runtime_error(fmt::format(
@@ -164,7 +165,6 @@ void write_checkpoint(const std::string& path, const Checkpoint& c) {
             ? "the earlier " + path + " is as it was: `silodem resume` continues from it"
             : "there is no earlier checkpoint"));
   }
-  fs::rename(tmp, path);
 }
 
 Checkpoint read_checkpoint(const std::string& path) {

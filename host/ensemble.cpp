@@ -217,7 +217,6 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     if (me.restored) {
       const Checkpoint c = read_checkpoint((dir / "checkpoint.h5").string());
       me.scene = parse_scene(c.scene_toml, c.scene_source, me.dir);
-      if (me.scene.is_silo) reconcile_run_scene(me.dir, me.scene);
     }
     if (!me.scene.is_silo)
       throw std::invalid_argument(
@@ -311,6 +310,8 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
       write_text_atomically((fs::path(me.dir) / "scene.toml").string(), me.scene.resolved_toml);
       sim.enable_silo(silo_planes(me.scene.silo.geometry), r);
     }
+    // Only now, with the ensemble's checks passed, may a member's scene.toml be put aside.
+    if (me.restored) reconcile_run_scene(me.dir, me.scene);
     me.writer =
         std::make_unique<SnapshotWriter>(me.dir, "particles", me.restored, me.resumed_from_step);
     me.dev = std::make_unique<SiloDevice>(sim, me.scene.silo, r, [&, k](long steps) {
@@ -440,6 +441,18 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                           {"particle_steps_per_second", psteps / std::max(compute_seconds, 1e-12)},
                           {"host", host_accounting()}};
   };
+  // A report, not a result: one that cannot be written is said once and the ensemble goes on
+  // (its checkpoints and outputs, which matter, fail loudly on their own).
+  bool progress_warned = false;
+  auto write_progress = [&](const nlohmann::json& p) {
+    try {
+      write_json_atomically(progress_path.string(), p);
+    } catch (const std::runtime_error& e) {
+      if (!progress_warned)
+        std::fprintf(stderr, "silodem: warning: %s; the ensemble goes on without it\n", e.what());
+      progress_warned = true;
+    }
+  };
   // Stopping (a signal, or --stop-after-steps): a last checkpoint wave, then the end.
   bool stopping = false;
   int stop_signal = 0;
@@ -518,7 +531,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
         last_report = Clock::now();
         const nlohmann::json p = progress();
         // Also when quiet: a sweep driver reads it to report on an ensemble that runs for hours.
-        write_json_atomically(progress_path.string(), p);
+        write_progress(p);
         if (!quiet && json_progress) std::fprintf(stderr, "%s\n", p.dump().c_str());
         if (!quiet && !json_progress)
           std::fprintf(stderr,
@@ -529,7 +542,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                        p["particle_steps_per_second"].get<double>());
       }
     }
-    write_json_atomically(progress_path.string(), progress());
+    write_progress(progress());
   } catch (const std::exception& e) {
     failure = e.what();
   }

@@ -30,6 +30,7 @@ class H5Id {
   operator hid_t() const { return id_; }
   // Closes now; throws std::runtime_error("<what>: closing failed") if HDF5 could not finish.
   void close() {
+    if (id_ < 0) return;
     const herr_t e = closer_(id_);
     id_ = -1;
     if (e < 0) throw std::runtime_error(what_ + ": closing failed (data not written)");

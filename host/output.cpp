@@ -65,49 +65,23 @@ SnapshotWriter::SnapshotWriter(std::string dir, std::string stem, bool append,
   fs::create_directories(dir_);
   H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
   if (append && fs::exists(h5_path())) {
-    const std::string damaged = fmt::format(
-        "{}: not a snapshot series this run can continue (damaged?); move it away and resume "
-        "again to start a new series from the checkpoint",
-        h5_path());
-    const hid_t opened = H5Fopen(h5_path().c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
-    if (opened < 0) throw std::runtime_error(damaged);
-    H5Id f(opened, H5Fclose, damaged);
-    bool dropping = false;
-    auto read_attribute = [&](hid_t g, const char* name, hid_t type, void* value) {
-      if (H5Aexists(g, name) <= 0) throw std::runtime_error(damaged);
-      H5Id at(H5Aopen(g, name, H5P_DEFAULT), H5Aclose, damaged);
-      if (H5Aread(at, type, value) < 0) throw std::runtime_error(damaged);
-      at.close();
-    };
-    for (int k = 0;; ++k) {
-      const std::string name = "/snapshots/" + std::to_string(k);
-      if (H5Lexists(f, "/snapshots", H5P_DEFAULT) <= 0) throw std::runtime_error(damaged);
-      if (H5Lexists(f, name.c_str(), H5P_DEFAULT) <= 0) break;
-      std::int64_t step = 0;
-      double t = 0;
-      hssize_t n = -1;
-      {
-        H5Id g(H5Gopen2(f, name.c_str(), H5P_DEFAULT), H5Gclose, damaged);
-        read_attribute(g, "step", H5T_NATIVE_INT64, &step);
-        dropping = dropping || step > keep_through_step;
-        if (!dropping) {
-          read_attribute(g, "time", H5T_NATIVE_DOUBLE, &t);
-          if (H5Lexists(g, "id", H5P_DEFAULT) <= 0) throw std::runtime_error(damaged);
-          H5Id d(H5Dopen2(g, "id", H5P_DEFAULT), H5Dclose, damaged);
-          H5Id sp(H5Dget_space(d), H5Sclose, damaged);
-          n = H5Sget_simple_extent_npoints(sp);
-          if (n < 0) throw std::runtime_error(damaged);
-        }
-      }
-      if (dropping) {
-        check(H5Ldelete(f, name.c_str(), H5P_DEFAULT), "dropping " + name);
-        continue;
-      }
-      entries_.push_back({k, t, static_cast<std::size_t>(n), step});
+    try {
+      read_series(keep_through_step);
+      write_xdmf();
+      return;
+    } catch (const std::runtime_error& e) {
+      // A series this run cannot go on with (cut by a failed write, or held open by another
+      // program) is kept aside, not thrown away, and a new one starts at the checkpoint.
+      entries_.clear();
+      const std::string aside = h5_path() + ".unreadable";
+      std::error_code ec;
+      fs::rename(h5_path(), aside, ec);
+      if (ec) throw;
+      std::fprintf(stderr,
+                   "silodem: warning: %s; it is kept as %s and the snapshot series starts anew "
+                   "at the checkpoint\n",
+                   e.what(), aside.c_str());
     }
-    f.close();
-    write_xdmf();
-    return;
   }
   try {
     H5Id f(H5Fcreate(h5_path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
@@ -120,6 +94,49 @@ SnapshotWriter::SnapshotWriter(std::string dir, std::string stem, bool append,
     throw std::runtime_error(e.what() + write_failure_hint(h5_path()));
   }
   write_xdmf();
+}
+
+void SnapshotWriter::read_series(std::int64_t keep_through_step) {
+  const std::string damaged = fmt::format(
+      "{} cannot be continued (cut short by a failed write, or open in another program?)",
+      h5_path());
+  const hid_t opened = H5Fopen(h5_path().c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+  if (opened < 0) throw std::runtime_error(damaged);
+  H5Id f(opened, H5Fclose, damaged);
+  bool dropping = false;
+  auto read_attribute = [&](hid_t g, const char* name, hid_t type, void* value) {
+    if (H5Aexists(g, name) <= 0) throw std::runtime_error(damaged);
+    H5Id at(H5Aopen(g, name, H5P_DEFAULT), H5Aclose, damaged);
+    if (H5Aread(at, type, value) < 0) throw std::runtime_error(damaged);
+    at.close();
+  };
+  for (int k = 0;; ++k) {
+    const std::string name = "/snapshots/" + std::to_string(k);
+    if (H5Lexists(f, "/snapshots", H5P_DEFAULT) <= 0) throw std::runtime_error(damaged);
+    if (H5Lexists(f, name.c_str(), H5P_DEFAULT) <= 0) break;
+    std::int64_t step = 0;
+    double t = 0;
+    hssize_t n = -1;
+    {
+      H5Id g(H5Gopen2(f, name.c_str(), H5P_DEFAULT), H5Gclose, damaged);
+      read_attribute(g, "step", H5T_NATIVE_INT64, &step);
+      dropping = dropping || step > keep_through_step;
+      if (!dropping) {
+        read_attribute(g, "time", H5T_NATIVE_DOUBLE, &t);
+        if (H5Lexists(g, "id", H5P_DEFAULT) <= 0) throw std::runtime_error(damaged);
+        H5Id d(H5Dopen2(g, "id", H5P_DEFAULT), H5Dclose, damaged);
+        H5Id sp(H5Dget_space(d), H5Sclose, damaged);
+        n = H5Sget_simple_extent_npoints(sp);
+        if (n < 0) throw std::runtime_error(damaged);
+      }
+    }
+    if (dropping) {
+      check(H5Ldelete(f, name.c_str(), H5P_DEFAULT), "dropping " + name);
+      continue;
+    }
+    entries_.push_back({k, t, static_cast<std::size_t>(n), step});
+  }
+  f.close();
 }
 
 std::string SnapshotWriter::h5_path() const {
@@ -294,8 +311,7 @@ void sync_file(const std::string& path) {
   if (fd < 0 || ::fsync(fd) != 0) {
     const std::string why = std::strerror(errno);
     if (fd >= 0) ::close(fd);
-    throw std::runtime_error(
-        fmt::format("syncing {} to disk failed: {}{}", path, why, write_failure_hint(path)));
+    throw std::runtime_error(fmt::format("syncing to disk failed: {}", why));
   }
   ::close(fd);
 }

@@ -37,6 +37,9 @@ class SnapshotWriter {
     std::int64_t step;
   };
   void write_xdmf() const;
+  // The series of an existing file, through keep_through_step (later snapshots dropped).
+  // Throws std::runtime_error when the file cannot be continued.
+  void read_series(std::int64_t keep_through_step);
   std::string dir_, stem_;
   std::vector<Entry> entries_;
 };
@@ -67,7 +70,7 @@ std::string write_failure_hint(const std::string& path);
 
 // fsync of a finished file, before it is renamed over an older one that it replaces: a crash
 // after the rename must not leave an empty file in place of a good one. Throws
-// std::runtime_error naming the path.
+// std::runtime_error with the system's reason (the caller names the file).
 void sync_file(const std::string& path);
 
 // A failed write leaves no temporary file behind and throws std::runtime_error naming the path

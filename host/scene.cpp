@@ -885,7 +885,8 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
   // The record (and a resumed run) must find the recommendation and the grains from anywhere.
   if (!sc.run.recommendation.empty())
     if (toml::table* run = root["run"].as_table())
-      run->insert_or_assign("recommendation", fs::absolute(sc.run.recommendation).string());
+      run->insert_or_assign("recommendation",
+                            fs::absolute(sc.run.recommendation).lexically_normal().string());
   if (toml::table* scene_table = root["scene"].as_table())
     if (auto file = (*scene_table)["grains_file"].value<std::string>()) {
       fs::path p = *file;

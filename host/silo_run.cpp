@@ -95,15 +95,22 @@ std::string avalanches_csv(const std::vector<Avalanche>& all) {
 
 void reconcile_run_scene(const std::string& dir, const Scene& checkpoint_scene) {
   const fs::path file = fs::path(dir) / "scene.toml";
-  if (fs::exists(file)) {
+  std::error_code ec;
+  // The run was read from this very file (silodem run DIR/scene.toml --out DIR): it is the
+  // user's input, which a run never writes over (with --set it differs from the checkpoint).
+  const bool own_input = fs::exists(file, ec) && fs::exists(checkpoint_scene.source, ec) &&
+                         fs::equivalent(file, checkpoint_scene.source, ec);
+  if (fs::exists(file, ec)) {
     std::vector<std::string> keys;
     try {
       std::ifstream in(file);
       std::stringstream text;
       text << in.rdbuf();
-      // Resolved as the run resolved its own: paths inside made absolute.
-      keys = differing_scene_keys(parse_scene(text.str(), file.string(), dir).resolved_toml,
-                                  checkpoint_scene.resolved_toml);
+      // Resolved as the run resolved its own: paths inside made absolute from the same base.
+      keys = differing_scene_keys(
+          parse_scene(text.str(), file.string(), fs::absolute(dir).lexically_normal().string())
+              .resolved_toml,
+          checkpoint_scene.resolved_toml);
     } catch (const std::invalid_argument& e) {
       keys = {fmt::format("(the whole file: {})", e.what())};
     }
@@ -111,6 +118,14 @@ void reconcile_run_scene(const std::string& dir, const Scene& checkpoint_scene) 
     std::string listed;
     for (size_t k = 0; k < keys.size() && k < 6; ++k) listed += (k ? ", " : "") + keys[k];
     if (keys.size() > 6) listed += fmt::format(" and {} more", keys.size() - 6);
+    if (own_input) {
+      std::fprintf(stderr,
+                   "silodem: note: %s, the file this run was read from, differs from the scene "
+                   "in its checkpoint (in %s: --set, or an edit since); the resume goes on with "
+                   "the checkpoint's scene and leaves the file as it is\n",
+                   file.c_str(), listed.c_str());
+      return;
+    }
     std::fprintf(stderr,
                  "silodem: warning: %s is not the scene of the checkpoint in %s (it differs in "
                  "%s): the resume goes on with the checkpoint's scene, written to %s; the file "

@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <toml++/toml.h>
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cmath>

@@ -15,7 +15,7 @@ mkdir -p "$final"
 # compiled in); here that tree is this copy, wherever it lies.
 if [ -f .carry/source_dir ]; then
   src=$(cat .carry/source_dir)
-  if [ ! -e "$src/silo/scenes/quasi2d.toml" ] && [ "$src" != "$PWD" ]; then
+  if [ -n "$src" ] && [ ! -e "$src" ] && [ "$src" != "$PWD" ]; then
     mkdir -p "$(dirname "$src")" && ln -sfn "$PWD" "$src"
   fi
 fi

@@ -399,6 +399,32 @@ def silo():
     r = subprocess.run([silodem, "resume", ref, "--quiet"], capture_output=True, text=True, timeout=600)
     check(r.returncode == 0 and "particles.h5 is missing" in r.stderr,
           f"resume without particles.h5 ({r.returncode}): {r.stderr}")
+    # A series cut short (as a failed write leaves it) is kept aside and a new one starts.
+    cutdir = os.path.join(work, "cut_series")
+    shutil.rmtree(cutdir, ignore_errors=True)
+    r = run(["run", tiny_silo, "--quiet", "--stop-after-steps", "45000"], cutdir)
+    h5 = os.path.join(cutdir, "particles.h5")
+    data = open(h5, "rb").read()
+    open(h5, "wb").write(data[:len(data) // 2])
+    r = subprocess.run([silodem, "resume", cutdir, "--quiet"], capture_output=True, text=True, timeout=600)
+    check(r.returncode == 0 and "particles.h5.unreadable" in r.stderr and
+          os.path.exists(h5 + ".unreadable") and
+          open(os.path.join(cutdir, "avalanches.csv")).read() == a,
+          f"resume with a cut series ({r.returncode}): {r.stderr}")
+    # A run read from DIR/scene.toml itself, with --set: its resume leaves that file alone
+    # (the user's input) and says how the checkpoint's scene differs.
+    own = os.path.join(work, "own_scene")
+    shutil.rmtree(own, ignore_errors=True)
+    os.makedirs(own)
+    shutil.copy(tiny_silo, os.path.join(own, "scene.toml"))
+    mine = open(os.path.join(own, "scene.toml")).read()
+    r = run(["run", os.path.join(own, "scene.toml"), "--quiet", "--stop-after-steps", "20000",
+             "--set", "protocol.avalanches=3"], own)
+    r = subprocess.run([silodem, "resume", own, "--quiet"], capture_output=True, text=True, timeout=600)
+    check(r.returncode == 0 and "note:" in r.stderr and "protocol.avalanches" in r.stderr and
+          "warning" not in r.stderr and open(os.path.join(own, "scene.toml")).read() == mine and
+          not os.path.exists(os.path.join(own, "scene.toml.replaced")),
+          f"resume of a run read from its own scene.toml ({r.returncode}): {r.stderr}")
     # A single run with --overwrite over an ensemble's directory replaces its record, so that
     # `resume` would continue this run, not the old ensemble.
     ens_dir = os.path.join(work, "overwritten_ensemble")
@@ -411,12 +437,13 @@ def silo():
           os.path.exists(os.path.join(ens_dir, "checkpoint.h5")),
           f"single run over an ensemble's directory: {r.stderr} {os.listdir(ens_dir)}")
     # The ensemble's own progress.json cannot be written (a directory in the way of its
-    # temporary): the ensemble fails with exit 1 and the reason, not an abort.
+    # temporary): a report, not a result: said once, and the ensemble runs to its end.
     blocked = os.path.join(work, "ensemble_progress_blocked")
     shutil.rmtree(blocked, ignore_errors=True)
-    os.makedirs(os.path.join(blocked, "progress.json.tmp"))
+    os.makedirs(os.path.join(blocked, "progress.json.tmp", "in_the_way"))
     r = run(["run", tiny_silo, "--quiet", "--replicas", "2"], blocked)
-    check(r.returncode == 1 and "progress.json" in r.stderr and "ensemble failed" in r.stderr,
+    check(r.returncode == 0 and r.stderr.count("progress.json") == 1 and
+          all(os.path.exists(os.path.join(blocked, f"replica_00{k}", "summary.json")) for k in (0, 1)),
           f"ensemble whose progress cannot be written ({r.returncode}): {r.stderr}")
     for what, args, limit in (("snapshot", [], series + 1000),
                               ("checkpoint", ["--stop-after-steps", "45000"], (series + ckpt) // 2),
