@@ -863,6 +863,23 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
                 {"--quiet", "--checkpoint-every", fmt::format("{}", o.checkpoint_every)});
     const std::string log = (d / "run.log").string();
     const std::string nthreads = std::to_string(threads);
+    // Everything the child needs is made here: between fork and exec the child of a
+    // multithreaded parent may only make async-signal-safe calls (no malloc, no setenv).
+    std::vector<std::string> env;
+    bool bind_given = false;
+    for (char** e = environ; *e != nullptr; ++e) {
+      const std::string v = *e;
+      if (v.rfind("OMP_NUM_THREADS=", 0) == 0) continue;
+      bind_given = bind_given || v.rfind("OMP_PROC_BIND=", 0) == 0;
+      env.push_back(v);
+    }
+    env.push_back("OMP_NUM_THREADS=" + nthreads);
+    if (!bind_given) env.push_back("OMP_PROC_BIND=false");
+    std::vector<char*> envp, argv;
+    for (std::string& v : env) envp.push_back(v.data());
+    envp.push_back(nullptr);
+    for (std::string& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
     // Until execv the child runs the sweep's own signal handler, which only sets a flag in
     // its copy: a SIGTERM forwarded in that window would be lost and the run go on to its
     // end. So the signals wait, blocked, until the child has its default handlers back.
@@ -888,12 +905,7 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
         dup2(fd, 2);
         close(fd);
       }
-      setenv("OMP_NUM_THREADS", nthreads.c_str(), 1);
-      if (!getenv("OMP_PROC_BIND")) setenv("OMP_PROC_BIND", "false", 1);
-      std::vector<char*> argv;
-      for (std::string& a : args) argv.push_back(a.data());
-      argv.push_back(nullptr);
-      execv(o.self.c_str(), argv.data());
+      execve(o.self.c_str(), argv.data(), envp.data());
       _exit(127);
     }
     running[pid] = task;
