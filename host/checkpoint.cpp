@@ -34,15 +34,7 @@ hid_t h5type<int>() {
 
 template <class T>
 void put(hid_t f, const char* name, const std::vector<T>& v) {
-  const hsize_t n = v.size();
-  const std::string what = std::string("checkpoint: ") + name;
-  H5Id space(H5Screate_simple(1, &n, nullptr), H5Sclose, what);
-  H5Id d(H5Dcreate2(f, name, h5type<T>(), space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose,
-         what);
-  if (n > 0 && H5Dwrite(d, h5type<T>(), H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) < 0)
-    throw std::runtime_error(std::string("checkpoint: writing ") + name + " failed");
-  d.close();
-  space.close();
+  write_h5_dataset(f, name, h5type<T>(), v.data(), v.size());
 }
 
 template <class T>
@@ -59,15 +51,7 @@ std::vector<T> get(hid_t f, const char* name) {
 }
 
 void put_text(hid_t f, const char* name, const std::string& s) {
-  const hsize_t n = s.size();
-  const std::string what = std::string("checkpoint: ") + name;
-  H5Id space(H5Screate_simple(1, &n, nullptr), H5Sclose, what);
-  H5Id d(H5Dcreate2(f, name, H5T_NATIVE_CHAR, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
-         H5Dclose, what);
-  if (n > 0 && H5Dwrite(d, H5T_NATIVE_CHAR, H5S_ALL, H5S_ALL, H5P_DEFAULT, s.data()) < 0)
-    throw std::runtime_error(std::string("checkpoint: writing ") + name + " failed");
-  d.close();
-  space.close();
+  write_h5_dataset(f, name, H5T_NATIVE_CHAR, s.data(), s.size());
 }
 
 std::string get_text(hid_t f, const char* name) {

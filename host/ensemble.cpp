@@ -110,10 +110,6 @@ long blown_up_count(const std::vector<Member>& m) {
   return std::count_if(m.begin(), m.end(), [](const Member& x) { return x.blown_up; });
 }
 
-nlohmann::json read_json(const fs::path& p) {
-  return read_json_file(p.string());
-}
-
 }  // namespace
 
 std::vector<std::vector<std::string>> replica_overrides(const std::string& base_toml,
@@ -202,12 +198,12 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
     // Blown up in an earlier session: rerunning it would replay the same blow-up.
     if (resume && fs::exists(dir / "blowup.json") && !fs::exists(dir / "summary.json")) {
       me.finished_before = me.done = me.blown_up = true;
-      me.error = read_json(dir / "blowup.json").value("message", std::string("blew up"));
+      me.error = read_json_file(dir / "blowup.json").value("message", std::string("blew up"));
       continue;
     }
     if (resume && fs::exists(dir / "summary.json")) {
       me.finished_before = me.done = true;
-      me.summary = read_json(dir / "summary.json");
+      me.summary = read_json_file(dir / "summary.json");
       if (!me.summary.value("complete", false))
         me.error = me.summary.value("stop_reason", std::string("stopped early"));
       continue;
@@ -685,7 +681,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
 
 int resume_silo_ensemble(const std::string& dir, const SiloRunOptions& options) {
   const fs::path record = fs::path(dir) / "ensemble.json";
-  const nlohmann::json e = read_json(record);
+  const nlohmann::json e = read_json_file(record);
   std::vector<EnsembleMember> members;
   for (const nlohmann::json& j : e.at("members")) {
     EnsembleMember mb;

@@ -42,4 +42,19 @@ class H5Id {
   std::string what_;
 };
 
+// One dataset of `rows` x `cols` elements of `type` (cols = 1: one-dimensional) at `where`,
+// written and closed, each step checked. Errors name the dataset; the caller adds the file.
+inline void write_h5_dataset(hid_t where, const std::string& name, hid_t type, const void* data,
+                             hsize_t rows, hsize_t cols = 1) {
+  const hsize_t dims[2] = {rows, cols};
+  const std::string what = "dataset " + name;
+  H5Id space(H5Screate_simple(cols > 1 ? 2 : 1, dims, nullptr), H5Sclose, what);
+  H5Id d(H5Dcreate2(where, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+         H5Dclose, what);
+  if (rows > 0 && H5Dwrite(d, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
+    throw std::runtime_error(what + ": writing failed");
+  d.close();
+  space.close();
+}
+
 }  // namespace silodem

@@ -30,17 +30,6 @@ void check(herr_t e, const std::string& what) {
   if (e < 0) throw std::runtime_error("HDF5: " + what + " failed");
 }
 
-void dataset(hid_t group, const char* name, hid_t type, const void* data, hsize_t rows,
-             hsize_t cols) {
-  const hsize_t dims[2] = {rows, cols};
-  H5Id space(H5Screate_simple(cols > 1 ? 2 : 1, dims, nullptr), H5Sclose, "HDF5: H5Screate");
-  H5Id d(H5Dcreate2(group, name, type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose,
-         std::string("HDF5: dataset ") + name);
-  if (rows > 0) check(H5Dwrite(d, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data), name);
-  d.close();
-  space.close();
-}
-
 void attribute(hid_t obj, const char* name, hid_t type, const void* value) {
   H5Id space(H5Screate(H5S_SCALAR), H5Sclose, "HDF5: H5Screate");
   H5Id a(H5Acreate2(obj, name, type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
@@ -169,12 +158,12 @@ int SnapshotWriter::write(const GrainSnapshot& s, const std::vector<ContactRecor
            "HDF5: " + name);
     attribute(g, "time", H5T_NATIVE_DOUBLE, &s.time);
     attribute(g, "step", H5T_NATIVE_INT64, &s.step);
-    dataset(g, "id", H5T_NATIVE_INT64, id.data(), n, 1);
-    dataset(g, "radius", H5T_NATIVE_DOUBLE, radius.data(), n, 1);
-    dataset(g, "position", H5T_NATIVE_DOUBLE, flatten(s.position, order).data(), n, 3);
-    dataset(g, "velocity", H5T_NATIVE_DOUBLE, flatten(s.velocity, order).data(), n, 3);
-    dataset(g, "angular_velocity", H5T_NATIVE_DOUBLE, flatten(s.angular_velocity, order).data(), n,
-            3);
+    write_h5_dataset(g, "id", H5T_NATIVE_INT64, id.data(), n, 1);
+    write_h5_dataset(g, "radius", H5T_NATIVE_DOUBLE, radius.data(), n, 1);
+    write_h5_dataset(g, "position", H5T_NATIVE_DOUBLE, flatten(s.position, order).data(), n, 3);
+    write_h5_dataset(g, "velocity", H5T_NATIVE_DOUBLE, flatten(s.velocity, order).data(), n, 3);
+    write_h5_dataset(g, "angular_velocity", H5T_NATIVE_DOUBLE,
+                     flatten(s.angular_velocity, order).data(), n, 3);
     if (contacts) {
       H5Id c(H5Gcreate2(g, "contacts", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
              "HDF5: contacts");
@@ -191,11 +180,11 @@ int SnapshotWriter::write(const GrainSnapshot& s, const std::vector<ContactRecor
           ft[3 * k + q] = r.tangential_force[q];
         }
       }
-      dataset(c, "id_a", H5T_NATIVE_INT64, a.data(), m, 1);
-      dataset(c, "id_b", H5T_NATIVE_INT64, b.data(), m, 1);
-      dataset(c, "overlap", H5T_NATIVE_DOUBLE, ov.data(), m, 1);
-      dataset(c, "normal_force", H5T_NATIVE_DOUBLE, fn.data(), m, 3);
-      dataset(c, "tangential_force", H5T_NATIVE_DOUBLE, ft.data(), m, 3);
+      write_h5_dataset(c, "id_a", H5T_NATIVE_INT64, a.data(), m, 1);
+      write_h5_dataset(c, "id_b", H5T_NATIVE_INT64, b.data(), m, 1);
+      write_h5_dataset(c, "overlap", H5T_NATIVE_DOUBLE, ov.data(), m, 1);
+      write_h5_dataset(c, "normal_force", H5T_NATIVE_DOUBLE, fn.data(), m, 3);
+      write_h5_dataset(c, "tangential_force", H5T_NATIVE_DOUBLE, ft.data(), m, 3);
       c.close();
     }
     g.close();

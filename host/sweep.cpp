@@ -329,33 +329,12 @@ std::vector<Avalanche> read_avalanches(const fs::path& csv) {
   return out;
 }
 
-void h5_column(hid_t g, const std::string& name, const std::vector<double>& v) {
-  const hsize_t n = v.size();
-  const std::string what = "sweep.h5: dataset " + name;
-  H5Id space(H5Screate_simple(1, &n, nullptr), H5Sclose, what);
-  H5Id d(
-      H5Dcreate2(g, name.c_str(), H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
-      H5Dclose, what);
-  if (n > 0 && H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) < 0)
-    throw std::runtime_error(what + ": writing failed");
-  d.close();
-  space.close();
-}
-
 void h5_strings(hid_t g, const std::string& name, const std::vector<std::string>& v) {
-  const hsize_t n = v.size();
-  const std::string what = "sweep.h5: dataset " + name;
-  H5Id type(H5Tcopy(H5T_C_S1), H5Tclose, what);
+  H5Id type(H5Tcopy(H5T_C_S1), H5Tclose, "string type of dataset " + name);
   H5Tset_size(type, H5T_VARIABLE);
-  H5Id space(H5Screate_simple(1, &n, nullptr), H5Sclose, what);
-  H5Id d(H5Dcreate2(g, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose,
-         what);
   std::vector<const char*> p;
   for (const std::string& s : v) p.push_back(s.c_str());
-  if (n > 0 && H5Dwrite(d, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, p.data()) < 0)
-    throw std::runtime_error(what + ": writing failed");
-  d.close();
-  space.close();
+  write_h5_dataset(g, name, type, p.data(), p.size());
   type.close();
 }
 
@@ -708,7 +687,8 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
            "sweep.h5: creating " + tmp);
     H5Id g(H5Gcreate2(f, "points", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
            "sweep.h5: /points");
-    for (const auto& [name, v] : num) h5_column(g, name, v);
+    for (const auto& [name, v] : num)
+      write_h5_dataset(g, name, H5T_NATIVE_DOUBLE, v.data(), v.size());
     for (const auto& [name, v] : text) h5_strings(g, name, v);
     h5_strings(g, "backend", backend);
     g.close();
@@ -716,7 +696,8 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
   } catch (const std::runtime_error& e) {
     std::error_code ec;
     fs::remove(tmp, ec);
-    throw std::runtime_error(e.what() + write_failure_hint(tmp));
+    throw std::runtime_error(
+        fmt::format("writing {}: {}{}", tmp, e.what(), write_failure_hint(tmp)));
   }
   fs::rename(tmp, h5);
 }

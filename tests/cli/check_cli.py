@@ -46,6 +46,10 @@ def run(args, out=None):
     return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
 
 
+def resume(d):
+    return subprocess.run([silodem, "resume", d, "--quiet"], capture_output=True, text=True, timeout=600)
+
+
 def outputs():
     import h5py  # Debian's python3-h5py
 
@@ -305,7 +309,7 @@ def silo():
         kept = open(scene_file).read()
         if stop == 45000:
             open(scene_file, "w").write(kept.replace("avalanches = ", "avalanches = 1", 1))
-        r = subprocess.run([silodem, "resume", part, "--quiet"], capture_output=True, text=True, timeout=600)
+        r = resume(part)
         check(r.returncode == 0, f"resume failed: {r.stderr}")
         if stop == 45000:
             check("protocol.avalanches" in r.stderr and "scene.toml.replaced" in r.stderr and
@@ -373,7 +377,7 @@ def silo():
     rc = p.wait(timeout=600)
     check(rc == 130, f"SIGINT: exit status {rc}, expected 130")
     check(os.path.exists(os.path.join(sig, "checkpoint.h5")), "SIGINT: no checkpoint")
-    r = subprocess.run([silodem, "resume", sig, "--quiet"], capture_output=True, text=True, timeout=600)
+    r = resume(sig)
     check(r.returncode == 0, f"resume after SIGINT failed: {r.stderr}")
     check(open(os.path.join(sig, "avalanches.csv")).read() == a, "resume after SIGINT differs")
 
@@ -396,7 +400,7 @@ def silo():
     check(r.returncode == 0 and ckpt > series + 2000, f"reference for the full disk: {series} {ckpt}")
     # A resume without its snapshot series says that the series starts anew.
     os.remove(os.path.join(ref, "particles.h5"))
-    r = subprocess.run([silodem, "resume", ref, "--quiet"], capture_output=True, text=True, timeout=600)
+    r = resume(ref)
     check(r.returncode == 0 and "particles.h5 is missing" in r.stderr,
           f"resume without particles.h5 ({r.returncode}): {r.stderr}")
     # A series cut short (as a failed write leaves it) is kept aside and a new one starts.
@@ -406,7 +410,7 @@ def silo():
     h5 = os.path.join(cutdir, "particles.h5")
     data = open(h5, "rb").read()
     open(h5, "wb").write(data[:len(data) // 2])
-    r = subprocess.run([silodem, "resume", cutdir, "--quiet"], capture_output=True, text=True, timeout=600)
+    r = resume(cutdir)
     check(r.returncode == 0 and "particles.h5.unreadable" in r.stderr and
           os.path.exists(h5 + ".unreadable") and
           open(os.path.join(cutdir, "avalanches.csv")).read() == a,
@@ -420,7 +424,7 @@ def silo():
     mine = open(os.path.join(own, "scene.toml")).read()
     r = run(["run", os.path.join(own, "scene.toml"), "--quiet", "--stop-after-steps", "20000",
              "--set", "protocol.avalanches=3"], own)
-    r = subprocess.run([silodem, "resume", own, "--quiet"], capture_output=True, text=True, timeout=600)
+    r = resume(own)
     check(r.returncode == 0 and "note:" in r.stderr and "protocol.avalanches" in r.stderr and
           "warning" not in r.stderr and open(os.path.join(own, "scene.toml")).read() == mine and
           not os.path.exists(os.path.join(own, "scene.toml.replaced")),
