@@ -45,8 +45,7 @@ const char* axis_name(int a) {
 void place_new_grains(const ExecSpace& exec, const Particles& staged, const Particles& p,
                       int offset, Vec3 g, int replica) {
   Kokkos::parallel_for(
-      "silodem::place_new_grains", Kokkos::RangePolicy<ExecSpace>(exec, 0, staged.count),
-      KOKKOS_LAMBDA(const int k) {
+      "silodem::place_new_grains", Range(exec, 0, staged.count), KOKKOS_LAMBDA(const int k) {
         const int i = offset + k;
         store(p.position, i, load(staged.position, k));
         store(p.velocity, i, load(staged.velocity, k));
@@ -70,8 +69,7 @@ void hand_over_slot_springs(const ExecSpace& exec, const Particles& p,
                             Kokkos::pair<int, int> grains, FloorWithHoleWall floor, int whole_plate,
                             int plus_half, bool opening) {
   Kokkos::parallel_for(
-      "silodem::hand_over_slot_springs",
-      Kokkos::RangePolicy<ExecSpace>(exec, grains.first, grains.second),
+      "silodem::hand_over_slot_springs", Range(exec, grains.first, grains.second),
       KOKKOS_LAMBDA(const int i) {
         if (dot(load(p.position, i) - floor.point, floor.across) <= 0) {
           if (!opening)
@@ -89,7 +87,7 @@ void hand_over_slot_springs(const ExecSpace& exec, const Particles& p,
 // Copies the first `n` grains of src into dst (same arrays, maybe larger).
 void copy_grains(const ExecSpace& exec, const Particles& src, const Particles& dst, int n) {
   Kokkos::parallel_for(
-      "silodem::copy_grains", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
+      "silodem::copy_grains", Range(exec, 0, n),
       KOKKOS_LAMBDA(const int i) { copy_grain(src, i, dst, i); });
 }
 
@@ -99,8 +97,7 @@ void copy_grains(const ExecSpace& exec, const Particles& src, const Particles& d
 void prepare_build(const ExecSpace& exec, const Particles& p, const RebuildFlags& due, Vec3 lo,
                    const PeriodicBox& box) {
   Kokkos::parallel_for(
-      "silodem::prepare_build", Kokkos::RangePolicy<ExecSpace>(exec, 0, p.count),
-      KOKKOS_LAMBDA(const int i) {
+      "silodem::prepare_build", Range(exec, 0, p.count), KOKKOS_LAMBDA(const int i) {
         if (!due(p.replica(i))) return;
         Vec3 x = load(p.position, i);
         if (box.length.x > 0) x.x -= box.length.x * Kokkos::floor((x.x - lo.x) / box.length.x);
@@ -116,13 +113,11 @@ void prepare_build(const ExecSpace& exec, const Particles& p, const RebuildFlags
 void permute_due_grains(const ExecSpace& exec, const Particles& p, const Particles& old,
                         const RebuildFlags& flags, const IndexView& perm) {
   Kokkos::parallel_for(
-      "silodem::keep_due_grains", Kokkos::RangePolicy<ExecSpace>(exec, 0, p.count),
-      KOKKOS_LAMBDA(const int i) {
+      "silodem::keep_due_grains", Range(exec, 0, p.count), KOKKOS_LAMBDA(const int i) {
         if (flags(p.replica(i))) copy_grain(p, i, old, i);
       });
   Kokkos::parallel_for(
-      "silodem::permute_due_grains", Kokkos::RangePolicy<ExecSpace>(exec, 0, p.count),
-      KOKKOS_LAMBDA(const int i) {
+      "silodem::permute_due_grains", Range(exec, 0, p.count), KOKKOS_LAMBDA(const int i) {
         if (flags(p.replica(i))) copy_grain(old, perm(i), p, i);
       });
 }
@@ -132,7 +127,6 @@ void permute_due_grains(const ExecSpace& exec, const Particles& p, const Particl
 void replica_drift(const ExecSpace& exec, const Particles& p, const ReplicaBlocks& blocks,
                    const ReplicaTable& table, const Kokkos::View<real*, MemSpace>& out) {
   auto x = p.position, built = p.position_at_build;
-  using Teams = Kokkos::TeamPolicy<ExecSpace>;
   Kokkos::parallel_for(
       "silodem::replica_drift", Teams(exec, static_cast<int>(out.extent(0)), Kokkos::AUTO),
       KOKKOS_LAMBDA(const Teams::member_type& m) {
@@ -157,7 +151,7 @@ int count_outside(const ExecSpace& exec, const Particles& p, Vec3 lo, Vec3 hi, c
                   const ReplicaTable& replicas) {
   int outside = 0;
   Kokkos::parallel_reduce(
-      "silodem::check_domain", Kokkos::RangePolicy<ExecSpace>(exec, 0, p.count),
+      "silodem::check_domain", Range(exec, 0, p.count),
       KOKKOS_LAMBDA(const int i, int& c) {
         if (!replicas(p.replica(i)).active) return;
         const Vec3 x = load(p.position, i);
@@ -190,7 +184,7 @@ Health measure_health(const ExecSpace& exec, const Particles& p, const NeighborL
   Health h;
   using Worst = Kokkos::MaxLoc<real, int>;
   Kokkos::parallel_reduce(
-      "silodem::check_health", Kokkos::RangePolicy<ExecSpace>(exec, 0, p.count),
+      "silodem::check_health", Range(exec, 0, p.count),
       KOKKOS_LAMBDA(const int i, int& bad, typename Worst::value_type& worst,
                     typename Worst::value_type& wall, real& ke, real& elastic, real& mass) {
         const int rep = p.replica(i);
@@ -242,8 +236,7 @@ double kinetic_energy_of(const ExecSpace& exec, const Particles& p, int b, int e
   const bool all = region == nullptr;
   const PerturbationRegion r = all ? PerturbationRegion{} : *region;
   Kokkos::parallel_reduce(
-      all ? "silodem::kinetic_energy" : "silodem::kinetic_energy_in_region",
-      Kokkos::RangePolicy<ExecSpace>(exec, b, e),
+      all ? "silodem::kinetic_energy" : "silodem::kinetic_energy_in_region", Range(exec, b, e),
       KOKKOS_LAMBDA(const int i, real& acc) {
         if (all || r.contains(load(p.position, i))) acc += grain_kinetic_energy(p, i);
       },
@@ -257,7 +250,7 @@ void move_grains(const ExecSpace& exec, const Particles& p, int b, int e,
                  const Kokkos::View<ParticleId*, MemSpace>& ids,
                  const Kokkos::View<double* [6], Kokkos::LayoutRight, MemSpace>& state, int k) {
   Kokkos::parallel_for(
-      "silodem::relocate", Kokkos::RangePolicy<ExecSpace>(exec, b, e), KOKKOS_LAMBDA(const int i) {
+      "silodem::relocate", Range(exec, b, e), KOKKOS_LAMBDA(const int i) {
         for (int q = 0; q < k; ++q) {
           if (p.id(i) != ids(q)) continue;
           for (int a = 0; a < 3; ++a) {
@@ -282,7 +275,7 @@ std::vector<double> rows_of(const ExecSpace& exec, const V& v, int b, int e) {
   const int nf = V::rank == 3 ? static_cast<int>(v.extent(1)) : 1;
   Kokkos::View<double*, MemSpace> flat("silodem::rows", static_cast<size_t>(n) * nf * 3);
   Kokkos::parallel_for(
-      "silodem::rows_of", Kokkos::RangePolicy<ExecSpace>(exec, 0, n), KOKKOS_LAMBDA(const int i) {
+      "silodem::rows_of", Range(exec, 0, n), KOKKOS_LAMBDA(const int i) {
         // Captured here, not first inside the if constexpr (nvcc cannot).
         const auto src = v;
         const auto dst = flat;
@@ -702,7 +695,9 @@ void Engine::init_common(const std::vector<SystemSpec>& specs) {
 }
 
 void Engine::upload_physics() {
-  auto h = Kokkos::create_mirror_view(physics_);
+  // Not initialised: every entry is assigned below (on the GPU build an initialised host
+  // mirror is an OpenMP launch, tens of µs, at every protocol action of every replica).
+  auto h = Kokkos::create_mirror_view(Kokkos::WithoutInitializing, physics_);
   for (int r = 0; r < replica_count(); ++r) h(r) = rep_[r].physics;
   Kokkos::deep_copy(exec_, physics_, h);
 }
@@ -1081,8 +1076,7 @@ void Engine::launch_pairs(bool advance) {
   PairForces<F, P> k{p_, list_, pair_buffers_, physics_, box_, advance, deep_};
   // A host backend has no thread blocks: there the block size means nothing.
   if (shape_.block == 0 || !LaunchShape::on_device())
-    Kokkos::parallel_for("silodem::pair_forces",
-                         Kokkos::RangePolicy<ExecSpace>(exec_, 0, list_.pairs), k);
+    Kokkos::parallel_for("silodem::pair_forces", Range(exec_, 0, list_.pairs), k);
   else
     Kokkos::parallel_for("silodem::pair_forces",
                          team_policy(exec_, list_.pairs, LaunchShape{shape_.block, 1}),
@@ -1114,8 +1108,7 @@ void Engine::launch_gather(bool advance) {
     }
   }
   if (shape_.ranged())
-    Kokkos::parallel_for("silodem::gather_walls_kick",
-                         Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count),
+    Kokkos::parallel_for("silodem::gather_walls_kick", Range(exec_, 0, p_.count),
                          gather_kernel<PF, WF>(advance));
   else
     Kokkos::parallel_for("silodem::gather_walls_kick", team_policy(exec_, p_.count, shape_),
@@ -1140,8 +1133,8 @@ void Engine::launch_gather_drift() {
     }
   }
   if (shape_.ranged())
-    Kokkos::parallel_reduce("silodem::gather_walls_kick_drift",
-                            Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count), k, drift_extremes_);
+    Kokkos::parallel_reduce("silodem::gather_walls_kick_drift", Range(exec_, 0, p_.count), k,
+                            drift_extremes_);
   else
     Kokkos::parallel_reduce("silodem::gather_walls_kick_drift",
                             team_policy(exec_, p_.count, shape_),
@@ -1151,7 +1144,7 @@ void Engine::launch_gather_drift() {
 
 void Engine::launch_kick_drift() {
   hooks_.step = steps_ + 1;
-  const auto policy = Kokkos::RangePolicy<ExecSpace>(exec_, 0, p_.count);
+  const auto policy = Range(exec_, 0, p_.count);
   // Into a device View: no host synchronisation, the host reads it every few steps.
   if (silo_)
     Kokkos::parallel_reduce("silodem::kick_drift", policy, drift_kernel<true>(hooks_),
@@ -1411,7 +1404,7 @@ void Engine::upload_silo() {
   const int nr = replica_count();
   if (hooks_.planes.extent(0) == 0)
     hooks_.planes = Kokkos::View<SiloPlaneSet*, MemSpace>("silodem::silo_planes", nr);
-  auto h = Kokkos::create_mirror_view(hooks_.planes);
+  auto h = Kokkos::create_mirror_view(Kokkos::WithoutInitializing, hooks_.planes);  // all assigned
   for (int r = 0; r < nr; ++r) {
     h(r).step_offset = rep_[r].step_offset;
     h(r).detector_z = rep_[r].planes.detector_z;
@@ -1838,8 +1831,7 @@ GrainSnapshot Engine::snapshot(int r) const {
     src = snapshot_stage_;
     const Particles all = p_;
     Kokkos::parallel_for(
-        "silodem::snapshot_block", Kokkos::RangePolicy<ExecSpace>(exec_, 0, n),
-        KOKKOS_LAMBDA(const int i) {
+        "silodem::snapshot_block", Range(exec_, 0, n), KOKKOS_LAMBDA(const int i) {
           for (int a = 0; a < 3; ++a) {
             src.position(i, a) = all.position(b + i, a);
             src.velocity(i, a) = all.velocity(b + i, a);
@@ -1891,8 +1883,7 @@ GrainKinematics Engine::motion(int r) const {
   const auto ids = staged.ids;
   const auto st = staged.state;
   Kokkos::parallel_for(
-      "silodem::motion_block", Kokkos::RangePolicy<ExecSpace>(exec_, 0, n),
-      KOKKOS_LAMBDA(const int i) {
+      "silodem::motion_block", Range(exec_, 0, n), KOKKOS_LAMBDA(const int i) {
         ids(i) = all.id(b + i);
         for (int a = 0; a < 3; ++a) {
           st(i, a) = all.position(b + i, a);
@@ -2050,7 +2041,7 @@ Vec3d Engine::momentum() const {
   for (int a = 0; a < 3; ++a) {
     real sum = 0;
     Kokkos::parallel_reduce(
-        "silodem::momentum", Kokkos::RangePolicy<ExecSpace>(exec_, 0, p.count),
+        "silodem::momentum", Range(exec_, 0, p.count),
         KOKKOS_LAMBDA(const int i, real& acc) { acc += p.velocity(i, a) / p.inv_mass(i); }, sum);
     total[a] = sum;
   }

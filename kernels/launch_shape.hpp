@@ -22,7 +22,7 @@ struct LaunchShape {
   static constexpr bool on_device() { return !host_backend; }
 };
 
-using TeamMember = Kokkos::TeamPolicy<ExecSpace>::member_type;
+using TeamMember = Teams::member_type;
 
 // The item of a team thread when each takes one (a grain, a slot): team after team.
 KOKKOS_INLINE_FUNCTION int team_thread_index(const TeamMember& member) {
@@ -40,10 +40,9 @@ struct OnePerTeamThread {
   }
 };
 
-inline Kokkos::TeamPolicy<ExecSpace> team_policy(const ExecSpace& exec, int count,
-                                                 const LaunchShape& shape) {
+inline Teams team_policy(const ExecSpace& exec, int count, const LaunchShape& shape) {
   const int team = shape.team_size();
-  return Kokkos::TeamPolicy<ExecSpace>(exec, (count + team - 1) / team, team, shape.lanes);
+  return Teams(exec, (count + team - 1) / team, team, shape.lanes);
 }
 
 }  // namespace silodem

@@ -22,7 +22,7 @@ inline void exclusive_scan(const ExecSpace& exec, const char* label, const Index
     if (final) offsets(k) = static_cast<int>(acc);
     acc += c;
   };
-  const auto policy = Kokkos::RangePolicy<ExecSpace>(exec, 0, n + 1);
+  const auto policy = Range(exec, 0, n + 1);
   if (total)
     Kokkos::parallel_scan(label, policy, body, *total);
   else
@@ -81,22 +81,19 @@ struct CellBins {
     Kokkos::deep_copy(exec, Kokkos::subview(count, Kokkos::make_pair(0, nc)), 0);
     Kokkos::deep_copy(exec, Kokkos::subview(cursor, Kokkos::make_pair(0, nc)), 0);
     Kokkos::parallel_for(
-        "silodem::bin_count", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
-        KOKKOS_LAMBDA(const int i) {
+        "silodem::bin_count", Range(exec, 0, n), KOKKOS_LAMBDA(const int i) {
           const int c = rep(i) * per_replica + grid.cell_of(load(x, i));
           cof(i) = c;
           Kokkos::atomic_inc(&count(c));
         });
     exclusive_scan(exec, "silodem::bin_scan", count, start, nc);
     Kokkos::parallel_for(
-        "silodem::bin_fill", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
-        KOKKOS_LAMBDA(const int i) {
+        "silodem::bin_fill", Range(exec, 0, n), KOKKOS_LAMBDA(const int i) {
           const int c = cof(i);
           pm(start(c) + Kokkos::atomic_fetch_add(&cursor(c), 1)) = i;
         });
     Kokkos::parallel_for(
-        "silodem::bin_order_by_id", Kokkos::RangePolicy<ExecSpace>(exec, 0, nc),
-        KOKKOS_LAMBDA(const int c) {
+        "silodem::bin_order_by_id", Range(exec, 0, nc), KOKKOS_LAMBDA(const int c) {
           // Cells hold a handful of grains.
           insertion_sort(pm, start(c), start(c + 1), [&](int v) { return ids(v); });
         });
@@ -116,7 +113,6 @@ struct CellBins {
     auto x = p.position_at_build;
     auto ids = p.id;
     auto rep = p.replica;
-    using Teams = Kokkos::TeamPolicy<ExecSpace>;
     using Member = Teams::member_type;
     const Teams teams(exec, n_due, Kokkos::AUTO);
     Kokkos::parallel_for(
@@ -128,8 +124,7 @@ struct CellBins {
           });
         });
     Kokkos::parallel_for(
-        "silodem::bin_count_due", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
-        KOKKOS_LAMBDA(const int i) {
+        "silodem::bin_count_due", Range(exec, 0, n), KOKKOS_LAMBDA(const int i) {
           const int r = rep(i);
           if (!due(r)) {
             pm(i) = i;
@@ -154,8 +149,7 @@ struct CellBins {
                          [&]() { start(base + per_replica) = first + blocks(r, 1); });
         });
     Kokkos::parallel_for(
-        "silodem::bin_fill_due", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
-        KOKKOS_LAMBDA(const int i) {
+        "silodem::bin_fill_due", Range(exec, 0, n), KOKKOS_LAMBDA(const int i) {
           if (!due(rep(i))) return;
           const int c = cof(i);
           pm(start(c) + Kokkos::atomic_fetch_add(&cursor(c), 1)) = i;
@@ -313,8 +307,7 @@ struct NeighborList {
           Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::nl_staged_partners"), n);
     auto stage = staged;
     Kokkos::parallel_for(
-        "silodem::nl_count", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
-        KOKKOS_LAMBDA(const int i) {
+        "silodem::nl_count", Range(exec, 0, n), KOKKOS_LAMBDA(const int i) {
           if (carrying && !due(rep(i))) {
             off(i) = ooff(i + 1) - ooff(i);
             return;
@@ -349,7 +342,7 @@ struct NeighborList {
     const bool springs = with_springs;
     Kokkos::deep_copy(exec, roff, 0);
     Kokkos::parallel_for(
-        "silodem::nl_fill", Kokkos::RangePolicy<ExecSpace>(exec, 0, n), KOKKOS_LAMBDA(const int i) {
+        "silodem::nl_fill", Range(exec, 0, n), KOKKOS_LAMBDA(const int i) {
           const int begin = off(i), count = off(i + 1) - begin;
           auto put = [&](int k, int j) {
             own(begin + k) = i;
@@ -381,16 +374,14 @@ struct NeighborList {
     auto cursor = reverse_cursor;
     Kokkos::deep_copy(exec, cursor, 0);
     Kokkos::parallel_for(
-        "silodem::nl_reverse_fill", Kokkos::RangePolicy<ExecSpace>(exec, 0, total),
-        KOKKOS_LAMBDA(const int s) {
+        "silodem::nl_reverse_fill", Range(exec, 0, total), KOKKOS_LAMBDA(const int s) {
           const int j = part(s);
           rslot(roff(j) + Kokkos::atomic_fetch_add(&cursor(j), 1)) = s;
         });
     auto rpos = reverse_position;
     const bool positions = with_reverse_positions;
     Kokkos::parallel_for(
-        "silodem::nl_reverse_order", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
-        KOKKOS_LAMBDA(const int j) {
+        "silodem::nl_reverse_order", Range(exec, 0, n), KOKKOS_LAMBDA(const int j) {
           insertion_sort(rslot, roff(j), roff(j + 1), [&](int v) { return ids(own(v)); });
           if (positions)
             for (int k = roff(j); k < roff(j + 1); ++k) rpos(rslot(k)) = k;
@@ -418,8 +409,7 @@ struct NeighborList {
     const int old_grains = old.grains;
     const int n = p.count;
     Kokkos::parallel_for(
-        "silodem::nl_transfer_springs", Kokkos::RangePolicy<ExecSpace>(exec, 0, n),
-        KOKKOS_LAMBDA(const int i) {
+        "silodem::nl_transfer_springs", Range(exec, 0, n), KOKKOS_LAMBDA(const int i) {
           if (some && !only_due(rep(i))) return;
           const int o = have_old ? perm(i) : 0;
           // Grains added since the old list was built (o past its end) have no history.

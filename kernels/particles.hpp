@@ -65,7 +65,7 @@ KOKKOS_INLINE_FUNCTION void copy_grain(const Particles& src, int o, const Partic
 inline void permute_into(const ExecSpace& exec, const Particles& src, const Particles& dst,
                          const IndexView& perm) {
   Kokkos::parallel_for(
-      "silodem::permute_particles", Kokkos::RangePolicy<ExecSpace>(exec, 0, src.count),
+      "silodem::permute_particles", Range(exec, 0, src.count),
       KOKKOS_LAMBDA(const int i) { copy_grain(src, perm(i), dst, i); });
 }
 

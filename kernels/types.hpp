@@ -39,6 +39,16 @@ using DeviceType = Kokkos::Device<ExecSpace, MemSpace>;
 inline constexpr bool host_backend =
     Kokkos::SpaceAccessibility<Kokkos::HostSpace, MemSpace>::accessible;
 
+// Every launch is light weight. Kokkos' CUDA backend otherwise puts a functor of more than
+// 512 bytes (each of the step's passes carries 0.9-1.9 kB of Views) in constant memory, and
+// before each such launch the host waits for the previous one to finish: the host could never
+// run ahead of the device, and every kernel paid its launch in line. A light-weight launch
+// passes the functor as a kernel argument (up to 4 kB; beyond, Kokkos copies it to global
+// memory in stream order). Host backends ignore the hint.
+using LightWeight = Kokkos::Experimental::WorkItemProperty::HintLightWeight_t;
+using Range = Kokkos::RangePolicy<ExecSpace, LightWeight>;
+using Teams = Kokkos::TeamPolicy<ExecSpace, LightWeight>;
+
 using ParticleId = std::int64_t;
 
 struct Vec3 {
