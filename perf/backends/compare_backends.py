@@ -4,8 +4,10 @@ avalanche size <s> pooled over the replicas' counted avalanches with its standar
 the discharge rate (grains per second of flow, pooled: all grains over all flow time of the
 avalanches of at least MIN_SIZE grains) with its standard error from the scatter between
 replicas. Prints the differences in units of their combined error and in percent.
+Several sets of the same study (run_backend_ensemble.sh with another SEED0) pool: give each
+side its directories in the same order, comma-separated.
 
-usage: compare_backends.py DIR_A DIR_B [--min-size 50] [--json]
+usage: compare_backends.py DIR_A[,DIR_A2...] DIR_B[,DIR_B2...] [--min-size 50] [--json]
 """
 import argparse
 import csv
@@ -69,7 +71,14 @@ def main():
     ap.add_argument("--min-size", type=int, default=50)
     ap.add_argument("--json", action="store_true")
     o = ap.parse_args()
-    ra_, rb_ = load(o.a), load(o.b)
+    da, db = o.a.split(","), o.b.split(",")
+    if len(da) != len(db):
+        raise SystemExit(f"compare_backends: {len(da)} directories against {len(db)}: "
+                         "give each side the same sets, in the same order")
+    ra_, rb_ = {}, {}
+    for k, (x, y) in enumerate(zip(da, db)):
+        ra_.update({f"{k}/{n}": r for n, r in load(x).items()})
+        rb_.update({f"{k}/{n}": r for n, r in load(y).items()})
     # The same replicas on both sides: the ones a cut-off run finishes first are those with the
     # shortest runs, so pooling all of one side against some of the other would bias both.
     both = sorted(set(ra_) & set(rb_))
@@ -88,7 +97,7 @@ def main():
                "mean_avalanche_diff_sigma": (sb[0] - sa[0]) / math.hypot(sa[1], sb[1]),
                "discharge_rate": [ra[0], rb[0]], "discharge_rate_stderr": [ra[1], rb[1]],
                "discharge_rate_replicas": [ra[2], rb[2]]}
-        if ra[2] > 1 and rb[2] > 1:
+        if ra[2] > 1 and rb[2] > 1 and math.hypot(ra[1], rb[1]) > 0:
             row["discharge_rate_diff_percent"] = 100 * (rb[0] - ra[0]) / ra[0]
             row["discharge_rate_diff_sigma"] = (rb[0] - ra[0]) / math.hypot(ra[1], rb[1])
         out.append(row)

@@ -14,18 +14,18 @@ timeout 100 python3 tests/cli/check_cli.py $B/silodem "$PWD" /tmp/cli_ensemble e
 echo "cli ensemble: exit $? $(tail -1 "$out/cli_ensemble.txt")"
 pack ensemble_device
 # One silo alone: steps per second of the latency-bound case.
-timeout -s TERM 60 $B/silodem run --out /tmp/alone --progress json --set protocol.avalanches=200 $SETTLE \
+timeout -s TERM 60 $B/silodem run --overwrite --out /tmp/alone --progress json --set protocol.avalanches=200 $SETTLE \
   2> "$out/alone_progress.txt"
 tail -1 "$out/alone_progress.txt"
 for n in ${SIZES:-64 256}; do
-  timeout -s TERM "$cap" $B/silodem run --replicas "$n" --set protocol.avalanches=200 $SETTLE \
+  timeout -s TERM "$cap" $B/silodem run --overwrite --replicas "$n" --set protocol.avalanches=200 $SETTLE \
     --out /tmp/ens$n --progress json 2> "$out/ensemble_${n}_progress.txt"
   echo "ensemble $n: exit $?"
   tail -1 "$out/ensemble_${n}_progress.txt"
   cp /tmp/ens$n/ensemble.json "$out/ensemble_$n.json" 2>/dev/null
   pack ensemble_device
 done
-timeout -s TERM 45 $B/silodem run --replicas 64 --set protocol.avalanches=200 $SETTLE --out /tmp/prof \
+timeout -s TERM 45 $B/silodem run --overwrite --replicas 64 --set protocol.avalanches=200 $SETTLE --out /tmp/prof \
   --progress json --profile 2> "$out/ensemble_64_profile.txt"
 grep -A12 "time per kernel" "$out/ensemble_64_profile.txt"
 pack ensemble_device

@@ -18,22 +18,22 @@ if [ -x .carry/asan/bin/silodem_engine_tests ]; then
 fi
 pack latency_device
 for k in 1 50; do
-  timeout -s TERM "$cap" $B/silodem run --out /tmp/alone$k --progress json --set protocol.avalanches=200 \
+  timeout -s TERM "$cap" $B/silodem run --overwrite --out /tmp/alone$k --progress json --set protocol.avalanches=200 \
     $SETTLE --set run.list_check_max_interval=$k 2> "$out/alone_k${k}_progress.txt"
   echo "alone, list_check_max_interval $k: $(tail -1 "$out/alone_k${k}_progress.txt")"
 done
 for k in 1 50; do
-  timeout -s TERM $((cap + 30)) $B/silodem run --replicas 64 --set protocol.avalanches=200 $SETTLE \
+  timeout -s TERM $((cap + 30)) $B/silodem run --overwrite --replicas 64 --set protocol.avalanches=200 $SETTLE \
     --set run.list_check_max_interval=$k --out /tmp/ens$k --progress json \
     2> "$out/ensemble64_k${k}_progress.txt"
   echo "ensemble 64, list_check_max_interval $k: $(tail -1 "$out/ensemble64_k${k}_progress.txt")"
   cp /tmp/ens$k/ensemble.json "$out/ensemble64_k$k.json" 2>/dev/null
   pack latency_device
 done
-timeout -s TERM 30 $B/silodem run --out /tmp/prof1 --progress json --profile $SETTLE \
+timeout -s TERM 30 $B/silodem run --overwrite --out /tmp/prof1 --progress json --profile $SETTLE \
   --set protocol.avalanches=200 2> "$out/alone_profile.txt"
 grep -A14 "time per kernel" "$out/alone_profile.txt"
-timeout -s TERM 40 $B/silodem run --replicas 64 --set protocol.avalanches=200 $SETTLE --out /tmp/prof64 \
+timeout -s TERM 40 $B/silodem run --overwrite --replicas 64 --set protocol.avalanches=200 $SETTLE --out /tmp/prof64 \
   --progress json --profile 2> "$out/ensemble64_profile.txt"
 grep -A14 "time per kernel" "$out/ensemble64_profile.txt"
 pack latency_device

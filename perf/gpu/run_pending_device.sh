@@ -3,7 +3,8 @@
 # GPU. From a .carry with builds `double` (this tree) and `base` (an older commit), see
 # collect_carry.sh:
 #   1. issue 5's CUDA-against-OpenMP study: run_backend_ensemble.sh on CUDA, compared with the
-#      OpenMP half kept in perf/backends/results/openmp (BACKEND_S, default 230 s);
+#      OpenMP half kept in perf/backends/results/openmp (BACKEND_S, default 230 s; SEED0=133:
+#      the second set of seeds, against results/openmp_seed133);
 #   2. every test suite of the CUDA build (TEST_S each, default 100 s; TEST_S=auto gives each
 #      suite its own cap: engine 80 s, stability 40 s, host 20 s, silo 100 s);
 #   3. the quasi-2D sweep from the start without the grid and with it (grid 100), CAP_S each
@@ -18,11 +19,15 @@
 timeout 30 $B/silodem info > "$out/info.txt" 2>&1
 head -3 "$out/info.txt"
 if [ "${BACKEND_S:-230}" != 0 ]; then
+  rm -rf /tmp/be_gpu  # a warm machine may hold an earlier call's
+  # The OpenMP half of the same seeds (SEED0, passed on to run_backend_ensemble.sh).
+  ref=perf/backends/results/openmp
+  [ "${SEED0:-101}" = 101 ] || ref=perf/backends/results/openmp_seed$SEED0
   ( time timeout -k 20 "${BACKEND_S:-230}" bash perf/backends/run_backend_ensemble.sh $B/silodem /tmp/be_gpu \
     ${BACKEND_AVALANCHES:-} ) > "$out/backend_run.txt" 2>&1
   echo "backend ensemble: exit $?"
   tail -3 "$out/backend_run.txt"
-  python3 perf/backends/compare_backends.py perf/backends/results/openmp /tmp/be_gpu \
+  python3 perf/backends/compare_backends.py "$ref" /tmp/be_gpu \
     > "$out/compare.txt" 2>&1
   cat "$out/compare.txt"
   mkdir -p "$out/be_gpu"

@@ -24,7 +24,7 @@ bench() {  # BUILD
   pack precision_device
 }
 silo() {  # BUILD
-  ( time timeout ${SILO_LIMIT_S:-150} .carry/$1/bin/silodem run \
+  ( time timeout ${SILO_LIMIT_S:-150} .carry/$1/bin/silodem run --overwrite \
       --set protocol.settle_kinetic_energy=1e-6 --set protocol.avalanches=${AVALANCHES:-10} \
       --out /tmp/q2d_$1 --progress json --profile ) > "$out/${1}_q2d_run.txt" 2>&1
   echo "$1 quasi2d: exit $?"; grep -v '^{' "$out/${1}_q2d_run.txt" | tail -25

@@ -12,7 +12,7 @@ one() {
   local n=$1 b=$2 l=$3 cap=$4 tag="n$1_b$2_l$3${5:+_prof}"
   local rep=()
   [ "$n" -gt 1 ] && rep=(--replicas "$n")
-  timeout -s TERM "$cap" $B/silodem run "${rep[@]}" --out "/tmp/$tag" --progress json \
+  timeout -s TERM "$cap" $B/silodem run --overwrite "${rep[@]}" --out "/tmp/$tag" --progress json \
     --set protocol.avalanches=200 $SETTLE --set run.device_block="$b" --set run.gather_lanes="$l" \
     ${5:-} 2> "$out/$tag.txt"
   echo "$n silo(s), block $b, lanes $l${5:+ (profiled)}: $(grep '^{' "$out/$tag.txt" | tail -1)"

@@ -14,10 +14,10 @@ for m in silo reproducible outputs blowup; do
   echo "cli $m: exit $? $(tail -1 "$out/cli_$m.txt")"
   pack silo_device
 done
-( time timeout $lim $B/silodem run --out /tmp/q2d --progress json ) > "$out/quasi2d_run.txt" 2>&1
+( time timeout $lim $B/silodem run --overwrite --out /tmp/q2d --progress json ) > "$out/quasi2d_run.txt" 2>&1
 echo "quasi2d: exit $?"; tail -3 "$out/quasi2d_run.txt"; pack silo_device
 cp /tmp/q2d/summary.json "$out/quasi2d_summary.json"; cp /tmp/q2d/avalanches.csv "$out/quasi2d_avalanches.csv"
-( time timeout $lim $B/silodem run silo/scenes/silo3d.toml --set protocol.avalanches=3 --out /tmp/s3d \
+( time timeout $lim $B/silodem run --overwrite silo/scenes/silo3d.toml --set protocol.avalanches=3 --out /tmp/s3d \
   --progress json ) > "$out/silo3d_run.txt" 2>&1
 echo "silo3d: exit $?"; tail -3 "$out/silo3d_run.txt"
 cp /tmp/s3d/summary.json "$out/silo3d_summary.json" 2>/dev/null

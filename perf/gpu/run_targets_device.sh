@@ -39,21 +39,21 @@ if [ "${SILO_S:-30}" != 0 ]; then
     extra=
     [ "$shape" = default ] ||
       extra="--set run.device_block=${shape%%:*} --set run.gather_lanes=${shape#*:}"
-    timeout -k 30 -s TERM "${SILO_S:-30}" $B/silodem run --out "/tmp/alone_${shape/:/_}" $common \
+    timeout -k 30 -s TERM "${SILO_S:-30}" $B/silodem run --overwrite --out "/tmp/alone_${shape/:/_}" $common \
       $extra 2> "$out/alone_${shape/:/_}_progress.txt"
     echo "one silo, layout $shape: $(rate "$out/alone_${shape/:/_}_progress.txt")"
   done
   pack targets
 fi
 if [ "${ENS_S:-90}" != 0 ]; then
-  timeout -k 30 -s TERM "${ENS_S:-90}" $B/silodem run --replicas 64 --out /tmp/ens64 $common \
+  timeout -k 30 -s TERM "${ENS_S:-90}" $B/silodem run --overwrite --replicas 64 --out /tmp/ens64 $common \
     2> "$out/ensemble_64_progress.txt"
   echo "ensemble 64: exit $? $(rate "$out/ensemble_64_progress.txt")"
   cp /tmp/ens64/ensemble.json "$out/ensemble_64.json" 2> /dev/null
   pack targets
 fi
 if [ "${PROF_S:-40}" != 0 ]; then
-  timeout -k 30 -s TERM "${PROF_S:-40}" $B/silodem run --replicas 64 --out /tmp/prof64 $common \
+  timeout -k 30 -s TERM "${PROF_S:-40}" $B/silodem run --overwrite --replicas 64 --out /tmp/prof64 $common \
     --profile 2> "$out/ensemble_64_profile.txt"
   grep -A16 "time per kernel" "$out/ensemble_64_profile.txt" | head -17
   pack targets
