@@ -31,6 +31,13 @@ extern const char* const kDefaultSceneToml;
 
 namespace {
 
+// A repeatable option that takes one value per occurrence: CLI11 would otherwise let `--set`
+// take every word up to the next flag, a scene file after it included.
+CLI::Option* one_value_each(CLI::Option* o) {
+  return o->expected(1)->allow_extra_args(false)->multi_option_policy(
+      CLI::MultiOptionPolicy::TakeAll);
+}
+
 // CLI11's number checks print their bound as DBL_MAX in full and let NaN through.
 CLI::Validator finite_number(bool zero_allowed) {
   return CLI::Validator(
@@ -91,9 +98,9 @@ int main(int argc, char** argv) {
   std::vector<std::string> overrides;
   run->add_option("scene", scene_path, "Scene file (TOML)");
   run->add_option("--out", options.base.out_dir, "Output directory (default: silodem-out)");
-  run->add_option("--set", overrides,
-                  "Override a scene key: table.key=value (repeatable); with --replicas, a list "
-                  "[v1, v2, ...] gives each replica its value");
+  one_value_each(run->add_option("--set", overrides,
+                                 "Override a scene key: table.key=value (repeatable); with "
+                                 "--replicas, a list [v1, v2, ...] gives each replica its value"));
   int replicas = 0;
   run->add_option("--replicas", replicas,
                   "Silo scenes: run N independent silos as one ensemble on the device, each with "
@@ -116,7 +123,8 @@ int main(int argc, char** argv) {
   accuracy->add_option("--out", accuracy_out, "Output directory")->capture_default_str();
   accuracy->add_flag("--quick", accuracy_quick,
                      "Four steps and one skin (a few minutes on 2 cores)");
-  accuracy->add_option("--set", overrides, "Override a scene key: table.key=value (repeatable)");
+  one_value_each(accuracy->add_option("--set", overrides,
+                                      "Override a scene key: table.key=value (repeatable)"));
   accuracy->add_flag("--quiet,-q", options.base.quiet, "No progress output");
 
   auto* sweep = app.add_subcommand(
@@ -140,7 +148,8 @@ int main(int argc, char** argv) {
                    "Wall seconds between the checkpoints of each run")
       ->check(finite_number(false))
       ->capture_default_str();
-  sweep->add_option("--set", overrides, "Override a key of every point: table.key=value");
+  one_value_each(
+      sweep->add_option("--set", overrides, "Override a key of every point: table.key=value"));
   sweep
       ->add_option("--ensemble", sweep_options.ensemble,
                    "Run up to N runs together as one ensemble per child process (one set "

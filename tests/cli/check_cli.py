@@ -175,6 +175,14 @@ def bad_input():
         check(r.returncode == 2 and must in r.stderr, f"{args}: exit {r.returncode}: {r.stderr}")
         check(len(r.stderr) < 400, f"{args}: a message of {len(r.stderr)} characters")
         check(not os.path.exists(out), f"{args}: created the output directory")
+    # One value per --set: a scene file given after it stays the scene (here, its unknown key is
+    # the error), where --set once took the file as a second override.
+    out = os.path.join(work, "bad_cli")
+    shutil.rmtree(out, ignore_errors=True)
+    r = run(["run", "--quiet", "--set", "run.duration=0.001", example, "--set", "run.durtion=1"], out)
+    check(r.returncode == 2 and "run.durtion" in r.stderr and "key=value" not in r.stderr,
+          f"--set before the scene file: exit {r.returncode}: {r.stderr}")
+    check(not os.path.exists(out), "--set before the scene file: created the output directory")
     r = run(["run", "--help"])
     check(r.returncode == 0 and "--replicas" in r.stdout and "Kokkos" not in r.stdout + r.stderr,
           f"run --help: exit {r.returncode}, Kokkos's banner or no options: {r.stdout[:300]}")
