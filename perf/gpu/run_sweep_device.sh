@@ -29,6 +29,7 @@ if [ -n "${BALANCE:-}" ]; then
     -e "/^values = \[0.015/a replicas = [$(echo $BALANCE | tr ' ' ',')]" $sweep
 fi
 grep -E "^(base|replicas|to|count|avalanches_per_point)|avalanches|align" $sweep
+rm -rf "$dir"  # a warm machine keeps /tmp: the sweep would resume an earlier call's
 n=$($B/silodem sweep $sweep --dry-run | sed -n 's/.* = \([0-9]*\) runs.*/\1/p')
 echo "runs: $n"
 # Where the ensemble stands every SAMPLE_S seconds: rates between samples show the phases.

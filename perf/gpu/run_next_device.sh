@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# On the device machine, one call of about 9 minutes: what the session of 2026-12-22 left for
+# the GPU (perf/RESULTS.md, "The three targets on the H100", its last list; issue 6's hour).
+#   1. the stability suite of the carried build (40 s cap);
+#   2. the periodic and silo-hook variants at 1 M grains, as run_targets_device.sh VARIANTS=1
+#      (about 2 minutes);
+#   3. the quasi-2D reference sweep as one ensemble from the start for SWEEP_S seconds
+#      (default 240; run_sweep_device.sh, grid 100), for issue 6's one-hour estimate.
+# Results: $OUT/next.tar.gz, packed after every stage.
+# usage (device): [SWEEP_S=240] perf/gpu/run_next_device.sh
+. "$(dirname "$0")/device_env.sh"
+timeout 30 $B/silodem info > "$out/info.txt" 2>&1
+( time timeout -k 10 40 $B/silodem_stability_tests ) > "$out/stability_tests.txt" 2>&1
+echo "stability tests: exit $? $(grep -E '^\[  (PASSED|FAILED)' "$out/stability_tests.txt" | tr '\n' ' ')"
+pack next
+for v in "--side-walls --periodic 0" "--side-walls --periodic 1" "--orifice 8" \
+  "--orifice 8 --silo-hooks"; do
+  echo "variant $v: $(timeout -k 10 60 $B/silodem_bench_packing --grains 1000000 --steps 2000 \
+    --settle-steps 15000 --repeat 3 $v 2>&1 | grep '^{' | grep -o '"median[^,]*')"
+done | tee "$out/variants_1M.txt"
+pack next
+ALIGN=100 TAG=next CAP_S=${SWEEP_S:-240} OUT=$out bash "$(dirname "$0")/run_sweep_device.sh"
+pack next
