@@ -6,3 +6,6 @@ add_executable(silodem_stability_limits stability/stability_limits.cpp)
 target_link_libraries(silodem_stability_limits PRIVATE silodem_engine silodem_host)
 add_executable(silodem_bench_bandwidth bench_bandwidth.cpp)
 target_link_libraries(silodem_bench_bandwidth PRIVATE silodem_engine)
+# A Kokkos Tools library (perf/host_waits.cpp): where the host waits on the device, by label.
+# Plain C++ (the tools interface is a C ABI), so it builds the same for every backend.
+add_library(silodem_host_waits SHARED host_waits.cpp)

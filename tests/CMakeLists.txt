@@ -66,6 +66,11 @@ if(SILODEM_BUILD_PERF)
   add_test(NAME perf.regress_builds_smoke COMMAND ${SILODEM_PYTHON} ${PROJECT_SOURCE_DIR}/perf/regress
     --smoke --builds ${PROJECT_BINARY_DIR} ${PROJECT_BINARY_DIR})
   set_tests_properties(perf.regress_builds_smoke PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
+  # The host-waits tool (perf/host_waits.cpp) loaded into a short run.
+  add_test(NAME perf.host_waits COMMAND ${SILODEM_PYTHON} ${PROJECT_SOURCE_DIR}/perf/host_waits_check.py
+    $<TARGET_FILE:silodem> $<TARGET_FILE:silodem_host_waits> ${PROJECT_SOURCE_DIR}
+    ${CMAKE_CURRENT_BINARY_DIR}/host_waits)
+  set_tests_properties(perf.host_waits PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
 endif()
 
 # Every header compiles on its own: one translation unit per header, that includes it alone.

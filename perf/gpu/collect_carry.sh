@@ -15,7 +15,8 @@ for spec in "$@"; do
   [ "$name" != "$spec" ] || name=$(basename "$build")
   progs=("$build/silodem" "$build/tests/silodem_engine_tests" "$build/tests/silodem_host_tests"
          "$build/tests/silodem_silo_tests" "$build/tests/silodem_stability_tests"
-         "$build/perf/silodem_bench_packing" "$build/perf/silodem_bench_bandwidth")
+         "$build/perf/silodem_bench_packing" "$build/perf/silodem_bench_bandwidth"
+         "$build/perf/libsilodem_host_waits.so")
   mkdir -p "$dest/$name/bin"
   for p in "${progs[@]}"; do
     # A build older than a program (silodem_bench_bandwidth came with 4c4f6ff) goes without it.

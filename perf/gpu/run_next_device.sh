@@ -4,10 +4,13 @@
 #   1. the stability suite of the carried build (40 s cap);
 #   2. the periodic and silo-hook variants at 1 M grains, as run_targets_device.sh VARIANTS=1
 #      (about 2 minutes);
-#   3. the quasi-2D reference sweep as one ensemble from the start for SWEEP_S seconds
-#      (default 240; run_sweep_device.sh, grid 100), for issue 6's one-hour estimate.
+#   3. where an ensemble's host waits on the GPU: 64 quasi-2D silos for WAITS_S seconds (default
+#      40) with perf/host_waits.cpp loaded, its table beside the ensemble's host accounting
+#      (issue 5: the protocols' turns took a third of the wall time on 2026-12-22);
+#   4. the quasi-2D reference sweep as one ensemble from the start for SWEEP_S seconds
+#      (default 200; run_sweep_device.sh, grid 100), for issue 6's one-hour estimate.
 # Results: $OUT/next.tar.gz, packed after every stage.
-# usage (device): [SWEEP_S=240] perf/gpu/run_next_device.sh
+# usage (device): [WAITS_S=40] [SWEEP_S=200] perf/gpu/run_next_device.sh
 . "$(dirname "$0")/device_env.sh"
 timeout 30 $B/silodem info > "$out/info.txt" 2>&1
 ( time timeout -k 10 40 $B/silodem_stability_tests ) > "$out/stability_tests.txt" 2>&1
@@ -19,5 +22,13 @@ for v in "--side-walls --periodic 0" "--side-walls --periodic 1" "--orifice 8" \
     --settle-steps 15000 --repeat 3 $v 2>&1 | grep '^{' | grep -o '"median[^,]*')"
 done | tee "$out/variants_1M.txt"
 pack next
-ALIGN=100 TAG=next CAP_S=${SWEEP_S:-240} OUT=$out bash "$(dirname "$0")/run_sweep_device.sh"
+if [ -f "$B/libsilodem_host_waits.so" ]; then
+  KOKKOS_TOOLS_LIBS=$PWD/$B/libsilodem_host_waits.so SILODEM_HOST_WAITS_OUT=$out/host_waits_64.txt \
+    timeout -k 30 -s TERM "${WAITS_S:-40}" $B/silodem run --overwrite --replicas 64 --out /tmp/waits64 \
+    --set protocol.avalanches=200 $SETTLE --progress json 2> "$out/waits64_progress.txt"
+  echo "64 silos with host_waits: $(grep '^{' "$out/waits64_progress.txt" | tail -1)"
+  head -25 "$out/host_waits_64.txt"
+  pack next
+fi
+ALIGN=100 TAG=next CAP_S=${SWEEP_S:-200} OUT=$out bash "$(dirname "$0")/run_sweep_device.sh"
 pack next
