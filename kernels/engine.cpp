@@ -611,6 +611,7 @@ void Engine::init_common(const std::vector<SystemSpec>& specs) {
         "list_check_max_interval = " + std::to_string(spec.list_check_max_interval) +
         ": must be >= 1 (1: the host looks at the displacement every step)");
   list_check_max_ = spec.list_check_max_interval;
+  fuse_kick_drift_ = spec.fuse_kick_drift;
   shape_ = launch_shape_of(spec);
   if (!(spec.skin >= 0)) throw std::invalid_argument("skin must be >= 0");
   skin_ = spec.skin;
@@ -1312,8 +1313,8 @@ void Engine::advance(long steps) {
     }
     if (due) rebuild_replicas(flag);
     // Fused with the next step's drift unless the host needs the state between the two: at
-    // the end of the call, or for the blow-up check.
-    drifted = s + 1 < steps && (steps_ + 1) % stability_.check_every != 0;
+    // the end of the call, or for the blow-up check (or the fusion is off).
+    drifted = fuse_kick_drift_ && s + 1 < steps && (steps_ + 1) % stability_.check_every != 0;
     finish_step(drifted);
     ++steps_;
     if (steps_ % stability_.check_every == 0) watch_health();

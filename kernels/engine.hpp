@@ -293,6 +293,7 @@ class Engine {
   Kokkos::View<DriftExtremes, MemSpace> drift_extremes_;  // the reduction's target, unread
   bool drift_fresh_ = true;                               // the watch was read after the last drift
   long list_check_max_ = 50, late_rebuilds_ = 0, looks_ = 0;
+  bool fuse_kick_drift_ = true;
   // Steps to the next look at the drift watch, carried from one advance() to the next: a call
   // that follows only reads needs no look of its own. Whatever moves grains or changes how
   // fast they may go (look_soon) sets it to the coming step.

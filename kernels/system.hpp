@@ -133,6 +133,11 @@ struct SystemSpec {
   // the physics).
   int device_block = 0;
   int gather_lanes = 0;
+  // One pass for a step's gather, walls and closing kick and the next step's opening kick and
+  // drift (the same arithmetic as the two passes apart: the same trajectory to the bit). False
+  // runs the two passes apart, for measuring what the fusion gains (`silodem_bench_packing
+  // --unfused`).
+  bool fuse_kick_drift = true;
   // Largest initial overlap accepted, as a fraction of the smaller diameter of the pair.
   double overlap_tolerance = 0.05;
   // Largest diameter the cell grid must serve, for grains added later (0: from `grains`).

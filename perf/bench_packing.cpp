@@ -6,6 +6,7 @@
 //   silodem_bench_packing [--grains N] [--settle-steps S] [--steps T] [--skin F] [--repeat R]
 //                         [--profile] [--friction MU] [--replicas K] [--orifice X]
 //                         [--flow-steps F] [--silo-hooks] [--side-walls [--periodic 0|1]]
+//                         [--unfused]
 //
 // --friction: of grains and walls (default 0.5); 0 selects the frictionless kernels (no
 // tangential springs at all), a tiny value (1e-12) runs the frictional kernels on a scene
@@ -22,6 +23,8 @@
 // margin of 2 d to the domain's edges; --periodic 1 keeps x and y periodic all the same (no
 // pair is ever closer than 5 d across the edge), so the minimum-image pair kernel runs on the
 // same physics as the plain one (--periodic 0, the default with side walls).
+// --unfused: a step's gather and the next step's kick-drift as two passes, not one
+// (SystemSpec::fuse_kick_drift): the same trajectory, for what the fusion gains.
 //
 // Prints one line per repeat and a JSON line with the median, for perf/RESULTS.md.
 #include <Kokkos_Core.hpp>
@@ -54,6 +57,7 @@ struct Options {
   bool silo_hooks = false;
   bool side_walls = false;
   int periodic = -1;  // x and y; -1: periodic unless there are side walls
+  bool unfused = false;
 };
 
 Options parse(int argc, char** argv) {
@@ -93,6 +97,8 @@ Options parse(int argc, char** argv) {
       o.side_walls = true;
     else if (a == "--periodic")
       o.periodic = std::atoi(next());
+    else if (a == "--unfused")
+      o.unfused = true;
     else {
       std::fprintf(stderr, "unknown option %s\n", a.c_str());
       std::exit(2);
@@ -123,6 +129,7 @@ silodem::SystemSpec packing(const Options& o) {
   sys.grain_material = {2500.0, 1e8, 0.3, 0.9, o.friction};
   sys.wall_material = sys.grain_material;
   sys.gravity = {0, 0, -9.81};
+  sys.fuse_kick_drift = !o.unfused;
   // The hole test is not a minimum image: the orifice must stay a grain clear of the
   // footprint's periodic edges.
   if (o.orifice > 0 && o.orifice * d > n * s - 2 * d) {
@@ -249,10 +256,10 @@ int main(int argc, char** argv) {
       "\"steps\": %ld, \"skin_d\": %.3g, \"contacts_per_grain\": %.3f, \"list_pairs_per_grain\": "
       "%.3f, \"friction\": %.3g, \"replicas\": %d, \"median_particle_steps_per_second\": %.5g, "
       "\"max_particle_steps_per_second\": %.5g, \"orifice_d\": %.3g, \"silo_hooks\": %d, "
-      "\"side_walls\": %d, \"periodic\": %d}\n",
+      "\"side_walls\": %d, \"periodic\": %d, \"fused\": %d}\n",
       silodem::ExecSpace::name(), silodem::ExecSpace().concurrency(), grains, o.steps, o.skin,
       2.0 * pair_contacts / grains, static_cast<double>(eng.neighbor_list().pairs) / grains,
       o.friction, o.replicas, median, rates.back(), o.orifice, o.silo_hooks ? 1 : 0,
-      o.side_walls ? 1 : 0, o.periodic);
+      o.side_walls ? 1 : 0, o.periodic, o.unfused ? 0 : 1);
   return 0;
 }

@@ -4,10 +4,12 @@
 #   1. the stability suite of the carried build (40 s cap);
 #   2. the periodic and silo-hook variants at 1 M grains, as run_targets_device.sh VARIANTS=1
 #      (about 2 minutes);
-#   3. where an ensemble's host waits on the GPU: 64 quasi-2D silos for WAITS_S seconds (default
+#   3. the fused pass against the two passes apart at 1 M grains (`--unfused`), twice
+#      alternated (at bae986a the fused pass took 532 us; the two took 433 at 5bd1b38);
+#   4. where an ensemble's host waits on the GPU: 64 quasi-2D silos for WAITS_S seconds (default
 #      40) with perf/host_waits.cpp loaded, its table beside the ensemble's host accounting
 #      (issue 5: the protocols' turns took a third of the wall time on 2026-12-22);
-#   4. the quasi-2D reference sweep as one ensemble from the start for SWEEP_S seconds
+#   5. the quasi-2D reference sweep as one ensemble from the start for SWEEP_S seconds
 #      (default 200; run_sweep_device.sh, grid 100), for issue 6's one-hour estimate.
 # Results: $OUT/next.tar.gz, packed after every stage.
 # usage (device): [WAITS_S=40] [SWEEP_S=200] perf/gpu/run_next_device.sh
@@ -21,6 +23,14 @@ for v in "--side-walls --periodic 0" "--side-walls --periodic 1" "--orifice 8" \
   echo "variant $v: $(timeout -k 10 60 $B/silodem_bench_packing --grains 1000000 --steps 2000 \
     --settle-steps 15000 --repeat 3 $v 2>&1 | grep '^{' | grep -o '"median[^,]*')"
 done | tee "$out/variants_1M.txt"
+pack next
+for round in 1 2; do
+  for f in "" --unfused; do
+    echo "1M packing ${f:-fused}, round $round: $(timeout -k 10 60 $B/silodem_bench_packing \
+      --grains 1000000 --steps 2000 --settle-steps 15000 --repeat 3 $f 2>&1 | grep '^{' |
+      grep -o '"median[^,]*')"
+  done
+done | tee "$out/fusion_1M.txt"
 pack next
 if [ -f "$B/libsilodem_host_waits.so" ]; then
   KOKKOS_TOOLS_LIBS=$PWD/$B/libsilodem_host_waits.so SILODEM_HOST_WAITS_OUT=$out/host_waits_64.txt \

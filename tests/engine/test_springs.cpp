@@ -5,7 +5,9 @@
 #include "precision.hpp"
 
 #include <cmath>
+#include <cstdint>
 #include <map>
+#include <string>
 #include <tuple>
 
 #include "helpers.hpp"
@@ -119,6 +121,38 @@ TEST(TangentialSprings, OnePassForTwoKicksChangesNothing) {
   EXPECT_EQ(testing::pair_springs(fused), testing::pair_springs(apart));
   EXPECT_EQ(wall_springs(fused), wall_springs(apart));
   EXPECT_GT(fused.rebuild_count(), 0);
+  EXPECT_FALSE(testing::pair_springs(fused).empty());
+}
+
+// Launches of the fused pass, counted through the Kokkos Tools callback while a test sets it.
+long fused_launches = 0;
+void count_fused(const char* name, std::uint32_t, std::uint64_t* id) {
+  if (std::string(name) == "silodem::gather_walls_kick_drift") ++fused_launches;
+  *id = 0;
+}
+
+TEST(TangentialSprings, TheFusionSwitchedOffRunsThePassesApartToTheSameTrajectory) {
+  // SystemSpec::fuse_kick_drift = false (for measuring the fusion): a step's gather and the
+  // next step's kick-drift as two passes. The same pile both ways within one advance call:
+  // bitwise the same grains and springs, and no fused pass when it is off.
+  SystemSpec off = frictional_pile();
+  off.fuse_kick_drift = false;
+  Engine fused(frictional_pile()), apart(off);
+  namespace KT = Kokkos::Tools::Experimental;
+  KT::set_begin_parallel_reduce_callback(&count_fused);
+  fused_launches = 0;
+  fused.advance(20000);
+  const long with_fusion = fused_launches;
+  fused_launches = 0;
+  apart.advance(20000);
+  const long without = fused_launches;
+  KT::set_begin_parallel_reduce_callback(nullptr);
+  // Unfused only before each blow-up check (every 100 steps) and at the end of the call.
+  EXPECT_GE(with_fusion, 20000 - 20000 / 100 - 1);
+  EXPECT_EQ(without, 0);
+  ASSERT_TRUE(testing::same_grains(fused.snapshot(), apart.snapshot(), /*forces=*/true));
+  EXPECT_EQ(testing::pair_springs(fused), testing::pair_springs(apart));
+  EXPECT_EQ(wall_springs(fused), wall_springs(apart));
   EXPECT_FALSE(testing::pair_springs(fused).empty());
 }
 
