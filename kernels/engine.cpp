@@ -642,6 +642,7 @@ void Engine::init_common(const std::vector<SystemSpec>& specs) {
       differs("run.list_check_max_interval");
     if (s.device_block != spec.device_block || s.gather_lanes != spec.gather_lanes)
       differs("run.device_block or run.gather_lanes");
+    if (s.fuse_kick_drift != spec.fuse_kick_drift) differs("fuse_kick_drift");
     if (s.stability.check_every != spec.stability.check_every ||
         s.stability.max_overlap != spec.stability.max_overlap ||
         s.stability.energy_jump != spec.stability.energy_jump)

@@ -25,7 +25,7 @@ if r.returncode != 0:
 elif not os.path.exists(table):
     failures.append(f"no table written to {table}; stderr: {r.stderr[-800:]}")
 else:
-    lines = open(table).read().splitlines()
+    lines = open(table).read().splitlines() or [""]
     head = re.match(r"host waits: (\d+) labels, ([0-9.e+-]+) s summed", lines[0])
     rows = {}
     for line in lines[2:]:
@@ -35,6 +35,8 @@ else:
         failures.append(f"header does not count the rows: {lines[0]} ({len(rows)} rows)")
     if any(c <= 0 or s < 0 for c, s in rows.values()):
         failures.append("a row with no count or a negative time")
+    if head and not float(head.group(2)) > 0:
+        failures.append(f"no time recorded at all: {lines[0]}")
     advance = [c for label, (c, s) in rows.items() if label == "fence  silodem::Engine::advance"]
     # The run's advance calls each end with one fence: at least one, at most one per step.
     if not advance or not 1 <= advance[0] <= steps:

@@ -3,9 +3,9 @@
 # (double), openmp-mixed and openmp-float, runs the harness from each on the same scene, and merges their
 # accuracy.csv into OUT/accuracy.csv (the precision column tells them apart; each is measured
 # against its own finest step) with one plot, OUT/accuracy.png (float: hollow markers).
-# usage: perf/accuracy/precision.sh OUT [--quick] [SCENE.toml] [--set key=value ...]
+# usage: perf/accuracy/precision.sh OUT [--quick] [SCENE.toml] [--set key=value]...
 set -euo pipefail
-[ $# -ge 1 ] || { echo "usage: $0 OUT [--quick] [SCENE.toml] [--set key=value ...]" >&2; exit 2; }
+[ $# -ge 1 ] || { echo "usage: $0 OUT [--quick] [SCENE.toml] [--set key=value]..." >&2; exit 2; }
 # OUT and a SCENE path are the caller's: the builds run in the source tree, the harness here.
 out=$(realpath -m "$1")
 shift

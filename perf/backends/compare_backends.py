@@ -20,7 +20,10 @@ import os
 def load(d):
     """Each finished replica (its directory name) -> its orifice, counted avalanches and backend."""
     reps, unfinished = {}, []
-    for rep in sorted(glob.glob(os.path.join(d, "replica_*"))):
+    found = sorted(glob.glob(os.path.join(d, "replica_*")))
+    if not found:
+        raise SystemExit(f"compare_backends: {d} holds no replica_* directories")
+    for rep in found:
         name = os.path.basename(rep)
         if not os.path.exists(os.path.join(rep, "summary.json")):
             unfinished.append(name)  # a run cut off before this one finished
@@ -28,7 +31,7 @@ def load(d):
         s = json.load(open(os.path.join(rep, "summary.json")))
         rows = [r for r in csv.DictReader(open(os.path.join(rep, "avalanches.csv")))
                 if r["counted"] == "true"]
-        reps[name] = {"pi2": round(s["pi2"], 6), "backend": s["backend"],
+        reps[name] = {"pi2": round(s["pi2"], 6), "backend": s["backend"], "seed": s.get("seed"),
                       "sizes": [int(r["size"]) for r in rows],
                       "flows": [(int(r["size"]), float(r["duration"])) for r in rows]}
     if unfinished:
@@ -82,6 +85,11 @@ def main():
     # The same replicas on both sides: the ones a cut-off run finishes first are those with the
     # shortest runs, so pooling all of one side against some of the other would bias both.
     both = sorted(set(ra_) & set(rb_))
+    # The same study on both sides: replica for replica, the same seed and orifice.
+    differ = [n for n in both if (ra_[n]["seed"], ra_[n]["pi2"]) != (rb_[n]["seed"], rb_[n]["pi2"])]
+    if differ:
+        raise SystemExit(f"compare_backends: {len(differ)} replicas differ in seed or orifice "
+                         f"between the sides (first: {differ[0]}): not the same sets")
     left = sorted(set(ra_) ^ set(rb_))
     if left:
         print(f"compared on the {len(both)} replicas finished in both; left out: {' '.join(left)}")
@@ -94,7 +102,8 @@ def main():
         row = {"pi2": pi2, "backends": [a["backend"], b["backend"]],
                "mean_avalanche": [sa[0], sb[0]], "stderr_avalanche": [sa[1], sb[1]],
                "n_avalanches": [sa[2], sb[2]],
-               "mean_avalanche_diff_sigma": (sb[0] - sa[0]) / math.hypot(sa[1], sb[1]),
+               "mean_avalanche_diff_sigma": (sb[0] - sa[0]) / math.hypot(sa[1], sb[1])
+               if math.hypot(sa[1], sb[1]) > 0 else float("nan"),
                "discharge_rate": [ra[0], rb[0]], "discharge_rate_stderr": [ra[1], rb[1]],
                "discharge_rate_replicas": [ra[2], rb[2]]}
         if ra[2] > 1 and rb[2] > 1 and math.hypot(ra[1], rb[1]) > 0:

@@ -22,7 +22,8 @@ fi
 export LD_LIBRARY_PATH=$PWD/.carry/lib:${LD_LIBRARY_PATH:-}
 B=.carry/${BUILD:-double}/bin
 SETTLE="--set protocol.settle_kinetic_energy=${SETTLE_J:-1e-6}"
-pack() { tar -C "$out" -czf "$final/$1.tar.gz" .; }
+# Into place by rename: a call cut off while packing keeps the last whole archive.
+pack() { tar -C "$out" -czf "$final/$1.tar.gz.part" . && mv -f "$final/$1.tar.gz.part" "$final/$1.tar.gz"; }
 if [ ! -x "$B/silodem" ]; then
   echo "device_env: no $B/silodem (carry .carry.tar.xz made by perf/gpu/collect_carry.sh)" >&2
   exit 1

@@ -16,9 +16,10 @@ if command -v cuobjdump > /dev/null; then
   echo "res-usage: $(wc -l < "$out/res_usage.txt") kernels"
   c++filt < "$out/res_usage.txt" | sed -E 's/Kokkos::Impl:://g' | cut -c1-220 | head -30
 fi
+command -v ncu > /dev/null || { echo "ncu: not on this machine"; pack kernel_time; exit 0; }
 for s in ${SHAPES:-0:1 32:8}; do
   tag=${s/:/_}
-  timeout -k 10 "${NCU_S:-45}" ncu --clock-control none --metrics gpu__time_duration.sum --csv \
+  timeout -k 10 "${NCU_S:-45}" ncu --clock-control none --metrics gpu__time_duration.sum --csv --print-units base \
     --launch-skip "${NCU_SKIP:-400000}" --launch-count "${NCU_COUNT:-24}" \
     $B/silodem run --overwrite --out "/tmp/ncu_$tag" --set protocol.avalanches=200 $SETTLE \
     --set run.device_block="${s%:*}" --set run.gather_lanes="${s#*:}" \
@@ -41,5 +42,5 @@ for r in rows[1:]:
 for name, x in t.items():
     print(f"  {name:32s} {statistics.median(x) / 1000:8.2f} us median of {len(x):3d}  {shape[name]}")
 PY
+  pack kernel_time
 done
-pack kernel_time

@@ -33,7 +33,7 @@ for build in base double; do
 done
 pack launch
 if command -v ncu > /dev/null; then
-  timeout -k 10 120 ncu --clock-control none --metrics gpu__time_duration.sum --csv \
+  timeout -k 10 120 ncu --clock-control none --metrics gpu__time_duration.sum --csv --print-units base \
     --launch-skip "${NCU_SKIP:-400000}" --launch-count "${NCU_COUNT:-40}" \
     $B/silodem run --overwrite --out /tmp/ncu_alone --set protocol.avalanches=200 $SETTLE \
     > "$out/ncu_alone.csv" 2> "$out/ncu_alone_stderr.txt"

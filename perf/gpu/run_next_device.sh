@@ -40,5 +40,12 @@ if [ -f "$B/libsilodem_host_waits.so" ]; then
   head -25 "$out/host_waits_64.txt"
   pack next
 fi
-ALIGN=100 TAG=next CAP_S=${SWEEP_S:-200} OUT=$out bash "$(dirname "$0")/run_sweep_device.sh"
+# The sweep gets what is left of a 595 s call (its stop, packing and transfer need about 50 s).
+cap=$((540 - SECONDS))
+[ "$cap" -le "${SWEEP_S:-200}" ] || cap=${SWEEP_S:-200}
+if [ "$cap" -ge 60 ]; then
+  ALIGN=100 TAG=next CAP_S=$cap OUT=$out bash "$(dirname "$0")/run_sweep_device.sh"
+else
+  echo "sweep: skipped, $cap s left"
+fi
 pack next

@@ -37,7 +37,7 @@ echo "runs: $n"
     cat "$dir/points/p0000/r0/progress.json" 2> /dev/null && echo
   done ) > "$final/sweep${tag}_progress.jsonl" &
 sampler=$!
-( time timeout -s TERM ${CAP_S:-420} $B/silodem sweep $sweep --out $dir --ensemble "$n" --jobs 1 \
+( time timeout -k 30 -s TERM ${CAP_S:-420} $B/silodem sweep $sweep --out $dir --ensemble "$n" --jobs 1 \
   --checkpoint-every 100000 --set protocol.settle_kinetic_energy=${SETTLE_J:-1e-6} ) > "$final/sweep${tag}_log.txt" 2>&1
 status=$?
 kill $sampler 2> /dev/null

@@ -124,12 +124,27 @@ TEST(TangentialSprings, OnePassForTwoKicksChangesNothing) {
   EXPECT_FALSE(testing::pair_springs(fused).empty());
 }
 
-// Launches of the fused pass, counted through the Kokkos Tools callback while a test sets it.
+// Launches of the fused pass, counted through the Kokkos Tools callback while a CountFused
+// lives; a tool loaded before (KOKKOS_TOOLS_LIBS) still gets its calls and gets its callback
+// back on every path out of the test.
 long fused_launches = 0;
-void count_fused(const char* name, std::uint32_t, std::uint64_t* id) {
+Kokkos::Tools::beginFunction chained_begin = nullptr;
+void count_fused(const char* name, std::uint32_t device, std::uint64_t* id) {
   if (std::string(name) == "silodem::gather_walls_kick_drift") ++fused_launches;
-  *id = 0;
+  if (chained_begin)
+    chained_begin(name, device, id);
+  else
+    *id = 0;
 }
+struct CountFused {
+  CountFused() {
+    chained_begin = Kokkos::Tools::Experimental::get_callbacks().begin_parallel_reduce;
+    Kokkos::Tools::Experimental::set_begin_parallel_reduce_callback(&count_fused);
+  }
+  ~CountFused() { Kokkos::Tools::Experimental::set_begin_parallel_reduce_callback(chained_begin); }
+  CountFused(const CountFused&) = delete;
+  CountFused& operator=(const CountFused&) = delete;
+};
 
 TEST(TangentialSprings, TheFusionSwitchedOffRunsThePassesApartToTheSameTrajectory) {
   // SystemSpec::fuse_kick_drift = false (for measuring the fusion): a step's gather and the
@@ -138,17 +153,18 @@ TEST(TangentialSprings, TheFusionSwitchedOffRunsThePassesApartToTheSameTrajector
   SystemSpec off = frictional_pile();
   off.fuse_kick_drift = false;
   Engine fused(frictional_pile()), apart(off);
-  namespace KT = Kokkos::Tools::Experimental;
-  KT::set_begin_parallel_reduce_callback(&count_fused);
-  fused_launches = 0;
-  fused.advance(20000);
-  const long with_fusion = fused_launches;
-  fused_launches = 0;
-  apart.advance(20000);
-  const long without = fused_launches;
-  KT::set_begin_parallel_reduce_callback(nullptr);
-  // Unfused only before each blow-up check (every 100 steps) and at the end of the call.
-  EXPECT_GE(with_fusion, 20000 - 20000 / 100 - 1);
+  long with_fusion = 0, without = 0;
+  {
+    const CountFused counting;
+    fused_launches = 0;
+    fused.advance(20000);
+    with_fusion = fused_launches;
+    fused_launches = 0;
+    apart.advance(20000);
+    without = fused_launches;
+  }
+  // Unfused only before each blow-up check and at the end of the call.
+  EXPECT_GE(with_fusion, 20000 - 20000 / off.stability.check_every - 1);
   EXPECT_EQ(without, 0);
   ASSERT_TRUE(testing::same_grains(fused.snapshot(), apart.snapshot(), /*forces=*/true));
   EXPECT_EQ(testing::pair_springs(fused), testing::pair_springs(apart));
