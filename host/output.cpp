@@ -75,9 +75,15 @@ SnapshotWriter::SnapshotWriter(std::string dir, std::string stem, bool append,
   try {
     H5Id f(H5Fcreate(h5_path().c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
            "HDF5: creating " + h5_path());
-    H5Id g(H5Gcreate2(f, "snapshots", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
+    // Snapshots in the order written: readers that list a group (h5py's keys(), HDFView)
+    // then give 0, 1, 2, ..., 10, 11, not the name order 0, 1, 10, 11, 2.
+    H5Id gcpl(H5Pcreate(H5P_GROUP_CREATE), H5Pclose, "HDF5: group properties");
+    check(H5Pset_link_creation_order(gcpl, H5P_CRT_ORDER_TRACKED | H5P_CRT_ORDER_INDEXED),
+          "HDF5: link creation order");
+    H5Id g(H5Gcreate2(f, "snapshots", H5P_DEFAULT, gcpl, H5P_DEFAULT), H5Gclose,
            "HDF5: creating /snapshots");
     g.close();
+    gcpl.close();
     f.close();
   } catch (const std::runtime_error& e) {
     throw std::runtime_error(e.what() + write_failure_hint(h5_path()));

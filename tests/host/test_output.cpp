@@ -9,6 +9,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <vector>
 
 #include "host/checkpoint.hpp"
 #include "host/output.hpp"
@@ -21,6 +22,49 @@ namespace fs = std::filesystem;
 // As silodem's main does, before any HDF5 call: the file whose close fails below stays
 // registered with HDF5 1.10, and its exit handler would crash on it after the tests passed.
 const int kNoHdf5ExitHandler = (H5dont_atexit(), 0);
+
+// Names that sort otherwise than their numbers (10 before 2): a reader that lists the group
+// by creation order, as h5py does where the group tracks it, gets them as written.
+TEST(Output, SnapshotGroupListsInTheOrderWritten) {
+  const fs::path dir = fs::temp_directory_path() / "silodem_output_order_test";
+  fs::remove_all(dir);
+  SnapshotWriter w(dir.string());
+  GrainSnapshot s;
+  s.id = {1};
+  s.radius = {0.5};
+  s.position = {{0, 0, 0}};
+  s.velocity = {{0, 0, 0}};
+  s.angular_velocity = {{0, 0, 0}};
+  for (int k = 0; k < 12; ++k) {
+    s.step = k;
+    w.write(s);
+  }
+  const hid_t f = H5Fopen(w.h5_path().c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  ASSERT_GE(f, 0);
+  const hid_t g = H5Gopen2(f, "/snapshots", H5P_DEFAULT);
+  ASSERT_GE(g, 0);
+  const hid_t gcpl = H5Gget_create_plist(g);
+  unsigned flags = 0;
+  ASSERT_GE(H5Pget_link_creation_order(gcpl, &flags), 0);
+  EXPECT_TRUE(flags & H5P_CRT_ORDER_TRACKED);
+  EXPECT_TRUE(flags & H5P_CRT_ORDER_INDEXED);
+  H5Pclose(gcpl);
+  std::vector<std::string> names;
+  hsize_t at = 0;
+  ASSERT_GE(H5Literate(
+                g, H5_INDEX_CRT_ORDER, H5_ITER_INC, &at,
+                [](hid_t, const char* name, const H5L_info_t*, void* out) -> herr_t {
+                  static_cast<std::vector<std::string>*>(out)->push_back(name);
+                  return 0;
+                },
+                &names),
+            0);
+  std::vector<std::string> written;
+  for (int k = 0; k < 12; ++k) written.push_back(std::to_string(k));
+  EXPECT_EQ(names, written);
+  H5Gclose(g);
+  H5Fclose(f);
+}
 
 TEST(Output, SnapshotsAreOrderedByIdAndIndexedByXdmf) {
   const fs::path dir = fs::temp_directory_path() / "silodem_output_test";
