@@ -22,6 +22,12 @@ fi
 export LD_LIBRARY_PATH=$PWD/.carry/lib:${LD_LIBRARY_PATH:-}
 B=.carry/${BUILD:-double}/bin
 SETTLE="--set protocol.settle_kinetic_energy=${SETTLE_J:-1e-6}"
+# The median particle-steps/s of the 1 M-grain packing benchmark with extra options ($@), as
+# a JSON fragment; capped, so that a hang does not take the rest of the call.
+median_1m() {
+  timeout -k 10 "${MEDIAN_1M_S:-60}" "$B/silodem_bench_packing" --grains 1000000 --steps 2000 \
+    --settle-steps 15000 --repeat 3 "$@" 2>&1 | grep '^{' | grep -o '"median[^,]*'
+}
 # Into place by rename: a call cut off while packing keeps the last whole archive.
 pack() { tar -C "$out" -czf "$final/$1.tar.gz.part" . && mv -f "$final/$1.tar.gz.part" "$final/$1.tar.gz"; }
 if [ ! -x "$B/silodem" ]; then

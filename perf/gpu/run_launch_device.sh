@@ -9,7 +9,7 @@
 #   4. the GPU's own time per kernel for one quasi-2D silo of `double` in flow (Nsight
 #      Compute, gpu__time_duration, NCU_COUNT launches after NCU_SKIP; clocks left as found),
 #      to set beside the step time seen from the host.
-# Results: $OUT/launch.tar.gz, packed after every stage.
+# Results: $OUT/launch.tar.gz, packed after every stage (stage 4: $OUT/kernel_time.tar.gz).
 # usage (device): [TEST_S=80] [ROUNDS=2] [ENS_S=35] [NCU_SKIP=400000] [NCU_COUNT=40]
 #   perf/gpu/run_launch_device.sh
 . "$(dirname "$0")/device_env.sh"
@@ -32,25 +32,6 @@ for build in base double; do
   echo "ensemble 64, $build: $(grep '^{' "$out/ensemble_64_${build}.txt" | tail -1)"
 done
 pack launch
-if command -v ncu > /dev/null; then
-  timeout -k 10 120 ncu --clock-control none --metrics gpu__time_duration.sum --csv --print-units base \
-    --launch-skip "${NCU_SKIP:-400000}" --launch-count "${NCU_COUNT:-40}" \
-    $B/silodem run --overwrite --out /tmp/ncu_alone --set protocol.avalanches=200 $SETTLE \
-    > "$out/ncu_alone.csv" 2> "$out/ncu_alone_stderr.txt"
-  echo "ncu: exit $?"
-  python3 - "$out/ncu_alone.csv" <<'EOF'
-import csv, re, sys
-rows = [r for r in csv.reader(open(sys.argv[1])) if len(r) > 10]
-if not rows:
-    sys.exit("ncu: no rows")
-head = rows[0]
-k, v, u = head.index("Kernel Name"), head.index("Metric Value"), head.index("Metric Unit")
-for r in rows[1:]:
-    m = re.search(r"silodem::(\w+)", r[k])
-    name = m.group(1) if m else r[k][:60]
-    print(f"  {name:32s} {r[v]:>10s} {r[u]}")
-EOF
-else
-  echo "ncu: not on this machine"
-fi
-pack launch
+# Stage 4 is run_kernel_time_device.sh at the default layout ($OUT/kernel_time.tar.gz).
+SHAPES=0:1 NCU_SKIP=${NCU_SKIP:-400000} NCU_COUNT=${NCU_COUNT:-40} NCU_S=120 \
+  bash "$(dirname "$0")/run_kernel_time_device.sh"

@@ -20,15 +20,12 @@ echo "stability tests: exit $? $(grep -E '^\[  (PASSED|FAILED)' "$out/stability_
 pack next
 for v in "--side-walls --periodic 0" "--side-walls --periodic 1" "--orifice 8" \
   "--orifice 8 --silo-hooks"; do
-  echo "variant $v: $(timeout -k 10 60 $B/silodem_bench_packing --grains 1000000 --steps 2000 \
-    --settle-steps 15000 --repeat 3 $v 2>&1 | grep '^{' | grep -o '"median[^,]*')"
+  echo "variant $v: $(median_1m $v)"
 done | tee "$out/variants_1M.txt"
 pack next
 for round in 1 2; do
   for f in "" --unfused; do
-    echo "1M packing ${f:-fused}, round $round: $(timeout -k 10 60 $B/silodem_bench_packing \
-      --grains 1000000 --steps 2000 --settle-steps 15000 --repeat 3 $f 2>&1 | grep '^{' |
-      grep -o '"median[^,]*')"
+    echo "1M packing ${f:-fused}, round $round: $(median_1m $f)"
   done
 done | tee "$out/fusion_1M.txt"
 pack next

@@ -63,8 +63,7 @@ fi
 if [ "${VARIANTS:-0}" = 1 ]; then
   for v in "--side-walls --periodic 0" "--side-walls --periodic 1" "--orifice 8" \
     "--orifice 8 --silo-hooks"; do
-    echo "variant $v: $($B/silodem_bench_packing --grains 1000000 --steps 2000 \
-      --settle-steps 15000 --repeat 3 $v 2>&1 | grep '^{' | grep -o '"median[^,]*')"
+    echo "variant $v: $(median_1m $v)"
   done | tee "$out/variants_1M.txt"
   pack targets
 fi
