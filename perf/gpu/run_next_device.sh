@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # On the device machine, one call of about 9 minutes: what the session of 2026-12-22 left for
 # the GPU (perf/RESULTS.md, "The three targets on the H100", its last list; issue 6's hour).
-#   1. the stability suite of the carried build (40 s cap);
+#   1. the stability suite of the carried build (40 s cap), and the engine's fusion test;
 #   2. the periodic and silo-hook variants at 1 M grains, as run_targets_device.sh VARIANTS=1
 #      (about 2 minutes);
 #   3. the fused pass against the two passes apart at 1 M grains (`--unfused`), twice
@@ -17,6 +17,9 @@
 timeout 30 $B/silodem info > "$out/info.txt" 2>&1
 ( time timeout -k 10 40 $B/silodem_stability_tests ) > "$out/stability_tests.txt" 2>&1
 echo "stability tests: exit $? $(grep -E '^\[  (PASSED|FAILED)' "$out/stability_tests.txt" | tr '\n' ' ')"
+( timeout -k 10 60 $B/silodem_engine_tests --gtest_filter='TangentialSprings.*Fusion*' ) \
+  > "$out/fusion_test.txt" 2>&1
+echo "fusion engine test: exit $? $(grep -E '^\[  (PASSED|FAILED)' "$out/fusion_test.txt" | tr '\n' ' ')"
 pack next
 for v in "--side-walls --periodic 0" "--side-walls --periodic 1" "--orifice 8" \
   "--orifice 8 --silo-hooks"; do
