@@ -1135,8 +1135,8 @@ void Engine::launch_gather_drift() {
     }
   }
   if (shape_.ranged())
-    Kokkos::parallel_reduce("silodem::gather_walls_kick_drift", Range(exec_, 0, p_.count), k,
-                            drift_extremes_);
+    Kokkos::parallel_reduce("silodem::gather_walls_kick_drift", FusedRange(exec_, 0, p_.count),
+                            k, drift_extremes_);
   else
     Kokkos::parallel_reduce("silodem::gather_walls_kick_drift",
                             team_policy(exec_, p_.count, shape_),

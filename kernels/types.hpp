@@ -48,6 +48,18 @@ inline constexpr bool host_backend =
 using LightWeight = Kokkos::Experimental::WorkItemProperty::HintLightWeight_t;
 using Range = Kokkos::RangePolicy<ExecSpace, LightWeight>;
 using Teams = Kokkos::TeamPolicy<ExecSpace, LightWeight>;
+// The fused gather-kick-drift pass on the default layout: its register count (about 180 in
+// double) leaves one block of 256 threads per SM. SILODEM_FUSED_MIN_BLOCKS asks the compiler
+// for room for that many blocks of SILODEM_FUSED_MAX_THREADS (0 and 0: no bound, as Range).
+#ifndef SILODEM_FUSED_MAX_THREADS
+#define SILODEM_FUSED_MAX_THREADS 0
+#endif
+#ifndef SILODEM_FUSED_MIN_BLOCKS
+#define SILODEM_FUSED_MIN_BLOCKS 0
+#endif
+using FusedRange =
+    Kokkos::RangePolicy<ExecSpace, LightWeight,
+                        Kokkos::LaunchBounds<SILODEM_FUSED_MAX_THREADS, SILODEM_FUSED_MIN_BLOCKS>>;
 
 using ParticleId = std::int64_t;
 

@@ -1,7 +1,9 @@
 // A Kokkos Tools library: where the host waits on the device. Counts and times every fence and
 // deep copy by label, from any thread, and writes the table at Kokkos::finalize. On a GPU each
 // fence is a round trip in which the device runs dry; the table says which calls make them
-// (an ensemble's protocol turns, the list builds, the looks at the drift watch).
+// (an ensemble's protocol turns, the list builds, the looks at the drift watch). A second
+// table counts View allocations by memory space and label: on a GPU each is a driver call,
+// and freeing device memory waits for the device.
 //   KOKKOS_TOOLS_LIBS=/path/to/libsilodem_host_waits.so silodem run ...
 //   SILODEM_HOST_WAITS_OUT=FILE  the table's file (default: stderr)
 // Standalone: the tools interface is a C ABI, so the library needs no Kokkos to build.
@@ -31,6 +33,11 @@ struct Open {
 
 std::mutex mu;
 std::map<std::string, Tally> tallies;
+struct Allocations {
+  long count = 0;
+  double bytes = 0;
+};
+std::map<std::string, Allocations> allocations;
 std::map<std::uint64_t, Open> open_fences;
 std::uint64_t next_handle = 1;
 // Deep copies do not nest and carry no handle: one open copy per thread.
@@ -78,6 +85,14 @@ extern "C" void kokkosp_end_deep_copy() {
   open_copy.key.clear();
 }
 
+extern "C" void kokkosp_allocate_data(const SpaceHandle space, const char* label, const void*,
+                                      const std::uint64_t size) {
+  const std::lock_guard<std::mutex> lock(mu);
+  Allocations& a = allocations[std::string(space.name) + " " + (*label ? label : "(none)")];
+  ++a.count;
+  a.bytes += static_cast<double>(size);
+}
+
 extern "C" void kokkosp_finalize_library() {
   const std::lock_guard<std::mutex> lock(mu);
   std::vector<std::pair<std::string, Tally>> rows(tallies.begin(), tallies.end());
@@ -98,5 +113,14 @@ extern "C" void kokkosp_finalize_library() {
   for (const auto& [key, t] : rows)
     std::fprintf(f, "%10ld %10.4f %9.2f  %s\n", t.count, t.seconds, 1e6 * t.seconds / t.count,
                  key.c_str());
+  std::vector<std::pair<std::string, Allocations>> allocs(allocations.begin(), allocations.end());
+  std::sort(allocs.begin(), allocs.end(),
+            [](const auto& a, const auto& b) { return a.second.count > b.second.count; });
+  long n_alloc = 0;
+  for (const auto& a : allocs) n_alloc += a.second.count;
+  std::fprintf(f, "\nallocations: %zu labels, %ld in all\n", allocs.size(), n_alloc);
+  std::fprintf(f, "%10s %12s  %s\n", "count", "MB in all", "space and label");
+  for (const auto& [key, a] : allocs)
+    std::fprintf(f, "%10ld %12.3f  %s\n", a.count, 1e-6 * a.bytes, key.c_str());
   if (f != stderr) std::fclose(f);
 }

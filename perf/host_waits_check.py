@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Checks perf/host_waits.cpp on a short run: silodem with the library loaded as a Kokkos tool
-writes a table whose rows name the engine's own fences, with counts that match the run.
+writes a table whose rows name the engine's own fences, with counts that match the run, and a
+table of allocations that names the engine's arrays.
 usage: host_waits_check.py SILODEM LIBRARY SOURCE_DIR WORK_DIR"""
 import os
 import re
@@ -25,12 +26,27 @@ if r.returncode != 0:
 elif not os.path.exists(table):
     failures.append(f"no table written to {table}; stderr: {r.stderr[-800:]}")
 else:
-    lines = open(table).read().splitlines() or [""]
+    text = open(table).read()
+    waits, _, allocs = text.partition("\n\n")
+    lines = waits.splitlines() or [""]
     head = re.match(r"host waits: (\d+) labels, ([0-9.e+-]+) s summed", lines[0])
     rows = {}
     for line in lines[2:]:
         count, seconds, each, label = line.split(None, 3)
         rows[label] = (int(count), float(seconds))
+    alines = allocs.splitlines() or [""]
+    ahead = re.match(r"allocations: (\d+) labels, (\d+) in all", alines[0])
+    arows = {}
+    for line in alines[2:]:
+        count, mb, label = line.split(None, 2)
+        arows[label] = (int(count), float(mb))
+    if not ahead or int(ahead.group(1)) != len(arows):
+        failures.append(f"allocation header does not count its rows: {alines[0]} ({len(arows)} rows)")
+    elif int(ahead.group(2)) != sum(c for c, _ in arows.values()):
+        failures.append(f"allocation total {ahead.group(2)} is not the sum of its rows")
+    # The engine's particle arrays are allocated once, at least, under their own labels.
+    if not any(label.endswith(" silodem::grains::position") and c >= 1 for label, (c, _) in arows.items()):
+        failures.append(f"no allocation of silodem::grains::position among {sorted(arows)[:12]}")
     if not head or int(head.group(1)) != len(rows):
         failures.append(f"header does not count the rows: {lines[0]} ({len(rows)} rows)")
     if any(c <= 0 or s < 0 for c, s in rows.values()):

@@ -19,8 +19,9 @@ for spec in "$@"; do
          "$build/perf/libsilodem_host_waits.so")
   mkdir -p "$dest/$name/bin"
   for p in "${progs[@]}"; do
-    # A build older than a program (silodem_bench_bandwidth came with 4c4f6ff) goes without it.
-    if [ ! -e "$p" ] && [[ $p == */perf/* ]]; then
+    # A build older than a program (silodem_bench_bandwidth came with 4c4f6ff), or one made for
+    # a few targets, goes without it.
+    if [ ! -e "$p" ]; then
       echo "collect_carry: $build has no $(basename "$p"), left out" >&2
       continue
     fi
