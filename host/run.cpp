@@ -33,6 +33,7 @@ PreparedRun prepare_run(const Scene& scene) {
   sys.list_check_max_interval = scene.run.list_check_max_interval;
   sys.device_block = scene.run.device_block;
   sys.gather_lanes = scene.run.gather_lanes;
+  sys.drift_fusion = scene.run.drift_fusion;
   return r;
 }
 
@@ -63,6 +64,8 @@ nlohmann::json engine_summary(const Scene& scene, const Simulation& sim, const T
   j["neighbour_rebuilds"] = sim.rebuild_count(replica);
   j["device_block"] = sim.device_block();
   j["gather_lanes"] = sim.gather_lanes();
+  j["kick_drift"] = sim.kick_drift();
+  j["kick_drift_fused"] = sim.kick_drift_fused();  // at the end of the run
   // Steps that ran on a list past half its skin (of the whole ensemble): 0 unless grains
   // accelerated beyond the look-ahead of the displacement watch (README, Neighbour list).
   j["late_rebuilds"] = sim.late_rebuild_count();

@@ -379,6 +379,20 @@ void parse_rebuild_every(const Section& run, RunSettings& rs) {
             fmt::format("must not exceed run.device_block = {}", rs.device_block));
     rs.gather_lanes = static_cast<int>(l);
   }
+  if (run.has("kick_drift")) {
+    const std::string k = run.string("kick_drift");
+    if (k == "auto")
+      rs.drift_fusion = DriftFusion::automatic;
+    else if (k == "fused")
+      rs.drift_fusion = DriftFusion::fused;
+    else if (k == "apart")
+      rs.drift_fusion = DriftFusion::apart;
+    else
+      throw SceneError(fmt::format(
+          "run.kick_drift = \"{}\": must be \"auto\", \"fused\" or \"apart\" (a step's gather "
+          "and the next step's kick-drift in one pass or two; the same trajectory either way)",
+          k));
+  }
   if (!run.has("list_check_max_interval")) return;
   const std::int64_t k = run.integer("list_check_max_interval");
   require(k >= 1 && k <= 10000, "run.list_check_max_interval", static_cast<double>(k),
@@ -513,7 +527,7 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
     const Section run(*run_t, "run",
                       {"duration", "timestep", "force_timestep", "skin", "rebuild_every",
                        "list_check_max_interval", "initial_overlap_tolerance", "recommendation",
-                       "device_block", "gather_lanes"});
+                       "device_block", "gather_lanes", "kick_drift"});
     sc.run.duration = positive(run, "duration", 0.0, "simulated seconds");
     sc.run.timestep = parse_timestep(run);
     parse_recommendation(run, base_dir, sc.run);
@@ -731,7 +745,7 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
         // No initial_overlap_tolerance: a silo's grains are placed by its fill, clear of
         // each other and of the walls.
         {"timestep", "force_timestep", "skin", "rebuild_every", "list_check_max_interval",
-         "recommendation", "device_block", "gather_lanes"});
+         "recommendation", "device_block", "gather_lanes", "kick_drift"});
     sc.run.timestep = parse_timestep(run);
     parse_recommendation(run, base_dir, sc.run);
     sc.run.force_timestep = run.boolean("force_timestep", false);

@@ -30,6 +30,7 @@ struct RunSettings {
   long list_check_max_interval = 50;  // SystemSpec
   int device_block = 0;               // SystemSpec
   int gather_lanes = 0;               // SystemSpec
+  DriftFusion drift_fusion = DriftFusion::automatic;  // run.kick_drift, SystemSpec
   double initial_overlap_tolerance = 0.05;
 };
 

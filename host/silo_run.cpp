@@ -78,6 +78,7 @@ PreparedSilo prepare_silo(const Scene& scene) {
   p.system.list_check_max_interval = scene.run.list_check_max_interval;
   p.system.device_block = scene.run.device_block;
   p.system.gather_lanes = scene.run.gather_lanes;
+  p.system.drift_fusion = scene.run.drift_fusion;
   return p;
 }
 

@@ -611,7 +611,7 @@ void Engine::init_common(const std::vector<SystemSpec>& specs) {
         "list_check_max_interval = " + std::to_string(spec.list_check_max_interval) +
         ": must be >= 1 (1: the host looks at the displacement every step)");
   list_check_max_ = spec.list_check_max_interval;
-  fuse_kick_drift_ = spec.fuse_kick_drift;
+  drift_fusion_ = spec.drift_fusion;
   shape_ = launch_shape_of(spec);
   if (!(spec.skin >= 0)) throw std::invalid_argument("skin must be >= 0");
   skin_ = spec.skin;
@@ -642,7 +642,7 @@ void Engine::init_common(const std::vector<SystemSpec>& specs) {
       differs("run.list_check_max_interval");
     if (s.device_block != spec.device_block || s.gather_lanes != spec.gather_lanes)
       differs("run.device_block or run.gather_lanes");
-    if (s.fuse_kick_drift != spec.fuse_kick_drift) differs("fuse_kick_drift");
+    if (s.drift_fusion != spec.drift_fusion) differs("run.kick_drift");
     if (s.stability.check_every != spec.stability.check_every ||
         s.stability.max_overlap != spec.stability.max_overlap ||
         s.stability.energy_jump != spec.stability.energy_jump)
@@ -740,15 +740,27 @@ void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset, int
   const int n = static_cast<int>(grains.size());
   if (n == 0) return;
   // Staged through contiguous views of their own: a strided subview of a device array cannot
-  // be the target of a host copy.
-  Particles staged("silodem::grains_upload::", n, 1);
-  auto hx = Kokkos::create_mirror_view(staged.position);
-  auto hv = Kokkos::create_mirror_view(staged.velocity);
-  auto hw = Kokkos::create_mirror_view(staged.angular_velocity);
-  auto hr = Kokkos::create_mirror_view(staged.radius);
-  auto him = Kokkos::create_mirror_view(staged.inv_mass);
-  auto hii = Kokkos::create_mirror_view(staged.inv_inertia);
-  auto hid = Kokkos::create_mirror_view(staged.id);
+  // be the target of a host copy. Whole views go over, rows past n included (stale, unread).
+  UploadStage& u = upload_;
+  if (static_cast<int>(u.grains.position.extent(0)) < n) {
+    u.grains =
+        Particles("silodem::grains_upload::", grown_extent(u.grains.position.extent(0), n), 1);
+    u.x = Kokkos::create_mirror_view(u.grains.position);
+    u.v = Kokkos::create_mirror_view(u.grains.velocity);
+    u.w = Kokkos::create_mirror_view(u.grains.angular_velocity);
+    u.r = Kokkos::create_mirror_view(u.grains.radius);
+    u.inv_mass = Kokkos::create_mirror_view(u.grains.inv_mass);
+    u.inv_inertia = Kokkos::create_mirror_view(u.grains.inv_inertia);
+    u.id = Kokkos::create_mirror_view(u.grains.id);
+  }
+  // The device may still be reading the stage for the last batch (place_new_grains).
+  exec_.fence("silodem::Engine::upload_grains");
+  Particles& staged = u.grains;
+  staged.count = n;
+  const auto &hx = u.x, &hv = u.v, &hw = u.w;
+  const auto& hr = u.r;
+  const auto &him = u.inv_mass, &hii = u.inv_inertia;
+  const auto& hid = u.id;
   const double rho = rep_[r].grain_material.density;
   for (int i = 0; i < n; ++i) {
     const GrainSpec& g = grains[i];
@@ -1135,8 +1147,8 @@ void Engine::launch_gather_drift() {
     }
   }
   if (shape_.ranged())
-    Kokkos::parallel_reduce("silodem::gather_walls_kick_drift", FusedRange(exec_, 0, p_.count),
-                            k, drift_extremes_);
+    Kokkos::parallel_reduce("silodem::gather_walls_kick_drift", FusedRange(exec_, 0, p_.count), k,
+                            drift_extremes_);
   else
     Kokkos::parallel_reduce("silodem::gather_walls_kick_drift",
                             team_policy(exec_, p_.count, shape_),
@@ -1264,6 +1276,7 @@ void Engine::advance(long steps) {
   std::vector<int> flag(nr, 1);
   long& until_check = until_look_;
   bool drifted = false;  // this step's kick-drift was fused into the last step's gather
+  const bool fuse = fuse_now();
   for (long s = 0; s < steps; ++s) {
     if (!drifted) launch_kick_drift();
     const bool look = --until_check <= 0;
@@ -1314,14 +1327,26 @@ void Engine::advance(long steps) {
     }
     if (due) rebuild_replicas(flag);
     // Fused with the next step's drift unless the host needs the state between the two: at
-    // the end of the call, or for the blow-up check (or the fusion is off).
-    drifted = fuse_kick_drift_ && s + 1 < steps && (steps_ + 1) % stability_.check_every != 0;
+    // the end of the call, or for the blow-up check (or the passes run apart).
+    drifted = fuse && s + 1 < steps && (steps_ + 1) % stability_.check_every != 0;
     finish_step(drifted);
     ++steps_;
     if (steps_ % stability_.check_every == 0) watch_health();
   }
   exec_.fence("silodem::Engine::advance");
   throw_failures();
+}
+
+bool Engine::fuse_now() const {
+  switch (drift_fusion_) {
+    case DriftFusion::fused:
+      return true;
+    case DriftFusion::apart:
+      return false;
+    case DriftFusion::automatic:
+      break;
+  }
+  return host_backend || p_.count <= kFusedGrainsMax;
 }
 
 void Engine::watch_health() {

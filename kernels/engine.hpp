@@ -142,6 +142,10 @@ class Engine {
   double skin() const { return skin_; }
   bool friction() const { return pair_friction_; }
   const LaunchShape& launch_shape() const { return shape_; }
+  DriftFusion drift_fusion() const { return drift_fusion_; }
+  // Whether a step's gather is fused with the next step's kick-drift, at the present grain
+  // count (SystemSpec::drift_fusion).
+  bool fuse_now() const;
 
   GrainSnapshot snapshot() const;  // every grain
   GrainSnapshot snapshot(int r) const;
@@ -256,6 +260,15 @@ class Engine {
   // The grains; the arrays may hold more than p_.count (room for insertions).
   Particles p_, scratch_;
   mutable Particles snapshot_stage_;  // one replica's block, for its snapshot
+  // Grains on their way in (upload_grains), kept with their host mirrors: a fill's batches
+  // then allocate nothing.
+  struct UploadStage {
+    Particles grains;
+    StateView::HostMirror x, v, w;
+    StateScalarView::HostMirror r;
+    ScalarView::HostMirror inv_mass, inv_inertia;
+    IdView::HostMirror id;
+  } upload_;
   // One replica's ids, and positions and velocities side by side, for motion(); kept.
   mutable GrainRows motion_rows_{"silodem::motion"};
   // The grains relocate() moves; kept, since an ensemble re-injects at most chunk ends, and an
@@ -293,7 +306,7 @@ class Engine {
   Kokkos::View<DriftExtremes, MemSpace> drift_extremes_;  // the reduction's target, unread
   bool drift_fresh_ = true;                               // the watch was read after the last drift
   long list_check_max_ = 50, late_rebuilds_ = 0, looks_ = 0;
-  bool fuse_kick_drift_ = true;
+  DriftFusion drift_fusion_ = DriftFusion::automatic;
   // Steps to the next look at the drift watch, carried from one advance() to the next: a call
   // that follows only reads needs no look of its own. Whatever moves grains or changes how
   // fast they may go (look_soon) sets it to the coming step.

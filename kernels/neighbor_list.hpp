@@ -59,8 +59,9 @@ struct CellBins {
 
   void resize(int n, int ncells) {
     if (static_cast<int>(cell_of.extent(0)) < n) {
-      cell_of = IndexView("silodem::cell_of", n);
-      perm = IndexView("silodem::sort_permutation", n);
+      const int grown = grown_extent(cell_of.extent(0), n);
+      cell_of = IndexView("silodem::cell_of", grown);
+      perm = IndexView("silodem::sort_permutation", grown);
     }
     if (static_cast<int>(cell_count.extent(0)) < ncells) {
       cell_count = IndexView("silodem::cell_count", ncells);
@@ -238,6 +239,7 @@ struct CellStencil {
 // (a flat loop over pairs needs it), and each grain knows the slots where it is the partner
 // (the reverse list), so that forces are summed per grain in a fixed order: no atomics, and
 // the same sums whatever the number of threads.
+// Per-grain arrays may be longer than the grains (grown_extent): only the first n (+ 1) count.
 struct NeighborList {
   IndexView offsets;   // n + 1: slots of owner i are offsets(i) .. offsets(i+1), by partner id
   IndexView owners;    // capacity
@@ -261,9 +263,10 @@ struct NeighborList {
 
   void reserve(int n, long needed) {
     if (static_cast<int>(offsets.extent(0)) < n + 1) {
-      offsets = IndexView("silodem::nl_offsets", n + 1);
-      reverse_offsets = IndexView("silodem::nl_reverse_offsets", n + 1);
-      reverse_cursor = IndexView("silodem::nl_reverse_cursor", n);
+      const int grown = grown_extent(offsets.extent(0), n + 1);
+      offsets = IndexView("silodem::nl_offsets", grown);
+      reverse_offsets = IndexView("silodem::nl_reverse_offsets", grown);
+      reverse_cursor = IndexView("silodem::nl_reverse_cursor", grown);
     }
     if (capacity() < needed) {
       // Grow with headroom; never cap: a list that cannot hold every pair is an error.
@@ -304,7 +307,8 @@ struct NeighborList {
     // then copies them, and walks the stencil again only for grains that had more.
     if (static_cast<int>(staged.extent(0)) < n)
       staged = Kokkos::View<int * [kStaged + 1], MemSpace>(
-          Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::nl_staged_partners"), n);
+          Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::nl_staged_partners"),
+          grown_extent(staged.extent(0), n));
     auto stage = staged;
     Kokkos::parallel_for(
         "silodem::nl_count", Range(exec, 0, n), KOKKOS_LAMBDA(const int i) {

@@ -27,10 +27,12 @@ struct PairForceBuffers {
   void reserve_owned(int grains, bool friction) {
     if (static_cast<int>(owned_force.extent(0)) < grains)
       owned_force = Kokkos::View<real* [3], MemSpace>(
-          Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::owned_force"), grains);
+          Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::owned_force"),
+          grown_extent(owned_force.extent(0), grains));
     if (friction && static_cast<int>(owned_torque.extent(0)) < grains)
       owned_torque = Kokkos::View<real* [3], MemSpace>(
-          Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::owned_torque"), grains);
+          Kokkos::view_alloc(Kokkos::WithoutInitializing, "silodem::owned_torque"),
+          grown_extent(owned_torque.extent(0), grains));
   }
 
   // by_owner: the pass by owner, which sums the owner's torque itself and stores none.

@@ -149,6 +149,20 @@ int Simulation::device_block() const {
 int Simulation::gather_lanes() const {
   return engine_->launch_shape().lanes;
 }
+const char* Simulation::kick_drift() const {
+  switch (engine_->drift_fusion()) {
+    case DriftFusion::fused:
+      return "fused";
+    case DriftFusion::apart:
+      return "apart";
+    case DriftFusion::automatic:
+      break;
+  }
+  return "auto";
+}
+bool Simulation::kick_drift_fused() const {
+  return engine_->fuse_now();
+}
 int Simulation::grain_count() const {
   return engine_->grain_count();
 }

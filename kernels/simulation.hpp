@@ -68,6 +68,9 @@ class Simulation {
   // block of 0 is Kokkos' own choice).
   int device_block() const;
   int gather_lanes() const;
+  // run.kick_drift ("auto", "fused" or "apart"), and whether the passes are fused now.
+  const char* kick_drift() const;
+  bool kick_drift_fused() const;
   int grain_count() const;  // every grain
   int grain_count(int replica) const;
   double timestep(int replica = 0) const;

@@ -107,6 +107,12 @@ struct StabilitySpec {
   double energy_jump = 10;
 };
 
+enum class DriftFusion { automatic, fused, apart };
+
+// Grains up to which run.kick_drift = "auto" fuses on a GPU: the fused pass's one wave on an
+// H100 or H200 (132 SMs, one block of 256 threads each).
+inline constexpr int kFusedGrainsMax = 32768;
+
 struct SystemSpec {
   DomainSpec domain;
   Vec3d gravity{0, 0, -9.81};
@@ -134,10 +140,12 @@ struct SystemSpec {
   int device_block = 0;
   int gather_lanes = 0;
   // One pass for a step's gather, walls and closing kick and the next step's opening kick and
-  // drift (the same arithmetic as the two passes apart: the same trajectory to the bit). False
-  // runs the two passes apart, for measuring what the fusion gains (`silodem_bench_packing
-  // --unfused`).
-  bool fuse_kick_drift = true;
+  // drift, or the two passes apart (run.kick_drift). The same arithmetic either way: the same
+  // trajectory to the bit. Automatic: fused on a CPU, and on a GPU while the grains fit one
+  // wave of the fused pass (kFusedGrainsMax): there it saves a launch per step, beyond it its
+  // register count (about 180 in double, one block of 256 threads per SM) costs more than the
+  // launch (perf/RESULTS.md, "The fused pass and its registers").
+  DriftFusion drift_fusion = DriftFusion::automatic;
   // Largest initial overlap accepted, as a fraction of the smaller diameter of the pair.
   double overlap_tolerance = 0.05;
   // Largest diameter the cell grid must serve, for grains added later (0: from `grains`).

@@ -63,6 +63,15 @@ using FusedRange =
 
 using ParticleId = std::int64_t;
 
+// The length to give an array that holds `current` entries and must hold `needed` (more):
+// exactly `needed` the first time, half as much again after. A system that grows in batches
+// (a silo's fill, 60 grains at a time) then reallocates a few times, not at every batch: on a
+// GPU each reallocation is a driver call, a memset, and a free that waits for the device.
+inline int grown_extent(long current, long needed) {
+  const long more = current == 0 ? needed : needed + needed / 2 + 64;
+  return static_cast<int>(more < 2147483647L ? more : needed);
+}
+
 struct Vec3 {
   real x, y, z;
 };

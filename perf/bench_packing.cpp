@@ -6,7 +6,7 @@
 //   silodem_bench_packing [--grains N] [--settle-steps S] [--steps T] [--skin F] [--repeat R]
 //                         [--profile] [--friction MU] [--replicas K] [--orifice X]
 //                         [--flow-steps F] [--silo-hooks] [--side-walls [--periodic 0|1]]
-//                         [--unfused]
+//                         [--fused | --unfused]
 //
 // --friction: of grains and walls (default 0.5); 0 selects the frictionless kernels (no
 // tangential springs at all), a tiny value (1e-12) runs the frictional kernels on a scene
@@ -23,8 +23,9 @@
 // margin of 2 d to the domain's edges; --periodic 1 keeps x and y periodic all the same (no
 // pair is ever closer than 5 d across the edge), so the minimum-image pair kernel runs on the
 // same physics as the plain one (--periodic 0, the default with side walls).
-// --unfused: a step's gather and the next step's kick-drift as two passes, not one
-// (SystemSpec::fuse_kick_drift): the same trajectory, for what the fusion gains.
+// --fused, --unfused: a step's gather and the next step's kick-drift in one pass or two
+// (run.kick_drift "fused", "apart"; default "auto", SystemSpec::drift_fusion): the same
+// trajectory, for what the fusion gains.
 //
 // Prints one line per repeat and a JSON line with the median, for perf/RESULTS.md.
 #include <Kokkos_Core.hpp>
@@ -57,7 +58,7 @@ struct Options {
   bool silo_hooks = false;
   bool side_walls = false;
   int periodic = -1;  // x and y; -1: periodic unless there are side walls
-  bool unfused = false;
+  silodem::DriftFusion fusion = silodem::DriftFusion::automatic;
 };
 
 Options parse(int argc, char** argv) {
@@ -98,7 +99,9 @@ Options parse(int argc, char** argv) {
     else if (a == "--periodic")
       o.periodic = std::atoi(next());
     else if (a == "--unfused")
-      o.unfused = true;
+      o.fusion = silodem::DriftFusion::apart;
+    else if (a == "--fused")
+      o.fusion = silodem::DriftFusion::fused;
     else {
       std::fprintf(stderr, "unknown option %s\n", a.c_str());
       std::exit(2);
@@ -129,7 +132,7 @@ silodem::SystemSpec packing(const Options& o) {
   sys.grain_material = {2500.0, 1e8, 0.3, 0.9, o.friction};
   sys.wall_material = sys.grain_material;
   sys.gravity = {0, 0, -9.81};
-  sys.fuse_kick_drift = !o.unfused;
+  sys.drift_fusion = o.fusion;
   // The hole test is not a minimum image: the orifice must stay a grain clear of the
   // footprint's periodic edges.
   if (o.orifice > 0 && o.orifice * d > n * s - 2 * d) {
@@ -260,6 +263,6 @@ int main(int argc, char** argv) {
       silodem::ExecSpace::name(), silodem::ExecSpace().concurrency(), grains, o.steps, o.skin,
       2.0 * pair_contacts / grains, static_cast<double>(eng.neighbor_list().pairs) / grains,
       o.friction, o.replicas, median, rates.back(), o.orifice, o.silo_hooks ? 1 : 0,
-      o.side_walls ? 1 : 0, o.periodic, o.unfused ? 0 : 1);
+      o.side_walls ? 1 : 0, o.periodic, eng.fuse_now() ? 1 : 0);
   return 0;
 }

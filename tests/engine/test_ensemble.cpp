@@ -421,5 +421,66 @@ TEST(LaunchShape, WithLanesEveryReplicaStillEvolvesBitwiseAsAlone) {
   EXPECT_THROW(Engine e(specs), std::invalid_argument) << "replicas share one layout";
 }
 
+// Allocations counted through the Kokkos Tools callback while a CountAllocations lives; a tool
+// loaded before (KOKKOS_TOOLS_LIBS) still gets its calls and its callback back.
+long allocations_seen = 0;
+Kokkos::Tools::allocateDataFunction chained_allocate = nullptr;
+void count_allocation(const Kokkos::Tools::SpaceHandle space, const char* label, const void* ptr,
+                      const std::uint64_t size) {
+  ++allocations_seen;
+  if (chained_allocate) chained_allocate(space, label, ptr, size);
+}
+struct CountAllocations {
+  CountAllocations() {
+    chained_allocate = Kokkos::Tools::Experimental::get_callbacks().allocate_data;
+    Kokkos::Tools::Experimental::set_allocate_data_callback(&count_allocation);
+  }
+  ~CountAllocations() { Kokkos::Tools::Experimental::set_allocate_data_callback(chained_allocate); }
+  CountAllocations(const CountAllocations&) = delete;
+  CountAllocations& operator=(const CountAllocations&) = delete;
+};
+
+TEST(Ensemble, AFillInBatchesAllocatesAtFewOfThem) {
+  // A silo fills in dozens of batches. An array that must grow grows by half again
+  // (grown_extent) and the upload stage is kept, so most batches allocate nothing; on a GPU
+  // each allocation is a driver call and each free waits for the device. Before, every batch
+  // made about twenty (the stage and the per-grain sort and list arrays grown to the count).
+  SystemSpec s = testing::empty_system();
+  s.domain.min = {0, 0, 0};
+  s.domain.max = {0.2, 0.2, 0.62};
+  s.max_grain_diameter = 0.01;
+  auto batch = [](int k) {
+    std::vector<GrainSpec> g;
+    for (int i = 0; i < 10; ++i)
+      g.push_back(testing::grain(10 * k + i, 0.01, {0.01 + 0.02 * i, 0.1, 0.01 + 0.015 * k}));
+    return g;
+  };
+  s.grains = batch(0);
+  Engine eng(s);
+  const int batches = 40;
+  int allocating = 0;
+  {
+    const CountAllocations counting;
+    for (int k = 1; k < batches; ++k) {
+      const long before = allocations_seen;
+      eng.add_grains(batch(k));
+      eng.advance(10);
+      allocating += allocations_seen > before;
+    }
+  }
+  // Measured 13 of 39: the particle arrays grow at 4 batches, the bins and sums at 4, and
+  // each of the two neighbour lists (the last build's is kept for the next) at 3 of its own.
+  EXPECT_LE(allocating, (batches - 1) / 2) << "of " << batches - 1 << " batches";
+  // Nothing lost in the moves: every grain where it was put (no forces: 2 cm apart, no g).
+  const GrainSnapshot snap = eng.snapshot();
+  ASSERT_EQ(snap.id.size(), static_cast<size_t>(10 * batches));
+  for (size_t n = 0; n < snap.id.size(); ++n) {
+    const long k = snap.id[n] / 10, i = snap.id[n] % 10;
+    // To round-off: a fifth of them come back one unit in the last place off.
+    EXPECT_NEAR(snap.position[n][0], 0.01 + 0.02 * i, roundoff(1e-15)) << "grain " << snap.id[n];
+    EXPECT_NEAR(snap.position[n][2], 0.01 + 0.015 * k, roundoff(1e-15)) << "grain " << snap.id[n];
+  }
+}
+
 }  // namespace
 }  // namespace silodem

@@ -147,12 +147,15 @@ struct CountFused {
 };
 
 TEST(TangentialSprings, TheFusionSwitchedOffRunsThePassesApartToTheSameTrajectory) {
-  // SystemSpec::fuse_kick_drift = false (for measuring the fusion): a step's gather and the
+  // SystemSpec::drift_fusion = apart (run.kick_drift = "apart"): a step's gather and the
   // next step's kick-drift as two passes. The same pile both ways within one advance call:
   // bitwise the same grains and springs, and no fused pass when it is off.
-  SystemSpec off = frictional_pile();
-  off.fuse_kick_drift = false;
-  Engine fused(frictional_pile()), apart(off);
+  SystemSpec on = frictional_pile(), off = frictional_pile();
+  on.drift_fusion = DriftFusion::fused;
+  off.drift_fusion = DriftFusion::apart;
+  Engine fused(on), apart(off);
+  ASSERT_TRUE(fused.fuse_now());
+  ASSERT_FALSE(apart.fuse_now());
   long with_fusion = 0, without = 0;
   {
     const CountFused counting;

@@ -129,6 +129,9 @@ TEST(Scene, OverridesFromTheCommandLine) {
   const Scene shaped = parse(kGood, {"run.device_block=64", "run.gather_lanes=8"});
   EXPECT_EQ(shaped.run.device_block, 64);
   EXPECT_EQ(shaped.run.gather_lanes, 8);
+  EXPECT_EQ(sc.run.drift_fusion, DriftFusion::automatic);
+  EXPECT_EQ(parse(kGood, {"run.kick_drift=apart"}).run.drift_fusion, DriftFusion::apart);
+  EXPECT_EQ(parse(kGood, {"run.kick_drift=fused"}).run.drift_fusion, DriftFusion::fused);
   EXPECT_NE(sc.resolved_toml.find("0.5"), std::string::npos);
   EXPECT_NE(error_of(kGood, {"run.durration=1"}).find("run.durration"), std::string::npos);
   EXPECT_NE(error_of(kGood, {"noequals"}).find("key=value"), std::string::npos);
@@ -162,6 +165,7 @@ INSTANTIATE_TEST_SUITE_P(
                 "run.list_check_max_interval = 0"},
         BadCase{"skin = 0.2", "skin = 0.2\ngather_lanes = 3", "run.gather_lanes = 3"},
         BadCase{"skin = 0.2", "skin = 0.2\ndevice_block = 100", "run.device_block = 100"},
+        BadCase{"skin = 0.2", "skin = 0.2\nkick_drift = \"split\"", "run.kick_drift = \"split\""},
         BadCase{"skin = 0.2", "skin = 0.2\ndevice_block = 32\ngather_lanes = 64",
                 "run.gather_lanes = 64"},
         BadCase{"diameter = 0.012", "diameter = -0.012", "grains[1].diameter"},

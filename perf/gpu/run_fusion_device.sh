@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# On the device machine, one call of about 6 minutes: run.kick_drift = "auto" (fused up to
+# kFusedGrainsMax grains on a GPU, the two passes apart beyond) and the fill's allocations
+# (grown_extent, the kept upload stage), against the build before them (BEFORE, default
+# "before": carried as .carry/before/bin).
+#   1. the CUDA test suites of the carried build (engine, stability, host, silo; capped);
+#   2. packings of 16 000 and 128 000 grains, fused against apart;
+#   3. 64 quasi-2D silos for RUN_S seconds (default 25): this build apart (its "auto") and
+#      fused, and the build before (fused, allocating per batch).
+# Results: $OUT/fusion.tar.gz, packed after every stage.
+# usage (device): [RUN_S=25] perf/gpu/run_fusion_device.sh
+. "$(dirname "$0")/device_env.sh"
+for t in engine:150 stability:40 host:120 silo:90; do
+  ( time timeout -k 10 "${t#*:}" $B/silodem_${t%:*}_tests --gtest_brief=1 ) > "$out/tests_${t%:*}.txt" 2>&1
+  echo "${t%:*} tests: exit $? $(grep -E '^\[  (PASSED|FAILED)' "$out/tests_${t%:*}.txt" | tr '\n' ' ') $(grep real "$out/tests_${t%:*}.txt")"
+  pack fusion
+done
+bench() {  # grains steps [options]: the median particle-steps/s and whether it fused
+  timeout -k 10 60 $B/silodem_bench_packing --grains "$1" --steps "$2" --settle-steps 15000 \
+    --repeat 3 "${@:3}" 2>&1 | grep '^{' | grep -o '"median[^,]*\|"fused[^,}]*' | tr '\n' ' '
+}
+for n in 16000 128000; do
+  for f in --fused --unfused --fused --unfused; do echo "$n grains $f: $(bench $n 4000 $f)"; done
+done | tee "$out/packing.txt"
+pack fusion
+run_s=${RUN_S:-25}
+one() {  # build tag [options]
+  rm -rf /tmp/fusion_run
+  timeout -k 20 -s TERM "$run_s" ".carry/$1/bin/silodem" run --overwrite --replicas 64 \
+    --out /tmp/fusion_run --set protocol.avalanches=200 $SETTLE --progress json "${@:3}" \
+    2> "$out/run_$2.txt"
+  echo "$2: $(grep '^{' "$out/run_$2.txt" | tail -1)"
+}
+{
+  one double auto
+  one double fused --set run.kick_drift=fused
+  [ -x ".carry/${BEFORE:-before}/bin/silodem" ] && one "${BEFORE:-before}" before
+  one double auto_again
+} | tee "$out/runs.txt"
+pack fusion
