@@ -8,9 +8,10 @@
 #   3. 64 quasi-2D silos for RUN_S seconds (default 25): this build apart (its "auto") and
 #      fused, and the build before (fused, allocating per batch).
 # Results: $OUT/fusion.tar.gz, packed after every stage.
-# usage (device): [RUN_S=25] perf/gpu/run_fusion_device.sh
+# usage (device): [TESTS="engine:150 ..."] [ROUNDS=2] [RUN_S=25] [AGAIN=1]
+#   perf/gpu/run_fusion_device.sh
 . "$(dirname "$0")/device_env.sh"
-for t in engine:150 stability:40 host:120 silo:90; do
+for t in ${TESTS:-engine:150 stability:40 host:120 silo:90}; do
   ( time timeout -k 10 "${t#*:}" $B/silodem_${t%:*}_tests --gtest_brief=1 ) > "$out/tests_${t%:*}.txt" 2>&1
   echo "${t%:*} tests: exit $? $(grep -E '^\[  (PASSED|FAILED)' "$out/tests_${t%:*}.txt" | tr '\n' ' ') $(grep real "$out/tests_${t%:*}.txt")"
   pack fusion
@@ -20,7 +21,9 @@ bench() {  # grains steps [options]: the median particle-steps/s and whether it 
     --repeat 3 "${@:3}" 2>&1 | grep '^{' | grep -o '"median[^,]*\|"fused[^,}]*' | tr '\n' ' '
 }
 for n in 16000 128000; do
-  for f in --fused --unfused --fused --unfused; do echo "$n grains $f: $(bench $n 4000 $f)"; done
+  for round in $(seq "${ROUNDS:-2}"); do
+    for f in --fused --unfused; do echo "$n grains $f, round $round: $(bench $n 4000 $f)"; done
+  done
 done | tee "$out/packing.txt"
 pack fusion
 run_s=${RUN_S:-25}
@@ -35,6 +38,6 @@ one() {  # build tag [options]
   one double auto
   one double fused --set run.kick_drift=fused
   [ -x ".carry/${BEFORE:-before}/bin/silodem" ] && one "${BEFORE:-before}" before
-  one double auto_again
+  [ "${AGAIN:-1}" = 0 ] || one double auto_again
 } | tee "$out/runs.txt"
 pack fusion
