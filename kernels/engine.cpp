@@ -741,6 +741,9 @@ void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset, int
   if (n == 0) return;
   // Staged through contiguous views of their own: a strided subview of a device array cannot
   // be the target of a host copy. Whole views go over, rows past n included (stale, unread).
+  // The device may still be reading the stage for the last batch (place_new_grains): wait
+  // before the host writes it again or it is replaced.
+  exec_.fence("silodem::Engine::upload_grains");
   UploadStage& u = upload_;
   if (static_cast<int>(u.grains.position.extent(0)) < n) {
     u.grains =
@@ -753,8 +756,6 @@ void Engine::upload_grains(const std::vector<GrainSpec>& grains, int offset, int
     u.inv_inertia = Kokkos::create_mirror_view(u.grains.inv_inertia);
     u.id = Kokkos::create_mirror_view(u.grains.id);
   }
-  // The device may still be reading the stage for the last batch (place_new_grains).
-  exec_.fence("silodem::Engine::upload_grains");
   Particles& staged = u.grains;
   staged.count = n;
   const auto &hx = u.x, &hv = u.v, &hw = u.w;

@@ -109,8 +109,9 @@ struct StabilitySpec {
 
 enum class DriftFusion { automatic, fused, apart };
 
-// Grains up to which run.kick_drift = "auto" fuses on a GPU: the fused pass's one wave on an
-// H100 or H200 (132 SMs, one block of 256 threads each).
+// Grains up to which run.kick_drift = "auto" fuses on a GPU: about one wave of the fused pass
+// on an H100 or H200 (132 SMs with one block of 256 threads each: 33 792), measured in double
+// on the default layout (perf/RESULTS.md: fused wins at 16 000 grains, apart at 128 000).
 inline constexpr int kFusedGrainsMax = 32768;
 
 struct SystemSpec {

@@ -22,6 +22,7 @@ for spec in "$@"; do
     # A build older than a program (silodem_bench_bandwidth came with 4c4f6ff), or one made for
     # a few targets, goes without it.
     if [ ! -e "$p" ]; then
+      [ "$(basename "$p")" != silodem ] || { echo "collect_carry: $build has no silodem" >&2; exit 1; }
       echo "collect_carry: $build has no $(basename "$p"), left out" >&2
       continue
     fi

@@ -13,7 +13,14 @@
 # Results: $OUT/bounds.tar.gz, packed after every stage.
 # usage (device): [BOUNDED="lb256x2 lb128x5"] [RUN_S=25] perf/gpu/run_bounds_device.sh
 . "$(dirname "$0")/device_env.sh"
-builds="double ${BOUNDED:-lb256x2 lb128x5}"
+builds=""
+for b in double ${BOUNDED:-lb256x2 lb128x5}; do
+  if [ -x ".carry/$b/bin/silodem" ] && [ -x ".carry/$b/bin/silodem_bench_packing" ]; then
+    builds="$builds $b"
+  else
+    echo "run_bounds: no build $b carried (.carry/$b/bin), left out"
+  fi
+done
 if command -v cuobjdump > /dev/null; then
   for b in $builds; do
     cuobjdump -res-usage ".carry/$b/bin/silodem_bench_packing" 2> /dev/null |
@@ -44,7 +51,7 @@ for b in $builds; do
     rep=()
     [ "$reps" -gt 1 ] && rep=(--replicas "$reps")
     rm -rf /tmp/bounds_run
-    timeout -k 20 -s TERM "$run_s" ".carry/$b/bin/silodem" run --overwrite "${rep[@]}" \
+    timeout -k 20 -s TERM "$run_s" ".carry/$b/bin/silodem" run --overwrite ${rep[@]+"${rep[@]}"} \
       --out /tmp/bounds_run --set protocol.avalanches=200 $SETTLE --progress json \
       2> "$out/run_${b}_$reps.txt"
     echo "$b, $reps silo(s): $(grep '^{' "$out/run_${b}_$reps.txt" | tail -1)"

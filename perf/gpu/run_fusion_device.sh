@@ -37,7 +37,11 @@ one() {  # build tag [options]
 {
   one double auto
   one double fused --set run.kick_drift=fused
-  [ -x ".carry/${BEFORE:-before}/bin/silodem" ] && one "${BEFORE:-before}" before
+  if [ -x ".carry/${BEFORE:-before}/bin/silodem" ]; then
+    one "${BEFORE:-before}" before
+  else
+    echo "before: no build .carry/${BEFORE:-before}/bin carried, left out"
+  fi
   [ "${AGAIN:-1}" = 0 ] || one double auto_again
 } | tee "$out/runs.txt"
 pack fusion

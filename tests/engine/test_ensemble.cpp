@@ -444,7 +444,7 @@ TEST(Ensemble, AFillInBatchesAllocatesAtFewOfThem) {
   // A silo fills in dozens of batches. An array that must grow grows by half again
   // (grown_extent) and the upload stage is kept, so most batches allocate nothing; on a GPU
   // each allocation is a driver call and each free waits for the device. Before, every batch
-  // made about twenty (the stage and the per-grain sort and list arrays grown to the count).
+  // made about 18 (the stage and the per-grain sort and list arrays grown to the count).
   SystemSpec s = testing::empty_system();
   s.domain.min = {0, 0, 0};
   s.domain.max = {0.2, 0.2, 0.62};
@@ -468,6 +468,8 @@ TEST(Ensemble, AFillInBatchesAllocatesAtFewOfThem) {
       allocating += allocations_seen > before;
     }
   }
+  // The counting itself works: the first batches must grow the arrays.
+  ASSERT_GT(allocations_seen, 0) << "the allocation callback never fired";
   // Measured 13 of 39: the particle arrays grow at 4 batches, the bins and sums at 4, and
   // each of the two neighbour lists (the last build's is kept for the next) at 3 of its own.
   EXPECT_LE(allocating, (batches - 1) / 2) << "of " << batches - 1 << " batches";
