@@ -61,7 +61,28 @@ void finish(LawFit& f, const std::vector<LawPoint>& pts, const Prepared& p, int 
   f.chi2_per_dof = f.chi2 / f.dof;
 }
 
-// Weighted normal equations of the linear problem at fixed alpha.
+// A least-squares problem's design (or Jacobian) matrix, factorised by QR with column pivoting.
+// Its columns count as dependent when proportional to 1e-10 or better.
+Eigen::ColPivHouseholderQR<Eigen::MatrixXd> factorise(const Eigen::MatrixXd& X) {
+  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(X.rows(), X.cols());
+  qr.setThreshold(1e-10);
+  qr.compute(X);
+  return qr;
+}
+
+// (X^T X)^-1 from the factorisation, without forming X^T X: X P = Q R, so the inverse is
+// P R^-1 R^-T P^T.
+Eigen::MatrixXd covariance(const Eigen::ColPivHouseholderQR<Eigen::MatrixXd>& qr) {
+  const int k = static_cast<int>(qr.cols());
+  const Eigen::MatrixXd R = qr.matrixR().topLeftCorner(k, k).triangularView<Eigen::Upper>();
+  const Eigen::MatrixXd r_inv = R.inverse();
+  return qr.colsPermutation() * (r_inv * r_inv.transpose()) * qr.colsPermutation().transpose();
+}
+
+// Weighted least squares of the linear problem at fixed alpha, by a QR factorisation of the
+// weighted design matrix X. The normal equations X^T X would square its condition number, and
+// the two columns, (pi2 - 1)^alpha and sqrt(pi3), are close to proportional when a sweep moves
+// pi2 and pi3 together: there they lost digits that QR keeps.
 LawFit linear_fit(const std::vector<LawPoint>& pts, const Prepared& p, double alpha) {
   const int n = static_cast<int>(pts.size());
   Eigen::MatrixXd X(n, 2);
@@ -70,14 +91,13 @@ LawFit linear_fit(const std::vector<LawPoint>& pts, const Prepared& p, double al
     X(i, 1) = std::sqrt(pts[i].pi3) / p.sigma(i);
   }
   const Eigen::VectorXd yw = p.y.cwiseQuotient(p.sigma);
-  const Eigen::Matrix2d normal = X.transpose() * X;
-  const Eigen::FullPivLU<Eigen::Matrix2d> lu(normal);
-  if (!lu.isInvertible())
+  const auto qr = factorise(X);
+  if (qr.rank() < 2)
     throw AnalysisError(
         "the points cannot separate A from B: vary both pi2 and pi3 (the columns (pi2-1)^alpha "
         "and sqrt(pi3) are proportional or zero)");
-  const Eigen::Vector2d beta = lu.solve(X.transpose() * yw);
-  const Eigen::Matrix2d cov = lu.inverse();
+  const Eigen::Vector2d beta = qr.solve(yw);
+  const Eigen::MatrixXd cov = covariance(qr);
   LawFit f;
   f.A = beta(0);
   f.B = beta(1);
@@ -150,13 +170,12 @@ LawFit fit_scaling_law_free_alpha(const std::vector<LawPoint>& pts, double alpha
     }
   }
   jacobian(theta, J, r);
-  const Eigen::Matrix3d JtJ = J.transpose() * J;
-  const Eigen::FullPivLU<Eigen::Matrix3d> lu(JtJ);
-  if (!lu.isInvertible() || !(theta(0) != 0))
+  const auto qr = factorise(J);
+  if (qr.rank() < 3 || !(theta(0) != 0))
     throw AnalysisError(
         "the exponent cannot be fitted: A is zero or the points do not vary pi2 enough "
         "(fit at fixed alpha instead)");
-  const Eigen::Matrix3d cov = lu.inverse();
+  const Eigen::MatrixXd cov = covariance(qr);
   LawFit out;
   out.free_alpha = true;
   out.A = theta(0);

@@ -51,6 +51,31 @@ TEST(Fit, ExactDataGivesBackTheParameters) {
   EXPECT_EQ(f.dof, 28);
 }
 
+// A sweep whose two axes move together: sqrt(pi3) proportional to (pi2 - 1)^2 but for parts
+// in 1e6. Exact data still give A and B back. The weighted design matrix then has a condition
+// number of about 1e6, which the normal equations square to about 1e12: through them this
+// fit was refused as singular ("cannot separate A from B"). QR solves it, to all but about
+// six of the sixteen digits.
+TEST(Fit, NearlyProportionalColumnsKeepTheirDigits) {
+  std::vector<LawPoint> pts;
+  for (int k = 0; k < 30; ++k) {
+    const double pi2 = 1.5 + 2.5 * k / 29.0;
+    const double x1 = (pi2 - 1) * (pi2 - 1);
+    const double x2 = 1e-2 * x1 * (1 + 1e-6 * std::sin(1.7 * k));
+    const double sigma = 0.03 + 0.01 * (k % 7);
+    const double y = 0.5 * x1 + 40 * x2;
+    const double s = std::expm1(y);
+    pts.push_back({pi2, x2 * x2, s, sigma * (s + 1), ""});
+  }
+  const LawFit f = fit_scaling_law(pts, 2);
+  EXPECT_NEAR(f.A, 0.5, 0.5 * 1e-8);
+  EXPECT_NEAR(f.B, 40, 40 * 1e-8);
+  EXPECT_LT(f.chi2, 1e-10);
+  // The errors say how ill-determined the pair is: large, and strongly anticorrelated.
+  EXPECT_GT(f.A_err, 1e3 * 0.5);
+  EXPECT_LT(f.cov_AB / (f.A_err * f.B_err), -0.999999);
+}
+
 // Over 400 noisy data sets the estimates scatter about the truth by their own standard errors:
 // the pulls (estimate - truth) / error have mean 0 and standard deviation 1. With 400 sets the
 // mean of a pull is known to 0.05 and its standard deviation to 0.035; the bounds are 4 and
