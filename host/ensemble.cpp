@@ -419,11 +419,16 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
   auto progress = [&] {
     long counted = 0, finished = 0, blown = 0;
     double psteps = 0;
+    // Where the members are in their protocols: the fill and settle of a large ensemble take
+    // minutes before the first avalanche counts, and this says how far they have got.
+    nlohmann::json states = nlohmann::json::object();
     for (int k : live) {
       counted += m[k].proto->counted();
       finished += m[k].done ? 1 : 0;
       blown += m[k].blown_up ? 1 : 0;
       psteps += m[k].particle_steps;
+      const std::string s = m[k].blown_up ? "blown_up" : state_name(m[k].proto->state());
+      states[s] = states.value(s, 0L) + 1;
     }
     return nlohmann::json{{"replicas_done", finished},
                           {"replicas", live.size()},
@@ -435,7 +440,8 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                           {"compute_seconds", compute_seconds},
                           {"particle_steps", psteps},
                           {"particle_steps_per_second", psteps / std::max(compute_seconds, 1e-12)},
-                          {"host", host_accounting()}};
+                          {"host", host_accounting()},
+                          {"states", states}};
   };
   // A report, not a result: one that cannot be written is said once and the ensemble goes on
   // (its checkpoints and outputs, which matter, fail loudly on their own).
@@ -532,10 +538,11 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
         if (!quiet && !json_progress)
           std::fprintf(stderr,
                        "  ensemble %ld/%zu done  avalanches %ld/%ld  step %ld  %.3g "
-                       "particle-steps/s\n",
+                       "particle-steps/s  (%s)\n",
                        p["replicas_done"].get<long>(), live.size(), p["avalanches"].get<long>(),
                        total_target, sim.ensemble_step_count(),
-                       p["particle_steps_per_second"].get<double>());
+                       p["particle_steps_per_second"].get<double>(),
+                       describe_states(p["states"]).c_str());
       }
     }
     write_progress(progress());

@@ -27,6 +27,19 @@ const char* state_name(ProtocolState s) {
   return "?";
 }
 
+std::string describe_states(const nlohmann::json& states) {
+  std::string out;
+  if (!states.is_object()) return out;
+  auto add = [&](const char* name) {
+    const long n = states.value(name, 0L);
+    if (n == 0) return;
+    out += (out.empty() ? "" : ", ") + std::string(name) + " " + std::to_string(n);
+  };
+  for (int s = 0; s < kProtocolStates; ++s) add(state_name(static_cast<ProtocolState>(s)));
+  add("blown_up");
+  return out;
+}
+
 namespace {
 long long net(const SiloCounters& c) {
   return c.crossings_down - c.crossings_up;

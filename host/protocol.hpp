@@ -20,6 +20,9 @@ namespace silodem {
 enum class ProtocolState { fill, settle, flow, clog, perturb, relax, done };
 constexpr int kProtocolStates = 7;
 const char* state_name(ProtocolState s);
+// "fill 3, settle 12, flow 40" from an ensemble's counts of members per state (progress.json's
+// "states": names of state_name, and "blown_up"), in the protocol's order; empty for none.
+std::string describe_states(const nlohmann::json& states);
 
 struct ProtocolParams {
   long avalanches = 200;                // counted avalanches to record

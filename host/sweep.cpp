@@ -822,11 +822,12 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
     const double eta = counted > 0 ? w / counted * (target - counted) : kNaN;
     std::fprintf(stderr,
                  "  %sensemble of %zu runs (points %zu-%zu): %ld done, %ld blown up, avalanches "
-                 "%ld/%ld, %.3g particle-steps/s, %s so far, ETA by avalanches %s\n",
+                 "%ld/%ld, %.3g particle-steps/s, %s so far, ETA by avalanches %s; members: %s\n",
                  who.c_str(), task.size(), task.front().point, task.back().point,
                  p.value("replicas_done", 0L), p.value("replicas_blown_up", 0L), counted, target,
                  p.value("particle_steps_per_second", 0.0), format_duration(w).c_str(),
-                 format_duration(eta).c_str());
+                 format_duration(eta).c_str(),
+                 describe_states(p.value("states", nlohmann::json::object())).c_str());
   };
   auto start = [&](const std::vector<Job>& task) {
     const Job& j = task.front();

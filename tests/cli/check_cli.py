@@ -814,6 +814,8 @@ def sweep():
     prog = json.load(open(os.path.join(grouped, "points", "p0000", "r0", "progress.json")))
     check(prog["replicas_done"] == 2 and prog["avalanches"] == prog["avalanches_target"] == 6,
           f"progress.json at the end: {prog}")
+    check(prog.get("states") == {"done": 2}, f"progress.json's member states at the end: {prog}")
+    check("members: " in r.stderr, f"no member states in the ensemble's progress line: {r.stderr}")
     check(os.path.exists(os.path.join(grouped, "points", "p0000", "r0", "ensemble.json")),
           "the points did not run as an ensemble")
     for k in (0, 1):

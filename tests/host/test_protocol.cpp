@@ -101,6 +101,13 @@ void run_to_end(Protocol& proto, long guard = 100000) {
 // Early clog confirmation: the avalanche is the same, found as soon as the grains over the
 // orifice are at rest (and no grain has crossed for a check interval), not t_wait later;
 // while they still move, the protocol waits t_wait as before.
+TEST(Protocol, AnEnsemblesStatesAreDescribedInProtocolOrder) {
+  const nlohmann::json states = {{"relax", 1}, {"flow", 2}, {"fill", 3}, {"blown_up", 1}};
+  EXPECT_EQ(describe_states(states), "fill 3, flow 2, relax 1, blown_up 1");
+  EXPECT_EQ(describe_states(nlohmann::json::object()), "");
+  EXPECT_EQ(describe_states(nlohmann::json()), "");  // an older progress.json has none
+}
+
 TEST(Protocol, EarlyClogConfirmationOnceTheOrificeIsAtRest) {
   for (bool at_rest : {true, false}) {
     FakeDevice dev;
