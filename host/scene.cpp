@@ -381,17 +381,14 @@ void parse_rebuild_every(const Section& run, RunSettings& rs) {
   }
   if (run.has("kick_drift")) {
     const std::string k = run.string("kick_drift");
-    if (k == "auto")
-      rs.drift_fusion = DriftFusion::automatic;
-    else if (k == "fused")
-      rs.drift_fusion = DriftFusion::fused;
-    else if (k == "apart")
-      rs.drift_fusion = DriftFusion::apart;
-    else
+    const auto f = std::find_if(std::begin(kDriftFusions), std::end(kDriftFusions),
+                                [&](DriftFusion d) { return k == drift_fusion_name(d); });
+    if (f == std::end(kDriftFusions))
       throw SceneError(fmt::format(
           "run.kick_drift = \"{}\": must be \"auto\", \"fused\" or \"apart\" (a step's gather "
           "and the next step's kick-drift in one pass or two; the same trajectory either way)",
           k));
+    rs.drift_fusion = *f;
   }
   if (!run.has("list_check_max_interval")) return;
   const std::int64_t k = run.integer("list_check_max_interval");

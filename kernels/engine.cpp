@@ -1543,7 +1543,7 @@ void Engine::add_grains(int r, const std::vector<GrainSpec>& grains) {
   if (n1 > static_cast<int>(p_.position.extent(0))) {
     // Grown with room to spare: a silo fills in dozens of batches, an ensemble in dozens per
     // replica, and each reallocation re-initialises and copies every array.
-    const int capacity = std::max(n1, n0 + n0 / 2 + 64);
+    const int capacity = grown_extent(p_.position.extent(0), n1);
     Particles grown("silodem::grains::", capacity, nf);
     copy_grains(exec_, p_, grown, n0);
     p_ = grown;

@@ -150,15 +150,7 @@ int Simulation::gather_lanes() const {
   return engine_->launch_shape().lanes;
 }
 const char* Simulation::kick_drift() const {
-  switch (engine_->drift_fusion()) {
-    case DriftFusion::fused:
-      return "fused";
-    case DriftFusion::apart:
-      return "apart";
-    case DriftFusion::automatic:
-      break;
-  }
-  return "auto";
+  return drift_fusion_name(engine_->drift_fusion());
 }
 bool Simulation::kick_drift_fused() const {
   return engine_->fuse_now();

@@ -108,6 +108,20 @@ struct StabilitySpec {
 };
 
 enum class DriftFusion { automatic, fused, apart };
+inline constexpr DriftFusion kDriftFusions[] = {DriftFusion::automatic, DriftFusion::fused,
+                                                DriftFusion::apart};
+// Its value of run.kick_drift.
+inline const char* drift_fusion_name(DriftFusion f) {
+  switch (f) {
+    case DriftFusion::fused:
+      return "fused";
+    case DriftFusion::apart:
+      return "apart";
+    case DriftFusion::automatic:
+      break;
+  }
+  return "auto";
+}
 
 // Grains up to which run.kick_drift = "auto" fuses on a GPU: about one wave of the fused pass
 // on an H100 or H200 (132 SMs with one block of 256 threads each: 33 792), measured in double

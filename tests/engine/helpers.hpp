@@ -155,4 +155,24 @@ inline GrainSnapshot by_id(const GrainSnapshot& s) {
   return out;
 }
 
+// Sets a Kokkos Tools callback for its lifetime and puts back the one before, which it also
+// leaves in `chained` so that the new callback can pass calls on (a tool loaded with
+// KOKKOS_TOOLS_LIBS keeps getting them), on every path out of a test.
+template <class Callback>
+class ScopedToolCallback {
+ public:
+  ScopedToolCallback(Callback mine, Callback current, void (*set)(Callback), Callback& chained)
+      : set_(set), previous_(current) {
+    chained = current;
+    set_(mine);
+  }
+  ~ScopedToolCallback() { set_(previous_); }
+  ScopedToolCallback(const ScopedToolCallback&) = delete;
+  ScopedToolCallback& operator=(const ScopedToolCallback&) = delete;
+
+ private:
+  void (*set_)(Callback);
+  Callback previous_;
+};
+
 }  // namespace silodem::testing

@@ -421,8 +421,8 @@ TEST(LaunchShape, WithLanesEveryReplicaStillEvolvesBitwiseAsAlone) {
   EXPECT_THROW(Engine e(specs), std::invalid_argument) << "replicas share one layout";
 }
 
-// Allocations counted through the Kokkos Tools callback while a CountAllocations lives; a tool
-// loaded before (KOKKOS_TOOLS_LIBS) still gets its calls and its callback back.
+// Allocations counted through the Kokkos Tools callback while a CountAllocations lives
+// (testing::ScopedToolCallback).
 long allocations_seen = 0;
 Kokkos::Tools::allocateDataFunction chained_allocate = nullptr;
 void count_allocation(const Kokkos::Tools::SpaceHandle space, const char* label, const void* ptr,
@@ -430,14 +430,11 @@ void count_allocation(const Kokkos::Tools::SpaceHandle space, const char* label,
   ++allocations_seen;
   if (chained_allocate) chained_allocate(space, label, ptr, size);
 }
-struct CountAllocations {
-  CountAllocations() {
-    chained_allocate = Kokkos::Tools::Experimental::get_callbacks().allocate_data;
-    Kokkos::Tools::Experimental::set_allocate_data_callback(&count_allocation);
-  }
-  ~CountAllocations() { Kokkos::Tools::Experimental::set_allocate_data_callback(chained_allocate); }
-  CountAllocations(const CountAllocations&) = delete;
-  CountAllocations& operator=(const CountAllocations&) = delete;
+struct CountAllocations : testing::ScopedToolCallback<Kokkos::Tools::allocateDataFunction> {
+  CountAllocations()
+      : ScopedToolCallback(
+            &count_allocation, Kokkos::Tools::Experimental::get_callbacks().allocate_data,
+            &Kokkos::Tools::Experimental::set_allocate_data_callback, chained_allocate) {}
 };
 
 TEST(Ensemble, AFillInBatchesAllocatesAtFewOfThem) {
@@ -470,8 +467,8 @@ TEST(Ensemble, AFillInBatchesAllocatesAtFewOfThem) {
   }
   // The counting itself works: the first batches must grow the arrays.
   ASSERT_GT(allocations_seen, 0) << "the allocation callback never fired";
-  // Measured 13 of 39: the particle arrays grow at 4 batches, the bins and sums at 4, and
-  // each of the two neighbour lists (the last build's is kept for the next) at 3 of its own.
+  // Measured 10 of 39: every array follows grown_extent, and each of the two neighbour lists
+  // (the last build's is kept for the next) grows at batches of its own.
   EXPECT_LE(allocating, (batches - 1) / 2) << "of " << batches - 1 << " batches";
   // Nothing lost in the moves: every grain where it was put (no forces: 2 cm apart, no g).
   const GrainSnapshot snap = eng.snapshot();

@@ -125,8 +125,7 @@ TEST(TangentialSprings, OnePassForTwoKicksChangesNothing) {
 }
 
 // Launches of the fused pass, counted through the Kokkos Tools callback while a CountFused
-// lives; a tool loaded before (KOKKOS_TOOLS_LIBS) still gets its calls and gets its callback
-// back on every path out of the test.
+// lives (testing::ScopedToolCallback).
 long fused_launches = 0;
 Kokkos::Tools::beginFunction chained_begin = nullptr;
 void count_fused(const char* name, std::uint32_t device, std::uint64_t* id) {
@@ -136,14 +135,11 @@ void count_fused(const char* name, std::uint32_t device, std::uint64_t* id) {
   else
     *id = 0;
 }
-struct CountFused {
-  CountFused() {
-    chained_begin = Kokkos::Tools::Experimental::get_callbacks().begin_parallel_reduce;
-    Kokkos::Tools::Experimental::set_begin_parallel_reduce_callback(&count_fused);
-  }
-  ~CountFused() { Kokkos::Tools::Experimental::set_begin_parallel_reduce_callback(chained_begin); }
-  CountFused(const CountFused&) = delete;
-  CountFused& operator=(const CountFused&) = delete;
+struct CountFused : testing::ScopedToolCallback<Kokkos::Tools::beginFunction> {
+  CountFused()
+      : ScopedToolCallback(
+            &count_fused, Kokkos::Tools::Experimental::get_callbacks().begin_parallel_reduce,
+            &Kokkos::Tools::Experimental::set_begin_parallel_reduce_callback, chained_begin) {}
 };
 
 TEST(TangentialSprings, TheFusionSwitchedOffRunsThePassesApartToTheSameTrajectory) {
