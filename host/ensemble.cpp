@@ -4,14 +4,12 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <condition_variable>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <limits>
 #include <memory>
-#include <mutex>
 #include <sstream>
 #include <thread>
 #include <tuple>
@@ -19,6 +17,7 @@
 #include <fmt/core.h>
 #include <toml++/toml.h>
 
+#include "host/baton.hpp"
 #include "host/checkpoint.hpp"
 #include "host/output.hpp"
 #include "host/protocol.hpp"
@@ -51,39 +50,6 @@ extern "C" void on_ensemble_signal(int s) {
 
 // A replica's protocol is unwound when the ensemble stops before it is done.
 struct Aborted {};
-
-// Whose turn it is to use the engine: the coordinator (-1) or one replica's thread.
-class Baton {
- public:
-  // Coordinator: replica k runs until it asks for steps (or ends); returns then.
-  void hand_to(int k) {
-    std::unique_lock<std::mutex> l(m_);
-    turn_ = k;
-    cv_.notify_all();
-    cv_.wait(l, [&] { return turn_ == -1; });
-  }
-  // Replica k: gives the engine back and waits for its next turn.
-  void give_back(int k) {
-    std::unique_lock<std::mutex> l(m_);
-    turn_ = -1;
-    cv_.notify_all();
-    cv_.wait(l, [&] { return turn_ == k; });
-  }
-  void wait_for(int k) {
-    std::unique_lock<std::mutex> l(m_);
-    cv_.wait(l, [&] { return turn_ == k; });
-  }
-  void done(int) {
-    std::unique_lock<std::mutex> l(m_);
-    turn_ = -1;
-    cv_.notify_all();
-  }
-
- private:
-  std::mutex m_;
-  std::condition_variable cv_;
-  int turn_ = -1;
-};
 
 struct Member {
   Scene scene;
@@ -281,7 +247,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
                                               ? std::make_unique<Simulation>(systems, states)
                                               : std::make_unique<Simulation>(systems);
   Simulation& sim = *sim_owner;
-  Baton baton;
+  Baton baton(n);
   std::atomic<bool> abort{false};
   std::atomic<long> wave{0};  // checkpoint requests: each live replica answers at its next chunk
   nlohmann::json listing = nlohmann::json::array();

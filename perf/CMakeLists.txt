@@ -9,3 +9,6 @@ target_link_libraries(silodem_bench_bandwidth PRIVATE silodem_engine)
 # A Kokkos Tools library (perf/host_waits.cpp): where the host waits on the device, by label.
 # Plain C++ (the tools interface is a C ABI), so it builds the same for every backend.
 add_library(silodem_host_waits SHARED host_waits.cpp)
+# The ensemble's turns (host/baton.hpp): plain C++, no engine.
+add_executable(silodem_bench_baton bench_baton.cpp)
+target_link_libraries(silodem_bench_baton PRIVATE silodem_host CLI11::CLI11)

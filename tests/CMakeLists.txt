@@ -25,7 +25,8 @@ add_executable(silodem_host_tests
   host/test_protocol.cpp
   host/test_motion.cpp
   host/test_analysis.cpp
-  host/test_ensemble_overrides.cpp)
+  host/test_ensemble_overrides.cpp
+  host/test_baton.cpp)
 target_link_libraries(silodem_host_tests PRIVATE silodem_host GTest::gtest_main)
 target_compile_definitions(silodem_host_tests PRIVATE SILODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 gtest_discover_tests(silodem_host_tests DISCOVERY_MODE PRE_TEST)

@@ -16,6 +16,7 @@ for spec in "$@"; do
   progs=("$build/silodem" "$build/tests/silodem_engine_tests" "$build/tests/silodem_host_tests"
          "$build/tests/silodem_silo_tests" "$build/tests/silodem_stability_tests"
          "$build/perf/silodem_bench_packing" "$build/perf/silodem_bench_bandwidth"
+         "$build/perf/silodem_bench_baton"
          "$build/perf/libsilodem_host_waits.so")
   mkdir -p "$dest/$name/bin"
   for p in "${progs[@]}"; do

@@ -4,11 +4,13 @@
 # (grown_extent, the kept upload stage), against the build before them (BEFORE, default
 # "before": carried as .carry/before/bin).
 #   1. the CUDA test suites of the carried build (engine, stability, host, silo; capped);
-#   2. packings of 16 000 and 128 000 grains, fused against apart;
-#   3. 64 quasi-2D silos for RUN_S seconds (default 25): this build apart (its "auto") and
-#      fused, and the build before (fused, allocating per batch).
+#   2. packings of SIZES grains (default 16 000 and 128 000), fused against apart;
+#   3. 64 quasi-2D silos for RUN_S seconds (default 25), the runs named in RUNS (default all
+#      four): this build's "auto" (apart beyond kFusedGrainsMax), fused, the build before
+#      (fused, allocating per batch), and "auto" again.
 # Results: $OUT/fusion.tar.gz, packed after every stage.
-# usage (device): [TESTS="engine:150 ..."] [ROUNDS=2] [RUN_S=25] [AGAIN=1]
+# usage (device): [TESTS="engine:150 ..."] [SIZES="16000 128000"] [ROUNDS=2] [RUN_S=25]
+#   [RUNS="auto fused before auto_again"]
 #   perf/gpu/run_fusion_device.sh
 . "$(dirname "$0")/device_env.sh"
 for t in ${TESTS:-engine:150 stability:40 host:120 silo:90}; do
@@ -20,7 +22,7 @@ bench() {  # grains steps [options]: the median particle-steps/s and whether it 
   timeout -k 10 60 $B/silodem_bench_packing --grains "$1" --steps "$2" --settle-steps 15000 \
     --repeat 3 "${@:3}" 2>&1 | grep '^{' | grep -o '"median[^,]*\|"fused[^,}]*' | tr '\n' ' '
 }
-for n in 16000 128000; do
+for n in ${SIZES:-16000 128000}; do
   for round in $(seq "${ROUNDS:-2}"); do
     for f in --fused --unfused; do echo "$n grains $f, round $round: $(bench $n 4000 $f)"; done
   done
@@ -34,14 +36,17 @@ one() {  # build tag [options]
     2> "$out/run_$2.txt"
   echo "$2: $(grep '^{' "$out/run_$2.txt" | tail -1)"
 }
-{
-  one double auto
-  one double fused --set run.kick_drift=fused
-  if [ -x ".carry/${BEFORE:-before}/bin/silodem" ]; then
-    one "${BEFORE:-before}" before
-  else
-    echo "before: no build .carry/${BEFORE:-before}/bin carried, left out"
-  fi
-  [ "${AGAIN:-1}" = 0 ] || one double auto_again
-} | tee "$out/runs.txt"
+for r in ${RUNS:-auto fused before auto_again}; do
+  case $r in
+    auto | auto_again) one double "$r" ;;
+    fused) one double fused --set run.kick_drift=fused ;;
+    before)
+      if [ -x ".carry/${BEFORE:-before}/bin/silodem" ]; then
+        one "${BEFORE:-before}" before
+      else
+        echo "before: no build .carry/${BEFORE:-before}/bin carried, left out"
+      fi ;;
+    *) echo "run_fusion_device: RUNS holds '$r'; allowed: auto fused before auto_again" >&2 ;;
+  esac
+done | tee "$out/runs.txt"
 pack fusion
