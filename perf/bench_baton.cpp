@@ -31,7 +31,8 @@ double time_turns(int members, long turns) {
       for (long left = wanted[static_cast<size_t>(k)]; left > 0; --left) baton.give_back(k);
       baton.done(k);
     });
-  // Every thread asleep in its first wait before the clock starts: a start-up is not a turn.
+  // Each thread's first turn, its start-up, before the clock starts: each then sleeps in
+  // give_back as in a running ensemble.
   for (int k = 0; k < members; ++k) baton.hand_to(k);
   const auto t0 = std::chrono::steady_clock::now();
   for (long t = members; t < turns + members; ++t) baton.hand_to(static_cast<int>(t % members));

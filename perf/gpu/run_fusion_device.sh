@@ -10,9 +10,16 @@
 #      (fused, allocating per batch), and "auto" again.
 # Results: $OUT/fusion.tar.gz, packed after every stage.
 # usage (device): [TESTS="engine:150 ..."] [SIZES="16000 128000"] [ROUNDS=2] [RUN_S=25]
-#   [RUNS="auto fused before auto_again"]
+#   [RUNS="auto fused before auto_again"] [AGAIN=0: RUNS' default without auto_again]
 #   perf/gpu/run_fusion_device.sh
 . "$(dirname "$0")/device_env.sh"
+runs=${RUNS:-auto fused before$([ "${AGAIN:-1}" = 0 ] || echo " auto_again")}
+for r in $runs; do
+  case $r in
+    auto | auto_again | fused | before) ;;
+    *) echo "run_fusion_device: RUNS holds '$r'; allowed: auto fused before auto_again" >&2; exit 2 ;;
+  esac
+done
 for t in ${TESTS:-engine:150 stability:40 host:120 silo:90}; do
   ( time timeout -k 10 "${t#*:}" $B/silodem_${t%:*}_tests --gtest_brief=1 ) > "$out/tests_${t%:*}.txt" 2>&1
   echo "${t%:*} tests: exit $? $(grep -E '^\[  (PASSED|FAILED)' "$out/tests_${t%:*}.txt" | tr '\n' ' ') $(grep real "$out/tests_${t%:*}.txt")"
@@ -36,7 +43,7 @@ one() {  # build tag [options]
     2> "$out/run_$2.txt"
   echo "$2: $(grep '^{' "$out/run_$2.txt" | tail -1)"
 }
-for r in ${RUNS:-auto fused before auto_again}; do
+for r in $runs; do
   case $r in
     auto | auto_again) one double "$r" ;;
     fused) one double fused --set run.kick_drift=fused ;;
@@ -46,7 +53,6 @@ for r in ${RUNS:-auto fused before auto_again}; do
       else
         echo "before: no build .carry/${BEFORE:-before}/bin carried, left out"
       fi ;;
-    *) echo "run_fusion_device: RUNS holds '$r'; allowed: auto fused before auto_again" >&2 ;;
   esac
 done | tee "$out/runs.txt"
 pack fusion

@@ -3,13 +3,14 @@
 # start) for RUN_S seconds (default 85) at each protocol.align_steps of ALIGNS, in that order
 # (default "100 1 100": the shipped sweeps' grid, the exact protocol, the grid again, so a
 # drift of the card shows), each with every carried build of BUILDS in turn (default
-# "double"; see collect_carry.sh), then one silo alone at each layout of SHAPES for ONE_S
-# seconds (SHAPES=none: no single silo).
+# "double"; see collect_carry.sh), then one silo alone, with the build `double` (BUILD), at
+# each layout of SHAPES for ONE_S seconds (SHAPES=none: no single silo). The `double` build
+# must be carried in any case (device_env.sh checks it).
 # The ensemble's steady state (from its first progress sample with no member in fill or
 # settle) is what perf/gpu/steady_state.py reads from the logs packed here.
 # Results: $OUT/grid.tar.gz, packed after every run.
-# usage (device): [ALIGNS="100 1 100"] [BUILDS="double before"] [RUN_S=85] [SHAPES="64:8"]
-#   [ONE_S=30]
+# usage (device): [ALIGNS="100 1 100"] [BUILDS="double"] [RUN_S=85] [SHAPES="64:8"]
+#   [ONE_S=30]   (two builds: BUILDS="double before")
 #   perf/gpu/run_grid_device.sh
 . "$(dirname "$0")/device_env.sh"
 k=0

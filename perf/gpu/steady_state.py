@@ -11,8 +11,16 @@ import sys
 
 
 def samples(path):
+    out = []
     with open(path) as f:
-        return [json.loads(line) for line in f if line.startswith("{")]
+        for line in f:
+            if not line.startswith("{"):
+                continue
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError:
+                pass  # a last line cut off when the run was stopped at its cap
+    return out
 
 
 def steady(path):
@@ -29,6 +37,8 @@ def steady(path):
     d = lambda key: last[key] - first[key]
     dh = lambda key: last["host"][key] - first["host"][key]
     wall, compute = d("wall_seconds"), d("compute_seconds")
+    if not (wall > 0 and compute > 0):
+        return f"{path}: no time in the steady span ({wall} s wall, {compute} s compute)"
     ps, steps, calls = d("particle_steps"), d("steps"), dh("advance_calls")
     return (
         f"{path}: steady from {first['wall_seconds']:.1f} to {last['wall_seconds']:.1f} s wall: "
