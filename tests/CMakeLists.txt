@@ -72,6 +72,11 @@ if(SILODEM_BUILD_PERF)
     $<TARGET_FILE:silodem> $<TARGET_FILE:silodem_host_waits> ${PROJECT_SOURCE_DIR}
     ${CMAKE_CURRENT_BINARY_DIR}/host_waits)
   set_tests_properties(perf.host_waits PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
+  # The baton benchmark (perf/bench_baton.cpp) in a few turns: it ends and reports each count.
+  add_test(NAME perf.bench_baton_smoke
+    COMMAND $<TARGET_FILE:silodem_bench_baton> --members 1 --members 5 --turns 3 --repeat 2)
+  set_tests_properties(perf.bench_baton_smoke PROPERTIES
+    PASS_REGULAR_EXPRESSION "\"members\": 1,.*\n.*\"members\": 5, \"turns\": 3, \"median_us_per_turn\"")
 endif()
 
 # Every header compiles on its own: one translation unit per header, that includes it alone.
