@@ -39,7 +39,6 @@ class Baton {
     turn_ = kCoordinator;
     coordinator_wakeup_.notify_one();
   }
-  int members() const { return static_cast<int>(member_wakeup_.size()); }
 
  private:
   static constexpr int kCoordinator = -1;

@@ -28,6 +28,16 @@ median_1m() {
   timeout -k 10 "${MEDIAN_1M_S:-60}" "$B/silodem_bench_packing" --grains 1000000 --steps 2000 \
     --settle-steps 15000 --repeat 3 "$@" 2>&1 | grep '^{' | grep -o '"median[^,]*'
 }
+# 64 quasi-2D reference silos as one ensemble (seeds 1-64) from the start, with the carried
+# build BUILD for CAP seconds and the options after: its --progress json log goes to
+# $out/run_TAG.txt, and its last progress line is printed after "TAG: ".
+run_64_silos() {  # build tag cap [options]
+  rm -rf /tmp/run_64_silos
+  timeout -k 20 -s TERM "$3" ".carry/$1/bin/silodem" run --overwrite --replicas 64 \
+    --out /tmp/run_64_silos --set protocol.avalanches=200 $SETTLE --progress json "${@:4}" \
+    2> "$out/run_$2.txt"
+  echo "$2: $(grep '^{' "$out/run_$2.txt" | tail -1)"
+}
 # Into place by rename: a call cut off while packing keeps the last whole archive.
 pack() { tar -C "$out" -czf "$final/$1.tar.gz.part" . && mv -f "$final/$1.tar.gz.part" "$final/$1.tar.gz"; }
 if [ ! -x "$B/silodem" ]; then

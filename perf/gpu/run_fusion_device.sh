@@ -36,13 +36,7 @@ for n in ${SIZES:-16000 128000}; do
 done | tee "$out/packing.txt"
 pack fusion
 run_s=${RUN_S:-25}
-one() {  # build tag [options]
-  rm -rf /tmp/fusion_run
-  timeout -k 20 -s TERM "$run_s" ".carry/$1/bin/silodem" run --overwrite --replicas 64 \
-    --out /tmp/fusion_run --set protocol.avalanches=200 $SETTLE --progress json "${@:3}" \
-    2> "$out/run_$2.txt"
-  echo "$2: $(grep '^{' "$out/run_$2.txt" | tail -1)"
-}
+one() { run_64_silos "$1" "$2" "$run_s" "${@:3}"; }  # build tag [options]
 for r in $runs; do
   case $r in
     auto | auto_again) one double "$r" ;;

@@ -21,11 +21,7 @@ for a in ${ALIGNS:-100 1 100}; do
       echo "64 silos: no build .carry/$b/bin carried, left out"
       continue
     fi
-    rm -rf /tmp/grid_run
-    timeout -k 20 -s TERM "${RUN_S:-85}" ".carry/$b/bin/silodem" run --overwrite --replicas 64 \
-      --out /tmp/grid_run --set protocol.avalanches=200 $SETTLE --set protocol.align_steps="$a" \
-      --progress json 2> "$out/run_${k}_${b}_align$a.txt"
-    echo "64 silos, $b, align_steps $a (run $k): $(grep '^{' "$out/run_${k}_${b}_align$a.txt" | tail -1)"
+    run_64_silos "$b" "${k}_${b}_align$a" "${RUN_S:-85}" --set protocol.align_steps="$a"
     pack grid
   done
 done | tee "$out/runs.txt"
