@@ -24,16 +24,7 @@ else()
   message(STATUS "silodem: host code built for the compiler's default instruction set")
 endif()
 
-# Kokkos_ROOT (cache or environment) wins; otherwise the preset's default prefix.
-if(NOT DEFINED Kokkos_ROOT AND NOT DEFINED ENV{Kokkos_ROOT} AND SILODEM_DEFAULT_KOKKOS_ROOT)
-  set(Kokkos_ROOT "${SILODEM_DEFAULT_KOKKOS_ROOT}")
-endif()
-find_package(Kokkos 4.4 QUIET)
-if(NOT Kokkos_FOUND)
-  message(FATAL_ERROR
-    "Kokkos >= 4.4 was not found. Install it (see DEVELOPERS.md) and pass its prefix as "
-    "-DKokkos_ROOT=/path (the presets use /opt/kokkos/openmp and /opt/kokkos/cuda).")
-endif()
+include(cmake/Kokkos.cmake)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(fmt REQUIRED)
