@@ -89,6 +89,7 @@ add_library(silodem_host STATIC
   host/analysis.cpp
   host/analysis_cli.cpp
   host/sweep.cpp
+  host/shipped_files.cpp
   silo/geometry.cpp
   perf/accuracy/accuracy.cpp
   ${PROJECT_BINARY_DIR}/generated/default_scene.cpp)
@@ -102,14 +103,43 @@ if(SILODEM_MPI AND MPI_CXX_FOUND)
   target_compile_definitions(silodem_host PRIVATE SILODEM_HAVE_MPI)
   message(STATUS "silodem: sweep with MPI (${MPI_CXX_LIBRARY_VERSION_STRING})")
 endif()
-target_compile_definitions(silodem_host PRIVATE
-  SILODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}" SILODEM_VERSION="${PROJECT_VERSION}")
+target_compile_definitions(silodem_host PRIVATE SILODEM_VERSION="${PROJECT_VERSION}")
+
+# What silodem ships beside its binary (host/shipped_files.hpp): staged in the build tree as
+# <build>/share/silodem, so that the build's binary finds it the way an installed one does,
+# and installed from there.
+include(GNUInstallDirs)
+set(SILODEM_SHARE "${PROJECT_BINARY_DIR}/share/silodem")
+set(_shipped
+  "silo/plots/plot_sweep.py:plots"
+  "perf/accuracy/plot_accuracy.py:plots")
+foreach(dir scenes sweeps examples data)
+  file(GLOB _files RELATIVE ${PROJECT_SOURCE_DIR} CONFIGURE_DEPENDS
+       ${PROJECT_SOURCE_DIR}/silo/${dir}/*.toml ${PROJECT_SOURCE_DIR}/silo/${dir}/*.csv)
+  foreach(f ${_files})
+    list(APPEND _shipped "${f}:${dir}")
+  endforeach()
+endforeach()
+foreach(entry ${_shipped})
+  string(REPLACE ":" ";" entry "${entry}")
+  list(GET entry 0 from)
+  list(GET entry 1 to)
+  get_filename_component(name ${from} NAME)
+  configure_file(${PROJECT_SOURCE_DIR}/${from} ${SILODEM_SHARE}/${to}/${name} COPYONLY)
+endforeach()
+install(DIRECTORY ${SILODEM_SHARE} DESTINATION ${CMAKE_INSTALL_DATADIR})
+file(RELATIVE_PATH SILODEM_DATA_FROM_BIN "${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_BINDIR}"
+     "${CMAKE_INSTALL_PREFIX}/${CMAKE_INSTALL_DATADIR}/silodem")
+set_property(SOURCE host/shipped_files.cpp APPEND PROPERTY COMPILE_DEFINITIONS
+             "SILODEM_DATA_FROM_BIN=\"${SILODEM_DATA_FROM_BIN}\"")
 
 add_executable(silodem host/main.cpp)
 target_link_libraries(silodem PRIVATE silodem_host CLI11::CLI11
   $<LINK_ONLY:silodem_engine> $<LINK_ONLY:Kokkos::kokkos>)
 target_compile_options(silodem PRIVATE -Wall -Wextra)
-target_compile_definitions(silodem PRIVATE SILODEM_VERSION_STRING="${PROJECT_VERSION}")
+target_compile_definitions(silodem PRIVATE SILODEM_VERSION_STRING="${PROJECT_VERSION}"
+  SILODEM_KOKKOS_ORIGIN="Kokkos ${Kokkos_VERSION}, ${SILODEM_KOKKOS_ORIGIN}")
+install(TARGETS silodem RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 if(SILODEM_BUILD_TESTS)
   enable_testing()

@@ -3,9 +3,6 @@
 #include <fmt/format.h>
 #include <fmt/ranges.h>
 
-#include <spawn.h>
-#include <sys/wait.h>
-
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -17,8 +14,7 @@
 #include "analysis.hpp"
 #include "csv_table.hpp"
 #include "output.hpp"
-
-extern char** environ;  // POSIX: the environment the plotting script inherits
+#include "shipped_files.hpp"
 
 namespace silodem {
 
@@ -115,21 +111,11 @@ int run_plot_command(const std::string& dir, int dim, bool dim_given) {
       std::fprintf(stderr, "silodem plot: no fit drawn: %s\n", e.what());
     }
   }
-  // Run without a shell, so that no character of DIR means anything but itself.
-  const std::string python = "/usr/bin/python3";
-  const std::string script = std::string(SILODEM_SOURCE_DIR) + "/silo/plots/plot_sweep.py";
-  const std::string dim_text = std::to_string(dim);
-  std::vector<std::string> args = {python, script, dir, "--dim", dim_text};
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  pid_t pid = 0;
-  const int err = posix_spawn(&pid, python.c_str(), nullptr, nullptr, argv.data(), ::environ);
-  int status = 0;
-  if (err != 0 || waitpid(pid, &status, 0) < 0 || !WIFEXITED(status) || WEXITSTATUS(status) != 0) {
-    std::fprintf(stderr, "silodem plot: the plotting script failed (%s %s %s --dim %d%s)\n",
-                 python.c_str(), script.c_str(), dir.c_str(), dim,
-                 err != 0 ? (std::string(": ") + std::strerror(err)).c_str() : "");
+  const ScriptResult plotted =
+      run_shipped_script("plots/plot_sweep.py", {dir, "--dim", std::to_string(dim)});
+  if (!plotted.ok) {
+    std::fprintf(stderr, "silodem plot: the plotting script failed (%s): %s\n",
+                 plotted.command.c_str(), plotted.error.c_str());
     return 1;
   }
   return 0;

@@ -19,6 +19,7 @@
 #include "host/output.hpp"
 #include "host/run.hpp"
 #include "host/scene.hpp"
+#include "host/shipped_files.hpp"
 #include "host/silo_device.hpp"
 #include "host/silo_run.hpp"
 #include "host/sweep.hpp"
@@ -241,7 +242,16 @@ int main(int argc, char** argv) {
   }
 
   if (*info) {
-    std::cout << "silodem " << SILODEM_VERSION_STRING << "\n" << silodem::Runtime::describe();
+    std::string shipped;
+    try {
+      shipped = silodem::shipped_dir();
+    } catch (const std::exception& e) {
+      shipped = std::string("not found: ") + e.what();
+    }
+    std::cout << "silodem " << SILODEM_VERSION_STRING << "\n"
+              << "Kokkos build: " << SILODEM_KOKKOS_ORIGIN << "\n"
+              << "shipped files: " << shipped << "\n"
+              << silodem::Runtime::describe();
     return 0;
   }
   options.base.progress =

@@ -50,6 +50,34 @@ foreach(mode outputs bad_input info reproducible silo blowup analysis sweep accu
   set_tests_properties(cli.${mode} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
 endforeach()
 
+# The install: `cmake --install` into a prefix that is then moved, and silodem run, sweep and
+# plot from there.
+add_test(NAME cli.install COMMAND ${SILODEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/cli/check_install.py
+  ${CMAKE_COMMAND} ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/cli_install)
+
+# The configure's refusals (cmake/Kokkos.cmake): a Kokkos archive that is missing or not the
+# pinned release, an installed Kokkos too old or without the backend. Each configures a
+# scratch tree and must stop with the message that names the problem.
+set(_bad_kokkos
+  "missing_archive|-DSILODEM_KOKKOS_ARCHIVE=${CMAKE_CURRENT_BINARY_DIR}/no-such-kokkos.tar.gz|no-such-kokkos.tar.gz': no such file.*SHA-256 b9d70e4653b87a06dbb48d63291bf248058c7c7db4bd91979676ad5609bb1a3a"
+  "wrong_archive|-DSILODEM_KOKKOS_ARCHIVE=${PROJECT_SOURCE_DIR}/tests/cli/tiny_silo.toml|tiny_silo.toml': SHA-256 is [0-9a-f]+, expected b9d70e4653b87a06dbb48d63291bf248058c7c7db4bd91979676ad5609bb1a3a"
+  "old_kokkos|-DKokkos_ROOT=${CMAKE_CURRENT_SOURCE_DIR}/cmake/kokkos_3.4|Kokkos 3.4.1 at .*kokkos_3.4.* is older than 4.4"
+  "no_backend|-DKokkos_ROOT=${CMAKE_CURRENT_SOURCE_DIR}/cmake/kokkos_serial_only|Kokkos 4.6.1 at .*kokkos_serial_only.* has the backends SERIAL, without OPENMP")
+foreach(case ${_bad_kokkos})
+  string(REPLACE "|" ";" case "${case}")
+  list(GET case 0 name)
+  list(GET case 1 option)
+  list(GET case 2 message)
+  # CMake wraps a long message at its spaces.
+  string(REPLACE " " "[ \n]+" message "${message}")
+  add_test(NAME configure.${name}
+    COMMAND ${CMAKE_COMMAND} -E env --unset=Kokkos_ROOT
+      ${CMAKE_COMMAND} -S ${PROJECT_SOURCE_DIR} -B ${CMAKE_CURRENT_BINARY_DIR}/configure_${name}
+      -G ${CMAKE_GENERATOR} -DSILODEM_KOKKOS_BACKEND=openmp ${option})
+  # The message decides (a refused configure exits 1 whatever the cause).
+  set_tests_properties(configure.${name} PROPERTIES PASS_REGULAR_EXPRESSION "${message}")
+endforeach()
+
 # Stability: the blow-up watch and stress cases (reduced forms; the full sweeps live in perf/).
 add_executable(silodem_stability_tests engine/main.cpp stability/test_blowup.cpp
   stability/test_extremes.cpp)

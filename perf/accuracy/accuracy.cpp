@@ -18,6 +18,7 @@
 #include "host/output.hpp"
 #include "host/protocol.hpp"
 #include "host/scene.hpp"
+#include "host/shipped_files.hpp"
 #include "host/silo_device.hpp"
 #include "host/timestep.hpp"
 #include "kernels/simulation.hpp"
@@ -687,17 +688,16 @@ int run_accuracy_command(const std::string& scene_path, const std::vector<std::s
   o.verbose = !quiet;
   const AccuracyReport rep = run_accuracy(a, o);
   write_accuracy(out_dir, rep);
-  const std::string script = std::string(SILODEM_SOURCE_DIR) + "/perf/accuracy/plot_accuracy.py";
-  const std::string cmd = "/usr/bin/python3 '" + script + "' '" + out_dir + "'";
-  const int plotted = std::system(cmd.c_str());
+  const ScriptResult plotted = run_shipped_script("plots/plot_accuracy.py", {out_dir});
   if (!quiet)
-    std::fprintf(stderr,
-                 "silodem accuracy: recommended dt = %.3g t_R (%.4g s), skin %.2g d; stable up to "
-                 "%.3g t_R; %s/accuracy.csv, recommended.json%s\n",
-                 rep.recommended.dt_over_rayleigh,
-                 rep.recommended.dt_over_rayleigh * rep.rayleigh_time, rep.recommended.skin,
-                 rep.dt_limit_over_rayleigh, out_dir.c_str(),
-                 plotted == 0 ? ", accuracy.png" : (" (no plot: run " + cmd + ")").c_str());
+    std::fprintf(
+        stderr,
+        "silodem accuracy: recommended dt = %.3g t_R (%.4g s), skin %.2g d; stable up to "
+        "%.3g t_R; %s/accuracy.csv, recommended.json%s\n",
+        rep.recommended.dt_over_rayleigh, rep.recommended.dt_over_rayleigh * rep.rayleigh_time,
+        rep.recommended.skin, rep.dt_limit_over_rayleigh, out_dir.c_str(),
+        plotted.ok ? ", accuracy.png"
+                   : (" (no plot: " + plotted.error + "; run " + plotted.command + ")").c_str());
   return 0;
 }
 

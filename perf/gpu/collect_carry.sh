@@ -19,6 +19,8 @@ for spec in "$@"; do
          "$build/perf/silodem_bench_baton"
          "$build/perf/libsilodem_host_waits.so")
   mkdir -p "$dest/$name/bin"
+  # Its shipped scripts and scenes, where bin/silodem looks for them (bin/../share/silodem).
+  [ ! -d "$build/share" ] || cp -r "$build/share" "$dest/$name/"
   for p in "${progs[@]}"; do
     # A build older than a program (silodem_bench_bandwidth came with 4c4f6ff), or one made for
     # a few targets, goes without it.
