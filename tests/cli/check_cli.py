@@ -7,7 +7,8 @@ outputs:   a short run of the example hopper; summary.json, particles.h5 (read w
            and particles.xdmf (every data path it names exists in the HDF5 file).
 bad_input: each malformed scene exits with status 2, names the key and the allowed range,
            and leaves no summary.json behind.
-info:      `silodem info` names the Kokkos version and the default execution space.
+info:      `silodem info` names the Kokkos version, its origin, the shipped files and the
+           default execution space.
 reproducible: 1 and 2 threads give bitwise identical grains.
 silo:      a tiny silo through the whole protocol; interrupted and resumed, it gives the same
            avalanche list; silo input errors.
@@ -1024,6 +1025,14 @@ def info():
     check(r.returncode == 0, "info failed")
     check("Kokkos version: 4." in r.stdout, "no Kokkos version")
     check("default execution space:" in r.stdout, "no execution space")
+    # Which Kokkos, and from where (an install, or the archive built with silodem).
+    origin = [l for l in r.stdout.splitlines() if l.startswith("Kokkos build: Kokkos 4.")]
+    check(len(origin) == 1 and (", installed, " in origin[0] or ", built here from " in origin[0]),
+          f"Kokkos origin line: {origin}")
+    shipped = [l.split(":", 1)[1].strip() for l in r.stdout.splitlines()
+               if l.startswith("shipped files:")]
+    check(len(shipped) == 1 and os.path.isfile(os.path.join(shipped[0], "plots", "plot_sweep.py")),
+          f"shipped files line: {shipped}")
     isa = [l.split(":", 1)[1].strip() for l in r.stdout.splitlines()
            if l.startswith("host instruction set:")]
     check(len(isa) == 1 and (isa[0] == "compiler default" or isa[0].startswith("-march=")),
