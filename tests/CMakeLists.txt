@@ -50,6 +50,12 @@ foreach(mode outputs bad_input info reproducible silo blowup analysis sweep accu
   set_tests_properties(cli.${mode} PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2;OMP_PROC_BIND=false")
 endforeach()
 
+# The shipped literature table (silo/data): pi3 recomputed on every row, and its rows against
+# the source in ../shared/data when that is there (the comparison is skipped, and said so,
+# when it is not).
+add_test(NAME data.literature_materials COMMAND ${SILODEM_PYTHON}
+  ${CMAKE_CURRENT_SOURCE_DIR}/data/check_literature_materials.py ${PROJECT_SOURCE_DIR})
+
 # Stability: the blow-up watch and stress cases (reduced forms; the full sweeps live in perf/).
 add_executable(silodem_stability_tests engine/main.cpp stability/test_blowup.cpp
   stability/test_extremes.cpp)
