@@ -3,7 +3,10 @@
 DIR/plots/):
 
   scaling_law   ln(<s>+1) against (Pi2-1)^alpha, coloured by sqrt(Pi3), with the fitted plane's
-                lines at the sqrt(Pi3) of the points (fit from DIR/fit.json, if there)
+                lines at the sqrt(Pi3) of the points (fit from DIR/fit.json, if there); below
+                it, the sweep's Pi3 beside those of the grain materials of published studies
+                (silo/data/literature_materials.csv, one row per study), whose marks are
+                listed in DIR/plots/scaling_law_materials.json
   ccdf          the complementary cumulative distribution of avalanche sizes per point on a
                 log-linear axis, with the geometric law of the same mean (a straight line)
   histogram     the avalanche sizes per point in bins, on a log axis, with the counts the
@@ -16,7 +19,11 @@ A sweep directory (DIR/points.csv) gives all five; a run directory (DIR/avalanch
 points.csv) gives ccdf, histogram and arch for its one point. Replicas that blew up
 (blowup.json) or did not finish (no summary.json) are left out, as points.csv leaves them out.
 
-usage: plot_sweep.py DIR [--dim 2|3]
+usage: plot_sweep.py DIR [--dim 2|3] [--materials CSV]
+
+--materials: the literature table to mark (default: data/literature_materials.csv beside this
+script's folder, silo/data in the source tree and share/silodem/data installed). Without that
+table the scaling law is drawn without the marks, and a line says so.
 """
 import csv
 import glob
@@ -24,6 +31,7 @@ import json
 import math
 import os
 import sys
+from pathlib import Path
 
 import matplotlib
 
@@ -34,6 +42,10 @@ from matplotlib.patches import Circle  # noqa: E402
 
 d = sys.argv[1]
 dim = int(sys.argv[sys.argv.index("--dim") + 1]) if "--dim" in sys.argv else 2
+# Found from this file, not from the working directory: silo/plots -> silo/data in the source
+# tree, share/silodem/plots -> share/silodem/data installed.
+materials_csv = (Path(sys.argv[sys.argv.index("--materials") + 1]) if "--materials" in sys.argv
+                 else Path(__file__).resolve().parent.parent / "data" / "literature_materials.csv")
 out = os.path.join(d, "plots")
 os.makedirs(out, exist_ok=True)
 single_run = not os.path.exists(os.path.join(d, "points.csv"))
@@ -73,9 +85,78 @@ def f(r, k):
     return float(r[k])
 
 
+def literature_materials(path):
+    """The rows of the literature table with a known pi3, oldest study first, or None when
+    there is no table."""
+    if not path.exists():
+        return None
+    with open(path, newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["pi3"] != ""]
+    for r in rows:
+        r["study"] = f"{r['reference']} {r['year']}"
+        # Open marks: the paper estimated rho or E instead of taking the authors' value.
+        r["estimated"] = r["density_estimated"] != "no" or r["youngs_modulus_estimated"] != "no"
+    return sorted(rows, key=lambda r: (r["year"], r["reference"]))
+
+
+def draw_materials(ax, materials, sweep_pi3, cmap, cnorm):
+    """The strip under the scaling law: a log Pi3 axis, the sweep's Pi3 in its colours on the
+    top row, then one row per study with its materials (colour: geometry; open: estimated).
+    Pi3 = 0 (rigid grains) has no place on a log axis: it sits at the left edge, labelled.
+    Returns the marks drawn, for the sidecar."""
+    positive = [v for v in sweep_pi3 + [float(r["pi3"]) for r in materials] if v > 0] or [1e-6]
+    lo, hi = min(positive) / 4, max(positive) * 4
+    system_of = {r["study"]: r["system"] for r in materials}
+    simulated = {r["study"] for r in materials if r["material"].startswith("Simulation")}
+    studies = list(system_of)
+    colours = {k: plt.get_cmap("tab10")(i) for i, k in enumerate(dict.fromkeys(system_of.values()))}
+    # The geometry in the study's label, in its marks' colour: no legend to crowd the figure.
+    labels = ["this sweep"] + [f"{k}, {system_of[k].replace(' bottom', '').replace(' deg', '°')}"
+                               + (", sim." if k in simulated else "") for k in studies]
+    ax.set_xscale("log")
+    ax.set_xlim(lo, hi)
+    ax.set_ylim(len(labels) - 0.4, -0.6)
+    ax.set_yticks(range(len(labels)), labels, fontsize=6.5)
+    for tick, k in zip(ax.get_yticklabels()[1:], studies):
+        tick.set_color(colours[system_of[k]])
+    ax.tick_params(axis="x", labelsize=7)
+    ax.grid(axis="x", which="major", lw=0.3, color="#ddd")
+    for v in sorted(set(sweep_pi3)):
+        ax.scatter([max(v, lo)], [0], marker="s", s=22, color=cmap(cnorm(math.sqrt(v))),
+                   clip_on=False, zorder=3)
+    ax.axvspan(max(min(sweep_pi3), lo), max(sweep_pi3), color="#e4e4e4", lw=0, zorder=0)
+    marks = []
+    for r in materials:
+        v, y = float(r["pi3"]), 1 + studies.index(r["study"])
+        colour = colours[r["system"]]
+        ax.scatter([max(v, lo)], [y], marker="<" if v == 0 else "o", s=20, zorder=3,
+                   clip_on=False, linewidths=1, edgecolors=colour,
+                   facecolors="none" if r["estimated"] else colour)
+        if v == 0:
+            ax.annotate(r"$\Pi_3 = 0$", (lo, y), xytext=(6, 0), textcoords="offset points",
+                        va="center", fontsize=6)
+        marks.append({"material": r["material"], "study": r["study"], "system": r["system"],
+                      "pi3": v, "estimated": r["estimated"]})
+    ax.set_xlabel(r"$\Pi_3 = \rho g d / E$ at g = 9.81 m/s² (open: the paper estimated ρ or E;"
+                  " shaded: this sweep)", fontsize=7)
+    top = ax.secondary_xaxis("top", functions=(lambda v: v ** 0.5, lambda v: v ** 2))
+    top.set_xlabel(r"$\sqrt{\Pi_3}$", fontsize=8, labelpad=2)
+    top.tick_params(labelsize=7)
+    return marks
+
+
 # The scaling law.
 if done:
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    materials = literature_materials(materials_csv)
+    if materials is None:
+        print(f"plot_sweep: no literature table at {materials_csv}: scaling law drawn without "
+              "its materials", file=sys.stderr)
+    if materials:
+        fig, (ax, strip) = plt.subplots(
+            2, 1, figsize=(6.4, 8), layout="constrained",
+            gridspec_kw={"height_ratios": [4.5, 0.2 * (len(set(r["study"] for r in materials)) + 1)]})
+    else:
+        fig, ax = plt.subplots(figsize=(6, 4.5))
     x = [(f(r, "pi2") - 1) ** alpha for r in done]
     y = [math.log1p(f(r, "mean_avalanche")) for r in done]
     e = [f(r, "stderr_avalanche") / (f(r, "mean_avalanche") + 1) for r in done]
@@ -83,6 +164,12 @@ if done:
     ax.errorbar(x, y, yerr=e, fmt="none", ecolor="grey", lw=0.8, zorder=1)
     sc = ax.scatter(x, y, c=c, cmap="viridis", zorder=2, s=30)
     fig.colorbar(sc, ax=ax, label=r"$\sqrt{\Pi_3}$")
+    sidecar = {"table": str(materials_csv), "table_found": materials is not None, "marks": []}
+    if materials:
+        sidecar["marks"] = draw_materials(strip, materials, [f(r, "pi3") for r in done],
+                                          sc.get_cmap(), sc.norm)
+    with open(os.path.join(out, "scaling_law_materials.json"), "w") as fh:
+        json.dump(sidecar, fh, indent=1)
     if fit:
         xs = [0, max(x) * 1.05]
         for s3 in sorted(set(c)):
@@ -92,7 +179,8 @@ if done:
                      f"χ²/dof = {fit['chi2_per_dof']:.3g}", fontsize=9)
     ax.set_xlabel(rf"$(\Pi_2 - 1)^{{{alpha:g}}}$")
     ax.set_ylabel(r"$\ln(\langle s\rangle + 1)$")
-    fig.tight_layout()
+    if not materials:
+        fig.tight_layout()  # the two-panel figure lays itself out (constrained)
     save(fig, "scaling_law")
 
 # Avalanche-size distributions.

@@ -14,7 +14,9 @@ silo:      a tiny silo through the whole protocol; interrupted and resumed, it g
 ensemble:  three tiny silos as one ensemble give each the avalanches it gives alone
 sweep:     a two-point sweep of the tiny silo: tables match the runs; killed and rerun, it
            resumes exactly.
-analysis:  `silodem fit` recovers A and B from exact points; `convert-jn` as in SPEC 5.
+analysis:  `silodem fit` recovers A and B from exact points; `convert-jn` as in SPEC 5;
+           `silodem plot` of those points marks every literature material on the Pi3 strip
+           (its sidecar JSON), from a --materials table, or none when the table is missing.
 accuracy:  `silodem accuracy --quick` writes accuracy.csv (every case at every setting),
            recommended.json and accuracy.png; at the finest step the micro cases meet theory.
 blowup:    a forced step far above the stability limit stops with status 4, a message that
@@ -668,6 +670,56 @@ def analysis():
     r = run(["fit", swept, "--dim", "2"])
     check(r.returncode == 2 and ":17: column 'stderr_avalanche' = 'abc'" in r.stderr,
           f"fit with a stderr that is not a number: {r.returncode} {r.stderr}")
+    literature_marks(pts)
+
+
+def literature_marks(pts):
+    """`silodem plot` of a points table: the scaling law marks every material of
+    silo/data/literature_materials.csv that has a pi3, at that pi3 (the script's sidecar
+    plots/scaling_law_materials.json lists the marks; no pixels are read). Then the script
+    itself: --materials takes another table, and a missing table gives the figure without
+    marks and one line that says so, not an error."""
+    import csv
+
+    plotted = os.path.join(work, "plot_marks")
+    shutil.rmtree(plotted, ignore_errors=True)
+    os.makedirs(plotted)
+    shutil.copy(pts, os.path.join(plotted, "points.csv"))
+    sidecar = os.path.join(plotted, "plots", "scaling_law_materials.json")
+    figure = os.path.join(plotted, "plots", "scaling_law.png")
+    r = run(["plot", plotted])
+    check(r.returncode == 0 and os.path.exists(os.path.join(plotted, "fit.json")) and
+          os.path.getsize(figure) > 5000, f"plot with literature marks: {r.returncode} {r.stderr}")
+    table = os.path.join(source, "silo", "data", "literature_materials.csv")
+    want = sorted((x["material"], f"{x['reference']} {x['year']}", float(x["pi3"]))
+                  for x in csv.DictReader(open(table, newline="")) if x["pi3"] != "")
+    j = json.load(open(sidecar)) if os.path.exists(sidecar) else {}
+    got = sorted((m["material"], m["study"], m["pi3"]) for m in j.get("marks", []))
+    check(j.get("table_found") is True and os.path.realpath(j["table"]) == os.path.realpath(table),
+          f"the plot's literature table: {j.get('table')} (want {table})")
+    check(len(want) > 20 and got == want, f"literature marks: {len(got)} drawn, {len(want)} in the table")
+    check(any(m["pi3"] == 0 for m in j.get("marks", [])), "the rigid grains (pi3 = 0) unmarked")
+    check("literature table" not in r.stderr, f"plot says the table is missing: {r.stderr}")
+    script = os.path.join(source, "silo", "plots", "plot_sweep.py")
+    small = os.path.join(work, "two_materials.csv")
+    with open(table, newline="") as f:
+        lines = f.read().splitlines()
+    with open(small, "w") as f:
+        f.write("\n".join(lines[:1] + lines[-2:]) + "\n")
+    r = subprocess.run([sys.executable, script, plotted, "--materials", small], capture_output=True,
+                       text=True, timeout=600)
+    j = json.load(open(sidecar))
+    check(r.returncode == 0 and len(j["marks"]) == 2 and j["table"] == small,
+          f"plot --materials {small}: {r.returncode} {len(j['marks'])} marks {r.stderr}")
+    os.remove(figure)
+    missing = os.path.join(work, "no_such_table.csv")
+    r = subprocess.run([sys.executable, script, plotted, "--materials", missing], capture_output=True,
+                       text=True, timeout=600)
+    said = [l for l in r.stderr.splitlines() if "literature table" in l]
+    j = json.load(open(sidecar))
+    check(r.returncode == 0 and os.path.getsize(figure) > 5000 and j["table_found"] is False and
+          j["marks"] == [] and len(said) == 1 and missing in said[0],
+          f"plot without the literature table: {r.returncode} {j} {r.stderr}")
 
 
 def tiny_sweep(name, body):
