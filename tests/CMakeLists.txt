@@ -78,6 +78,12 @@ foreach(case ${_bad_kokkos})
   set_tests_properties(configure.${name} PROPERTIES PASS_REGULAR_EXPRESSION "${message}")
 endforeach()
 
+# The shipped literature table (silo/data): pi3 recomputed on every row, and its rows against
+# the source in ../shared/data when that is there (the comparison is skipped, and said so,
+# when it is not).
+add_test(NAME data.literature_materials COMMAND ${SILODEM_PYTHON}
+  ${CMAKE_CURRENT_SOURCE_DIR}/data/check_literature_materials.py ${PROJECT_SOURCE_DIR})
+
 # Stability: the blow-up watch and stress cases (reduced forms; the full sweeps live in perf/).
 add_executable(silodem_stability_tests engine/main.cpp stability/test_blowup.cpp
   stability/test_extremes.cpp)
