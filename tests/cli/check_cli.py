@@ -696,8 +696,13 @@ def literature_marks(pts):
                   for x in csv.DictReader(open(table, newline="")) if x["pi3"] != "")
     j = json.load(open(sidecar)) if os.path.exists(sidecar) else {}
     got = sorted((m["material"], m["study"], m["pi3"]) for m in j.get("marks", []))
-    check(j.get("table_found") is True and os.path.realpath(j["table"]) == os.path.realpath(table),
-          f"the plot's literature table: {j.get('table')} (want {table})")
+    # The script reads the table shipped beside it (share/silodem/data), a copy of the source's.
+    shipped = [l.split(":", 1)[1].strip() for l in run(["info"]).stdout.splitlines()
+               if l.startswith("shipped files:")]
+    beside = os.path.join(shipped[0] if shipped else "?", "data", "literature_materials.csv")
+    check(j.get("table_found") is True and os.path.realpath(j["table"]) == os.path.realpath(beside)
+          and open(beside).read() == open(table).read(),
+          f"the plot's literature table: {j.get('table')} (want {beside}, a copy of {table})")
     check(len(want) > 20 and got == want, f"literature marks: {len(got)} drawn, {len(want)} in the table")
     check(any(m["pi3"] == 0 for m in j.get("marks", [])), "the rigid grains (pi3 = 0) unmarked")
     check("literature table" not in r.stderr, f"plot says the table is missing: {r.stderr}")

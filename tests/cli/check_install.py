@@ -37,7 +37,8 @@ check(sorted(os.listdir(os.path.join(moved, "bin"))) == ["silodem"],
 check(sorted(os.listdir(os.path.join(moved, "share"))) == ["silodem"],
       f"share holds {os.listdir(os.path.join(moved, 'share'))}")
 share = os.path.join(moved, "share", "silodem")
-for rel in ("plots/plot_sweep.py", "plots/plot_accuracy.py", "scenes/quasi2d.toml",
+for rel in ("plots/plot_sweep.py", "plots/plot_accuracy.py", "data/literature_materials.csv",
+            "scenes/quasi2d.toml",
             "scenes/silo3d.toml", "sweeps/quasi2d_reference.toml", "sweeps/silo3d_reference.toml",
             "examples/hopper.toml", "examples/hopper_grains.csv"):
     check(os.path.isfile(os.path.join(share, rel)), f"not installed: share/silodem/{rel}")
