@@ -59,6 +59,10 @@ void finish(LawFit& f, const std::vector<LawPoint>& pts, const Prepared& p, int 
     f.chi2 += f.pull[i] * f.pull[i];
   }
   f.chi2_per_dof = f.chi2 / f.dof;
+  const double scale = std::sqrt(f.chi2_per_dof);
+  f.A_err_scaled = f.A_err * scale;
+  f.B_err_scaled = f.B_err * scale;
+  f.alpha_err_scaled = f.alpha_err * scale;
 }
 
 // A least-squares problem's design (or Jacobian) matrix, factorised by QR with column pivoting.
@@ -200,10 +204,11 @@ int fit_dimension(const std::string& csv_path, int table_dim, int dim, bool dim_
 }
 
 std::vector<LawPoint> read_law_points(const std::string& csv_path,
-                                      std::vector<std::string>* left_out, int* table_dim) {
+                                      std::vector<std::string>* left_out, int* table_dim,
+                                      std::vector<std::string>* incomplete) {
   const std::vector<std::string> cols = {"pi2", "pi3", "mean_avalanche", "stderr_avalanche"};
-  // A sweep's table marks unfinished points (complete = 0, values nan): they are left out.
-  // One read; the four columns are checked here, since a sweep's unfinished rows hold nan.
+  // One read; the four columns are checked here, since a sweep's rows without a counted
+  // avalanche hold nan.
   const NumericTable t = read_numeric_csv(csv_path, cols, {});
   const bool sweep = t.has("complete");
   if (table_dim) *table_dim = 0;
@@ -217,22 +222,29 @@ std::vector<LawPoint> read_law_points(const std::string& csv_path,
                         csv_path, t.line[i], t.text.at("dim")[i]));
       if (table_dim) *table_dim = static_cast<int>(d);
     }
+  auto is_nan_text = [](const std::string& s) { return s.empty() || s == "nan" || s == "NaN"; };
   std::vector<LawPoint> pts;
   for (size_t i = 0; i < t.rows(); ++i) {
     const std::string at = fmt::format("{}:{}", csv_path, t.line[i]);
-    if (sweep && t.column.at("complete")[i] != 1) {
-      if (left_out) left_out->push_back(at + " (complete = 0)");
+    const bool short_of_target = sweep && t.column.at("complete")[i] != 1;
+    const std::string marked = short_of_target ? "complete = 0, " : "";
+    // Nothing counted, nothing to fit: every replica stopped (or blew up) before its first
+    // counted avalanche.
+    if (std::isnan(t.column.at("mean_avalanche")[i]) &&
+        is_nan_text(t.text.at("mean_avalanche")[i])) {
+      if (left_out)
+        left_out->push_back(fmt::format(
+            "{} ({}no counted avalanche: mean_avalanche = nan cannot enter the fit)", at, marked));
       continue;
     }
     // No error, no weight: a point of one avalanche (nan), or whose avalanches were all of one
     // size (0). Left out by name rather than stopping the fit of all the others.
     const double e = t.column.at("stderr_avalanche")[i];
     const std::string& e_text = t.text.at("stderr_avalanche")[i];
-    const bool unknown = e_text.empty() || e_text == "nan" || e_text == "NaN";
-    if ((std::isnan(e) && unknown) || e == 0) {
+    if ((std::isnan(e) && is_nan_text(e_text)) || e == 0) {
       if (left_out)
         left_out->push_back(fmt::format(
-            "{} (stderr_avalanche = {}: {})", at, e_text.empty() ? "blank" : e_text,
+            "{} ({}stderr_avalanche = {}: {})", at, marked, e_text.empty() ? "blank" : e_text,
             std::isnan(e) ? "unknown, fewer than two avalanches" : "no scatter among its sizes"));
       continue;
     }
@@ -240,13 +252,28 @@ std::vector<LawPoint> read_law_points(const std::string& csv_path,
       if (!std::isfinite(t.column.at(c)[i]))
         throw CsvError(fmt::format("{}:{}: column '{}' = '{}' is not a finite number", csv_path,
                                    t.line[i], c, t.text.at(c)[i]));
+    if (short_of_target && incomplete) {
+      // What it lacks, as far as the table says.
+      std::string what;
+      auto text = [&](const char* c) { return t.has(c) ? t.text.at(c)[i] : std::string(); };
+      if (!text("n_avalanches").empty())
+        what += text("avalanches_target").empty()
+                    ? fmt::format(": {} counted avalanches", text("n_avalanches"))
+                    : fmt::format(": {} of {} counted avalanches", text("n_avalanches"),
+                                  text("avalanches_target"));
+      if (t.has("replicas_failed") && t.column.at("replicas_failed")[i] > 0)
+        what +=
+            fmt::format("{} {} replica{} failed", what.empty() ? ":" : ",", text("replicas_failed"),
+                        t.column.at("replicas_failed")[i] == 1 ? "" : "s");
+      incomplete->push_back(fmt::format("{} (complete = 0{})", at, what));
+    }
     pts.push_back({t.column.at("pi2")[i], t.column.at("pi3")[i], t.column.at("mean_avalanche")[i],
-                   t.column.at("stderr_avalanche")[i], fmt::format("{}:{}", csv_path, t.line[i])});
+                   t.column.at("stderr_avalanche")[i], at});
   }
   if (pts.empty())
     throw AnalysisError(fmt::format(
         "{}: no points{}", csv_path,
-        t.rows() > 0 ? " with complete = 1 and a standard error > 0" : " (only a header)"));
+        t.rows() > 0 ? " with a counted avalanche and a standard error > 0" : " (only a header)"));
   return pts;
 }
 

@@ -35,10 +35,23 @@ nlohmann::json fit_record(const LawFit& f) {
           {"A_err", f.A_err},
           {"B", f.B},
           {"B_err", f.B_err},
+          // The same errors times sqrt(chi2/dof), for a fit whose scatter exceeds its errors.
+          {"A_err_scaled", f.A_err_scaled},
+          {"B_err_scaled", f.B_err_scaled},
           {"cov_AB", f.cov_AB},  // for a confidence band of the law
           {"alpha", f.alpha},
           {"chi2_per_dof", f.chi2_per_dof},
           {"n_points", f.n_points}};
+}
+
+// The points fitted although short of their target: a warning that names each.
+void warn_incomplete(const char* who, const std::vector<std::string>& incomplete) {
+  if (incomplete.empty()) return;
+  std::fprintf(stderr,
+               "%s: warning: %zu point%s short of its target (fewer counted avalanches than "
+               "asked, or a replica failed), fitted with the error of what it counted: %s\n",
+               who, incomplete.size(), incomplete.size() == 1 ? "" : "s",
+               fmt::format("{}", fmt::join(incomplete, ", ")).c_str());
 }
 
 }  // namespace
@@ -49,30 +62,40 @@ int run_fit_command(const FitOptions& o) {
         fmt::format("--dim {}: allowed values are 2 (quasi-2D, alpha = 2) and "
                     "3 (3D, alpha = 3)",
                     o.dim));
-  std::vector<std::string> left_out;
+  std::vector<std::string> left_out, incomplete;
   int table_dim = 0;
-  const std::vector<LawPoint> pts = read_law_points(o.points_csv, &left_out, &table_dim);
+  const std::vector<LawPoint> pts =
+      read_law_points(o.points_csv, &left_out, &table_dim, &incomplete);
   const int dim = fit_dimension(o.points_csv, table_dim, o.dim, o.dim_given);
   const double alpha = o.alpha > 0 ? o.alpha : dim;
   if (!left_out.empty())
     std::fprintf(stderr, "silodem fit: %zu point%s left out: %s\n", left_out.size(),
                  left_out.size() == 1 ? "" : "s",
                  fmt::format("{}", fmt::join(left_out, ", ")).c_str());
+  warn_incomplete("silodem fit", incomplete);
   const LawFit f =
       o.free_alpha ? fit_scaling_law_free_alpha(pts, alpha) : fit_scaling_law(pts, alpha);
   if (o.json) {
     nlohmann::json j = fit_record(f);
-    if (f.free_alpha) j["alpha_err"] = f.alpha_err;
+    if (f.free_alpha) {
+      j["alpha_err"] = f.alpha_err;
+      j["alpha_err_scaled"] = f.alpha_err_scaled;
+    }
     j["residuals"] = f.residual;
     j["points_left_out"] = left_out;
+    j["points_incomplete"] = incomplete;
     std::printf("%s\n", j.dump(2).c_str());
     return 0;
   }
   std::printf("ln(<s>+1) = A (pi2 - 1)^alpha + B sqrt(pi3), weighted least squares, %d points\n",
               f.n_points);
-  std::printf("  A     = %.6g +- %.2g\n  B     = %.6g +- %.2g\n", f.A, f.A_err, f.B, f.B_err);
+  std::printf("  A     = %.6g +- %.2g (+- %.2g scaled by sqrt(chi2/dof))\n", f.A, f.A_err,
+              f.A_err_scaled);
+  std::printf("  B     = %.6g +- %.2g (+- %.2g scaled by sqrt(chi2/dof))\n", f.B, f.B_err,
+              f.B_err_scaled);
   if (f.free_alpha)
-    std::printf("  alpha = %.6g +- %.2g (fitted; %s %d for dim %d)\n", f.alpha, f.alpha_err,
+    std::printf("  alpha = %.6g +- %.2g (+- %.2g scaled; fitted; %s %d for dim %d)\n", f.alpha,
+                f.alpha_err, f.alpha_err_scaled,
                 std::fabs(f.alpha - dim) <= 2 * f.alpha_err ? "consistent with" : "NOT", dim, dim);
   else
     std::printf("  alpha = %g (fixed)\n", f.alpha);
@@ -102,14 +125,15 @@ int run_plot_command(const std::string& dir, int dim, bool dim_given) {
   if (sweep) {
     std::remove(fit_json.c_str());
     try {
-      std::vector<std::string> left_out;
+      std::vector<std::string> left_out, incomplete;
       int table_dim = 0;
-      const std::vector<LawPoint> pts = read_law_points(points, &left_out, &table_dim);
+      const std::vector<LawPoint> pts = read_law_points(points, &left_out, &table_dim, &incomplete);
       dim = fit_dimension(points, table_dim, dim, dim_given);
       if (!left_out.empty())
         std::fprintf(stderr, "silodem plot: %zu point%s left out of the fit: %s\n", left_out.size(),
                      left_out.size() == 1 ? "" : "s",
                      fmt::format("{}", fmt::join(left_out, ", ")).c_str());
+      warn_incomplete("silodem plot", incomplete);
       write_json_atomically(fit_json, fit_record(fit_scaling_law(pts, dim)));
     } catch (const AnalysisError& e) {
       std::fprintf(stderr, "silodem plot: no fit drawn: %s\n", e.what());

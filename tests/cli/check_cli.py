@@ -643,16 +643,73 @@ def analysis():
     r = run(["convert-jn", "--csv", jn])
     check(r.returncode == 2 and "jn.csv:3: column 'J_err' = 'abc'" in r.stderr and r.stdout == "",
           f"convert-jn bad J_err: {r.returncode} {r.stdout} {r.stderr}")
-    # A sweep's table: the unfinished row is left out, and said so.
+    # A sweep's table: a row without a counted avalanche is left out, and said so.
     swept = os.path.join(work, "points_swept.csv")
     lines = open(pts).read().splitlines()
     with open(swept, "w") as f:
         f.write(lines[0] + ",complete\n" + "".join(l + ",1\n" for l in lines[1:]) + "5.0,1e-4,nan,nan,0\n")
     r = run(["fit", swept, "--dim", "2", "--json"])
     j = json.loads(r.stdout) if r.returncode == 0 else {}
-    check(r.returncode == 0 and j["n_points"] == 12 and j["points_left_out"] == [swept + ":14 (complete = 0)"] and
-          "1 point left out: " + swept + ":14 (complete = 0)" in r.stderr,
+    why = ":14 (complete = 0, no counted avalanche: mean_avalanche = nan cannot enter the fit)"
+    check(r.returncode == 0 and j["n_points"] == 12 and j["points_left_out"] == [swept + why] and
+          "1 point left out: " + swept + why in r.stderr and j["points_incomplete"] == [],
           f"fit of a sweep table with an unfinished row: {r.returncode} {r.stdout[-200:]} {r.stderr}")
+    # A row short of its target but with avalanches (complete = 0) is fitted, with a warning
+    # that names it and what it lacks: here on the law, so A and B stay as they were.
+    short = os.path.join(work, "points_short.csv")
+    s5 = math.exp(A * 4 ** 2 + B * math.sqrt(1e-4)) - 1
+    with open(short, "w") as f:
+        f.write(lines[0] + ",complete,n_avalanches,avalanches_target,replicas_failed\n" +
+                "".join(l + ",1,200,200,0\n" for l in lines[1:]) +
+                f"5.0,1e-4,{s5!r},{0.05 * (s5 + 1)!r},0,120,200,1\n")
+    r = run(["fit", short, "--dim", "2", "--json"])
+    js = json.loads(r.stdout) if r.returncode == 0 else {}
+    named = short + ":14 (complete = 0: 120 of 200 counted avalanches, 1 replica failed)"
+    check(r.returncode == 0 and js["n_points"] == 13 and js["points_incomplete"] == [named] and
+          "warning: 1 point short of its target" in r.stderr and named in r.stderr and
+          abs(js["A"] - A) < 1e-9 and abs(js["B"] - B) < 1e-6,
+          f"fit of a sweep table with a short row: {r.returncode} {r.stdout[-300:]} {r.stderr}")
+    # The errors scaled by sqrt(chi2/dof), against a fit done here: noisy points (sigma of
+    # ln(<s>+1) 0.05, drawn with a fixed seed), the 2x2 weighted normal equations solved by
+    # hand, chi2 from their residuals; to 1e-7 (the program solves by QR).
+    import random
+    rnd = random.Random(33)
+    noisy = os.path.join(work, "points_noisy.csv")
+    rows_n = []
+    for pi2 in (1.5, 2.0, 3.0, 4.0):
+        for pi3 in (1e-5, 1e-4, 5e-4):
+            y = A * (pi2 - 1) ** 2 + B * math.sqrt(pi3) + rnd.gauss(0, 0.05)
+            rows_n.append((pi2, pi3, math.expm1(y), 0.05 * math.exp(y)))
+    with open(noisy, "w") as f:
+        f.write("pi2,pi3,mean_avalanche,stderr_avalanche\n")
+        f.write("".join(f"{a!r},{b!r},{c!r},{d!r}\n" for a, b, c, d in rows_n))
+    S00 = S01 = S11 = T0 = T1 = 0.0
+    for p2, p3, m, e in rows_n:
+        w = ((m + 1) / e) ** 2
+        x0, x1, yv = (p2 - 1) ** 2, math.sqrt(p3), math.log1p(m)
+        S00, S01, S11 = S00 + w * x0 * x0, S01 + w * x0 * x1, S11 + w * x1 * x1
+        T0, T1 = T0 + w * x0 * yv, T1 + w * x1 * yv
+    det = S00 * S11 - S01 ** 2
+    An, Bn = (S11 * T0 - S01 * T1) / det, (S00 * T1 - S01 * T0) / det
+    chi2 = sum(((math.log1p(m) - An * (p2 - 1) ** 2 - Bn * math.sqrt(p3)) * (m + 1) / e) ** 2
+               for p2, p3, m, e in rows_n)
+    scale = math.sqrt(chi2 / (len(rows_n) - 2))
+    r = run(["fit", noisy, "--dim", "2", "--json"])
+    jn_ = json.loads(r.stdout) if r.returncode == 0 else {}
+    for key, want in (("A_err_scaled", math.sqrt(S11 / det) * scale),
+                      ("B_err_scaled", math.sqrt(S00 / det) * scale)):
+        check(key in jn_ and abs(jn_[key] - want) < 1e-7 * want, f"fit --json {key}: {jn_.get(key)} vs {want}")
+    check(all(k in jn_ for k in ("A_err", "B_err", "chi2_per_dof")), f"fit --json lost a key: {jn_}")
+    r = run(["fit", noisy, "--dim", "2"])
+    check(r.returncode == 0 and "scaled by sqrt(chi2/dof)" in r.stdout and
+          f"+- {math.sqrt(S11 / det) * scale:.2g} scaled" in r.stdout,
+          f"fit's text has no scaled errors: {r.stdout}")
+    r = run(["fit", noisy, "--dim", "2", "--free-alpha", "--json"])
+    jf = json.loads(r.stdout) if r.returncode == 0 else {}
+    for key in ("A", "B", "alpha"):
+        check(f"{key}_err_scaled" in jf and
+              abs(jf[f"{key}_err_scaled"] - jf[f"{key}_err"] * math.sqrt(jf["chi2_per_dof"])) <
+              1e-12 * jf[f"{key}_err_scaled"], f"fit --free-alpha --json {key}_err_scaled: {jf}")
     # Points with no error to weigh them by (one avalanche: nan; sizes all equal: 0) are left
     # out by name, and the others fitted as without them; a stderr that is not a number stops.
     with open(swept, "a") as f:

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <fstream>
 #include <random>
+#include <tuple>
 
 #include "host/analysis.hpp"
 #include "host/csv_table.hpp"
@@ -95,6 +96,91 @@ TEST(Fit, StandardErrorsMatchTheScatterOfTheEstimates) {
     EXPECT_NEAR(p.std, 1, 0.12) << name;
   }
   EXPECT_NEAR(pulls_of(chi).mean, 1, 0.06);
+}
+
+// The scaled errors are the errors times sqrt(chi2/dof), against a fit done here apart: the
+// 2x2 weighted normal equations solved by hand, chi2 from their own residuals. Agreement to
+// 1e-9 (the program solves by QR, this by the normal equations of a well-conditioned design);
+// the product itself to the last bits.
+TEST(Fit, ScaledErrorsAreTheErrorsTimesTheRootOfChi2PerDof) {
+  std::mt19937_64 rng(77);
+  const std::vector<LawPoint> pts = synthetic(0.5, 40, 2, rng);
+  const LawFit f = fit_scaling_law(pts, 2);
+  double s00 = 0, s01 = 0, s11 = 0, t0 = 0, t1 = 0;
+  for (const LawPoint& q : pts) {
+    const double sigma = q.stderr_avalanche / (q.mean_avalanche + 1);
+    const double w = 1 / (sigma * sigma), x0 = std::pow(q.pi2 - 1, 2), x1 = std::sqrt(q.pi3);
+    const double y = std::log1p(q.mean_avalanche);
+    s00 += w * x0 * x0;
+    s01 += w * x0 * x1;
+    s11 += w * x1 * x1;
+    t0 += w * x0 * y;
+    t1 += w * x1 * y;
+  }
+  const double det = s00 * s11 - s01 * s01;
+  const double A = (s11 * t0 - s01 * t1) / det, B = (s00 * t1 - s01 * t0) / det;
+  double chi2 = 0;
+  for (const LawPoint& q : pts) {
+    const double sigma = q.stderr_avalanche / (q.mean_avalanche + 1);
+    const double r =
+        std::log1p(q.mean_avalanche) - A * std::pow(q.pi2 - 1, 2) - B * std::sqrt(q.pi3);
+    chi2 += r * r / (sigma * sigma);
+  }
+  const double dof = static_cast<double>(pts.size()) - 2;
+  const double A_scaled = std::sqrt(s11 / det * chi2 / dof);
+  const double B_scaled = std::sqrt(s00 / det * chi2 / dof);
+  EXPECT_NEAR(f.chi2, chi2, 1e-9 * chi2);
+  EXPECT_NEAR(f.A_err_scaled, A_scaled, 1e-9 * A_scaled);
+  EXPECT_NEAR(f.B_err_scaled, B_scaled, 1e-9 * B_scaled);
+  EXPECT_DOUBLE_EQ(f.A_err_scaled, f.A_err * std::sqrt(f.chi2_per_dof));
+  EXPECT_DOUBLE_EQ(f.B_err_scaled, f.B_err * std::sqrt(f.chi2_per_dof));
+  EXPECT_EQ(f.alpha_err_scaled, 0);  // alpha fixed: no error to scale
+  // Free alpha: the same rule for all three.
+  const LawFit g = fit_scaling_law_free_alpha(pts, 2);
+  for (const auto& [name, err, scaled] :
+       {std::tuple{"A", g.A_err, g.A_err_scaled}, std::tuple{"B", g.B_err, g.B_err_scaled},
+        std::tuple{"alpha", g.alpha_err, g.alpha_err_scaled}}) {
+    EXPECT_GT(err, 0) << name;
+    EXPECT_DOUBLE_EQ(scaled, err * std::sqrt(g.chi2 / g.dof)) << name;
+  }
+}
+
+// Errors that are k times too large (or too small) leave the estimates alone, multiply the
+// errors by k and divide chi2/dof by k^2, exactly: the scaled errors do not move. Over many
+// data sets whose errors are stated k = 2 times too small, chi2/dof averages k^2 = 4 (each
+// set's chi2/dof has a standard deviation of k^2 sqrt(2/28) = 1.07: over 300 sets the mean is
+// known to 0.062, the bound is 4 of those), and the scaled errors give the scatter of the
+// estimates where the stated ones are k times too small (pulls of standard deviation 1, or
+// sqrt(28/26) for the t distribution that a fitted scale gives: bound 0.15 about 1).
+TEST(Fit, ErrorsOffByAFactorMoveChi2AndNotTheScaledErrors) {
+  std::mt19937_64 rng(78);
+  const std::vector<LawPoint> pts = synthetic(0.5, 40, 2, rng);
+  for (double k : {0.25, 3.0}) {
+    std::vector<LawPoint> scaled = pts;
+    for (LawPoint& q : scaled) q.stderr_avalanche *= k;
+    const LawFit a = fit_scaling_law(pts, 2), b = fit_scaling_law(scaled, 2);
+    EXPECT_NEAR(b.A, a.A, 1e-12 * std::fabs(a.A)) << k;
+    EXPECT_NEAR(b.B, a.B, 1e-10 * std::fabs(a.B)) << k;
+    EXPECT_NEAR(b.A_err, k * a.A_err, 1e-12 * k * a.A_err) << k;
+    EXPECT_NEAR(b.chi2_per_dof, a.chi2_per_dof / (k * k), 1e-12 * a.chi2_per_dof / (k * k)) << k;
+    EXPECT_NEAR(b.A_err_scaled, a.A_err_scaled, 1e-12 * a.A_err_scaled) << k;
+    EXPECT_NEAR(b.B_err_scaled, a.B_err_scaled, 1e-12 * a.B_err_scaled) << k;
+  }
+  const double k = 2;
+  std::vector<double> chi, zA, zA_stated, zB;
+  for (int set = 0; set < 300; ++set) {
+    std::vector<LawPoint> q = synthetic(0.5, 40, 2, rng);
+    for (LawPoint& p : q) p.stderr_avalanche /= k;
+    const LawFit f = fit_scaling_law(q, 2);
+    chi.push_back(f.chi2_per_dof);
+    zA.push_back((f.A - 0.5) / f.A_err_scaled);
+    zB.push_back((f.B - 40) / f.B_err_scaled);
+    zA_stated.push_back((f.A - 0.5) / f.A_err);
+  }
+  EXPECT_NEAR(pulls_of(chi).mean, k * k, 0.25);
+  EXPECT_NEAR(pulls_of(zA).std, 1, 0.15);
+  EXPECT_NEAR(pulls_of(zB).std, 1, 0.15);
+  EXPECT_NEAR(pulls_of(zA_stated).std, k, 0.25);  // the stated errors are k times too small
 }
 
 TEST(Fit, FreeExponentIsRecovered) {
