@@ -35,6 +35,19 @@ extern "C" void on_signal(int s) {
 
 }  // namespace
 
+SiloGroups silo_groups(const Scene& scene) {
+  const SiloGeometry& g = scene.silo.geometry;
+  const Material& m = scene.system.grain_material;
+  const double d = g.grain_diameter;
+  constexpr double kPi = 3.14159265358979323846;
+  SiloGroups out;
+  out.pi2 = g.orifice_diameter / d;
+  out.pi3 = m.density * g.gravity * d / m.youngs_modulus;
+  out.weight_energy = static_cast<double>(scene.silo.protocol.grain_count) * m.density * kPi * d *
+                      d * d / 6.0 * g.gravity * d;
+  return out;
+}
+
 PreparedSilo prepare_silo(const Scene& scene) {
   PreparedSilo p;
   p.system = scene.system;
@@ -176,9 +189,7 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
                                   double compute_seconds, double particle_steps,
                                   long resumed_from_step) {
   const SiloGeometry& g = scene.silo.geometry;
-  const Material& m = scene.system.grain_material;
-  const double pi2 = g.orifice_diameter / g.grain_diameter;
-  const double pi3 = m.density * g.gravity * g.grain_diameter / m.youngs_modulus;
+  const SiloGroups groups = silo_groups(scene);
   const int r = dev.replica();
   // The avalanche list first: small, and the result; a disk that fills up on the large
   // snapshot below must not take it along.
@@ -199,8 +210,8 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
   if (!error.empty()) j["stop_reason"] = error;
   j["host_fraction"] = wall > 0 ? std::max(0.0, 1.0 - compute_seconds / wall) : 0.0;
   j["simulated_seconds_per_wall_second"] = sim.time(r) / std::max(wall, 1e-12);
-  j["pi2"] = pi2;
-  j["pi3"] = pi3;
+  j["pi2"] = groups.pi2;
+  j["pi3"] = groups.pi3;
   j["orifice_diameter"] = g.orifice_diameter;
   j["grain_diameter"] = g.grain_diameter;
   j["gravity"] = g.gravity;
@@ -219,6 +230,10 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
   j["early_clog_kinetic_energy"] = scene.silo.protocol.early_clog_kinetic_energy;
   j["early_clogs"] = proto.early_clogs();
   j["settle_timeout"] = scene.silo.protocol.settle_open_at_cap ? "open" : "stop";
+  // The threshold in J, and over N m g d: what it means at this gravity.
+  j["settle_kinetic_energy"] = scene.silo.protocol.settle_kinetic_energy;
+  j["settle_kinetic_energy_per_weight"] =
+      scene.silo.protocol.settle_kinetic_energy / groups.weight_energy;
   // Settled: the settle ended below settle_kinetic_energy (not a run stopped before that).
   const double settle_end = proto.settle_end_kinetic_energy();
   j["settled"] = (settle_end >= 0 || std::isnan(settle_end)) && proto.unsettled().empty();
@@ -263,18 +278,17 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
   dev.set_writer(&writer);
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
-  const SiloGeometry& g = scene.silo.geometry;
-  const Material& m = scene.system.grain_material;
-  const double pi2 = g.orifice_diameter / g.grain_diameter;
-  const double pi3 = m.density * g.gravity * g.grain_diameter / m.youngs_modulus;
+  const SiloGroups groups = silo_groups(scene);
+  const double settle_energy = scene.silo.protocol.settle_kinetic_energy;
   const bool quiet = options.base.quiet;
   const bool json_progress = options.base.progress == ProgressFormat::json;
   if (!quiet && !json_progress)
     std::fprintf(stderr,
                  "silodem: %s, %ld grains, D/d = %.3g, Pi3 = %.3g, dt = %.4g s (%.3g Rayleigh "
-                 "times), %ld avalanches, backend %s%s\n",
-                 scene.kind.c_str(), scene.silo.protocol.grain_count, pi2, pi3,
+                 "times), settle below %.3g J (%.3g N m g d), %ld avalanches, backend %s%s\n",
+                 scene.kind.c_str(), scene.silo.protocol.grain_count, groups.pi2, groups.pi3,
                  prep.timestep.timestep, prep.timestep.timestep / prep.timestep.rayleigh_time,
+                 settle_energy, settle_energy / groups.weight_energy,
                  scene.silo.protocol.avalanches, Runtime::backend().c_str(),
                  resumed ? " (resumed)" : "");
 
@@ -333,9 +347,11 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
           const bool before =
               proto.state() == ProtocolState::fill || proto.state() == ProtocolState::settle;
           const std::string what =
-              before ? fmt::format("grains {}/{}  kinetic energy {:.3g} J (settled below {:.3g})",
-                                   sim.grain_count(), scene.silo.protocol.grain_count,
-                                   sim.kinetic_energy(), scene.silo.protocol.settle_kinetic_energy)
+              before ? fmt::format(
+                           "grains {}/{}  kinetic energy {:.3g} J (settled below {:.3g} J, "
+                           "{:.3g} N m g d)",
+                           sim.grain_count(), scene.silo.protocol.grain_count, sim.kinetic_energy(),
+                           settle_energy, settle_energy / groups.weight_energy)
                      : fmt::format("avalanches {}/{}  <s> = {}", proto.counted(),
                                    scene.silo.protocol.avalanches,
                                    st.n > 0 ? mean_with_error(st.mean, st.stderr_, st.n)

@@ -15,6 +15,16 @@ struct SiloRunOptions {
   long stop_after_steps = 0;      // > 0: checkpoint and stop at the first chunk past it (tests)
 };
 
+// The silo's dimensionless groups and its weight scale, from its scene: Pi2 = D/d,
+// Pi3 = rho g d / E, and N m g d (m = rho pi d^3 / 6, the grains being spheres in both
+// geometries), the energy that lifts every grain by one diameter under the scene's gravity.
+// The settle threshold over it says what a threshold in J means at each g.
+struct SiloGroups {
+  double pi2 = 0, pi3 = 0;
+  double weight_energy = 0;  // J
+};
+SiloGroups silo_groups(const Scene& scene);
+
 // Exit codes: 0 done; 2 bad input; 3 the protocol stopped early (e.g. a flow that never
 // clogs; outputs written, summary marked incomplete); 130/143 interrupted by SIGINT/SIGTERM
 // (checkpoint written).

@@ -36,6 +36,7 @@
 #include "host/run.hpp"
 #include "host/scene.hpp"
 #include "host/silo_device.hpp"
+#include "host/silo_run.hpp"
 #include "kernels/simulation.hpp"
 
 namespace fs = std::filesystem;
@@ -489,7 +490,19 @@ SweepPlan load_sweep(const std::string& path, const std::vector<std::string>& ex
     try {
       // The checks that need the time step too (its limit, align_steps, step counts), so a
       // bad point stops the sweep before any run starts rather than inside its child run.
-      prepare_silo(parse_scene(base_text, plan.base_path, base_dir, plan.run_overrides(k, 0)));
+      const Scene sc = parse_scene(base_text, plan.base_path, base_dir, plan.run_overrides(k, 0));
+      prepare_silo(sc);
+      SweepPlan::Point& p = plan.points[k];
+      const SiloGroups groups = silo_groups(sc);
+      // Without avalanches_per_point every replica runs the scene's protocol.avalanches (the
+      // replicas differ only in their seeds).
+      p.avalanches_target = plan.avalanches_per_point > 0
+                                ? plan.avalanches_per_point
+                                : p.replicas * sc.silo.protocol.avalanches;
+      p.pi2 = groups.pi2;
+      p.pi3 = groups.pi3;
+      p.settle_kinetic_energy = sc.silo.protocol.settle_kinetic_energy;
+      p.settle_per_weight = p.settle_kinetic_energy / groups.weight_energy;
     } catch (const std::invalid_argument& e) {
       throw SweepError(fmt::format("point {} ({}): {}", k, desc, e.what()));
     }
@@ -561,7 +574,9 @@ std::string describe_sweep(const SweepPlan& plan) {
       }
       s += ")";
     }
-    s += "\n";
+    // What the settle threshold means at this point's gravity: over N m g d.
+    s += fmt::format("\n    settle below {:.3g} J = {:.3g} N m g d\n",
+                     plan.points[k].settle_kinetic_energy, plan.points[k].settle_per_weight);
   }
   return s;
 }

@@ -40,6 +40,13 @@ struct SweepPlan {
     std::vector<std::string> values;
     std::vector<std::string> overrides;
     int replicas = 1;
+    // From the point's scene, so that the table and --dry-run need no finished run: its
+    // counted avalanches over all its replicas (the target that `complete` is judged by), its
+    // groups (a point whose replicas all blew up has no summary.json to read them from), and
+    // its settle threshold in J and over N m g d.
+    long avalanches_target = 0;
+    double pi2 = 0, pi3 = 0;
+    double settle_kinetic_energy = 0, settle_per_weight = 0;
   };
   std::vector<Point> points;
 

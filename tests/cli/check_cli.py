@@ -765,6 +765,11 @@ def sweep():
         check(abs(float(x["mean_avalanche"]) - s["mean_avalanche"]) < 1e-9 and
               abs(float(x["stderr_avalanche"]) - s["stderr_avalanche"]) < 1e-9, f"row {k} vs summary")
         check(s["seed"] == 7 + 1000 * k, f"point {k} ran with seed {s['seed']}")
+        # The settle threshold over N m g d: 200 spheres of 1500 kg/m^3, d = 1 cm, at this g.
+        weight = 200 * 1500 * math.pi / 6 * 0.01 ** 3 * g * 0.01
+        check(s["settle_kinetic_energy"] == 1e-6 and
+              abs(s["settle_kinetic_energy_per_weight"] - 1e-6 / weight) < 1e-12 * 1e-6 / weight,
+              f"point {k}: settle threshold per weight {s.get('settle_kinetic_energy_per_weight')}")
         check(x["replicas_unsettled"] == "0", f"row {k}: replicas_unsettled {x['replicas_unsettled']}")
     with h5py.File(os.path.join(full, "sweep.h5"), "r") as f:
         check(list(f["points/scene.gravity"][:]) == [98.1, 150.0], "sweep.h5 gravity column")
@@ -971,6 +976,13 @@ def sweep():
                           'values = [[0.025, 1500], [0.03, 2000]]\n')
     r = run(["sweep", zspec, "--dry-run"])
     lines = [l.split(":", 1)[1].split() for l in r.stdout.splitlines() if l.startswith("  point ")]
+    # Each point's settle threshold, in J and over its N m g d (the density and g of the point).
+    per_weight = [1e-6 / (200 * rho * math.pi / 6 * 0.01 ** 3 * g * 0.01)
+                  for g in (98.1, 150) for rho in (1500, 2000)]
+    said = [float(l.split("=")[1].split()[0]) for l in r.stdout.splitlines()
+            if l.startswith("    settle below 1e-06 J = ")]
+    check(len(said) == 4 and all(abs(a - b) < 0.006 * b for a, b in zip(said, per_weight)),
+          f"dry run's settle thresholds per weight: {said} against {per_weight}")
     want = [[f"scene.gravity={g}", f"scene.orifice_diameter={d}", f"grain_material.density={rho}"]
             for g in ("98.1", "150") for d, rho in (("0.025", "1500"), ("0.03", "2000"))]
     check(r.returncode == 0 and lines == want, f"zipped axis dry run: {r.stdout} {r.stderr}")
