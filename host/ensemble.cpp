@@ -481,7 +481,7 @@ int run_silo_ensemble(const std::vector<EnsembleMember>& members,
         Member& me = m[k];
         // Its thread waits for its turn: the protocol is whole and not in use.
         write_avalanches_so_far(me.dir, *me.proto);
-        report_replica_blow_up(me.dir, f, quiet);
+        report_replica_blow_up(me.dir, f, quiet, me.proto->counted());
         me.blown_up = true;
         me.error = f.message;
         if (!me.done) baton.hand_to(k);

@@ -93,7 +93,8 @@ namespace {
 // blowup.h5 + .xdmf with the state and contacts, then blowup.json (last: the sweep takes it as
 // the sign of a run that failed for good).
 // An ensemble's replica also names its replica.
-void write_blow_up(const std::string& dir, const ReplicaFailure& f, bool of_ensemble) {
+void write_blow_up(const std::string& dir, const ReplicaFailure& f, bool of_ensemble,
+                   long avalanches_counted) {
   SnapshotWriter writer(dir, "blowup");
   writer.write(f.state, &f.contacts);
   nlohmann::json info{{"cause", to_string(f.cause)},
@@ -102,6 +103,7 @@ void write_blow_up(const std::string& dir, const ReplicaFailure& f, bool of_ense
                       {"grain_ids", f.ids},
                       {"message", f.message}};
   if (of_ensemble) info["replica"] = f.replica;
+  if (avalanches_counted >= 0) info["avalanches_counted"] = avalanches_counted;
   write_json_atomically((fs::path(dir) / "blowup.json").string(), info);
 }
 }  // namespace
@@ -111,8 +113,9 @@ ReplicaFailure failure_of(const Simulation& sim, const BlowUpError& e) {
   return {r, e.cause, e.step, e.time, e.ids, e.what(), sim.snapshot(r), sim.contacts(r)};
 }
 
-void report_replica_blow_up(const std::string& dir, const ReplicaFailure& f, bool quiet) {
-  write_blow_up(dir, f, true);
+void report_replica_blow_up(const std::string& dir, const ReplicaFailure& f, bool quiet,
+                            long avalanches_counted) {
+  write_blow_up(dir, f, true, avalanches_counted);
   if (!quiet)
     std::fprintf(stderr,
                  "silodem: %s.\nIts state at that step is in %s/blowup.h5; the other replicas go "
@@ -120,8 +123,9 @@ void report_replica_blow_up(const std::string& dir, const ReplicaFailure& f, boo
                  f.message.c_str(), dir.c_str());
 }
 
-int report_blow_up(const std::string& dir, const Simulation& sim, const BlowUpError& e) {
-  write_blow_up(dir, failure_of(sim, e), false);
+int report_blow_up(const std::string& dir, const Simulation& sim, const BlowUpError& e,
+                   long avalanches_counted) {
+  write_blow_up(dir, failure_of(sim, e), false, avalanches_counted);
   std::fprintf(stderr,
                "silodem: stopped: %s.\nThe state at step %ld is in %s (open %s in ParaView); "
                "details in %s.\n",

@@ -42,11 +42,14 @@ std::string format_duration(double seconds);
 constexpr int kExitBlowUp = 4;
 // What a driver does when the engine reports a blow-up: the state of that step (grains and
 // contacts) to DIR/blowup.h5 + .xdmf, the cause to DIR/blowup.json, the message to stderr.
-// Returns kExitBlowUp.
-int report_blow_up(const std::string& dir, const Simulation& sim, const BlowUpError& e);
+// Returns kExitBlowUp. A silo run gives `avalanches_counted` (>= 0): blowup.json records it, so
+// that a sweep pooling the avalanches.csv written beside it can tell that list is whole.
+int report_blow_up(const std::string& dir, const Simulation& sim, const BlowUpError& e,
+                   long avalanches_counted = -1);
 // The same for one replica of an ensemble, frozen where it blew up while the others went on:
 // its state from the failure, into its own DIR; one line to stderr unless quiet.
-void report_replica_blow_up(const std::string& dir, const ReplicaFailure& f, bool quiet);
+void report_replica_blow_up(const std::string& dir, const ReplicaFailure& f, bool quiet,
+                            long avalanches_counted = -1);
 // The report of a blow-up the engine threw: replica e.replica's state and contacts now.
 ReplicaFailure failure_of(const Simulation& sim, const BlowUpError& e);
 

@@ -311,7 +311,7 @@ int drive(const Scene& scene, const PreparedSilo& prep, Simulation& sim, SiloDev
         more = false;
       } catch (const BlowUpError& e) {
         write_avalanches_so_far(dir, proto);
-        return report_blow_up(dir, sim, e);
+        return report_blow_up(dir, sim, e, proto.counted());
       }
       if (last_state == ProtocolState::settle && proto.state() == ProtocolState::flow) {
         writer.write(sim.snapshot());  // the settled pile, orifice just opened

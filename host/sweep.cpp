@@ -584,6 +584,8 @@ std::string describe_sweep(const SweepPlan& plan) {
 void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
   std::vector<std::string> header = {"point"};
   for (const SweepAxis& a : plan.axes) header.push_back(a.key);
+  // avalanches_target and n_avalanches_failed came later (issue 33), beside n_avalanches; the
+  // other columns keep their names and meanings.
   const std::vector<std::string> stats = {"replicas_done",
                                           "replicas_failed",
                                           "replicas_unsettled",
@@ -593,6 +595,8 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
                                           "mean_avalanche",
                                           "stderr_avalanche",
                                           "n_avalanches",
+                                          "avalanches_target",
+                                          "n_avalanches_failed",
                                           "mean_flow_rate",
                                           "wall_seconds",
                                           "simulated_seconds",
@@ -620,16 +624,37 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
     std::vector<Avalanche> all;
     // What the point cost in simulated time, over its replicas and for the longest of them:
     // how to share its avalanches next time (axis replicas).
-    double wall = 0, pi2 = NAN, pi3 = NAN, simulated = 0, longest = 0;
+    double wall = 0, pi2 = plan.points[k].pi2, pi3 = plan.points[k].pi3, simulated = 0, longest = 0;
     int done = 0, failed = 0, unsettled = 0;
+    long counted_by_failed = 0;
     bool complete = true;
     std::string be;
     for (int r = 0; r < plan.points[k].replicas; ++r) {
       const fs::path d = replica_dir(out, k, r);
       const ReplicaState state = state_of(d);
       if (state != ReplicaState::finished) {
-        failed += state == ReplicaState::failed;
+        const bool blew_up = state == ReplicaState::failed;
+        const bool failed_here = blew_up || fs::exists(d / "failed.json");
+        failed += failed_here;
         complete = false;
+        // What it counted stays in the point: a replica that blew up or failed keeps the
+        // avalanches before its stop, an interrupted one those of its last checkpoint. Pooling
+        // only the replicas that survived would select the point's avalanches by outcome.
+        if (!fs::exists(d / "avalanches.csv")) continue;
+        const auto a = read_avalanches(d / "avalanches.csv");
+        const long listed =
+            std::count_if(a.begin(), a.end(), [](const Avalanche& v) { return v.counted; });
+        if (blew_up) {
+          const nlohmann::json b = read_json_file((d / "blowup.json").string());
+          if (b.contains("avalanches_counted") && b["avalanches_counted"].get<long>() != listed)
+            throw SweepError(fmt::format(
+                "{}: {} counted avalanches, but its blowup.json says {} were counted before the "
+                "blow-up: the run's files do not match; rerun that replica (remove {})",
+                (d / "avalanches.csv").string(), listed, b["avalanches_counted"].get<long>(),
+                d.string()));
+        }
+        if (failed_here) counted_by_failed += listed;
+        all.insert(all.end(), a.begin(), a.end());
         continue;
       }
       const nlohmann::json s = read_json_file((d / "summary.json").string());
@@ -656,7 +681,9 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
       all.insert(all.end(), a.begin(), a.end());
     }
     const AvalancheStatistics st = statistics(all);
-    const bool any = done > 0;
+    // Short of its target: fewer counted avalanches than asked, whatever its replicas say.
+    complete = complete && st.n >= plan.points[k].avalanches_target;
+    const bool any = done > 0 || st.n > 0;
     const std::map<std::string, double> row = {
         {"point", static_cast<double>(k)},
         {"replicas_done", static_cast<double>(done)},
@@ -668,6 +695,8 @@ void write_sweep_tables(const SweepPlan& plan, const std::string& out) {
         {"mean_avalanche", any ? st.mean : NAN},
         {"stderr_avalanche", any ? st.stderr_ : NAN},
         {"n_avalanches", static_cast<double>(st.n)},
+        {"avalanches_target", static_cast<double>(plan.points[k].avalanches_target)},
+        {"n_avalanches_failed", static_cast<double>(counted_by_failed)},
         {"mean_flow_rate", any ? st.mean_flow_rate : NAN},
         {"wall_seconds", wall},
         {"simulated_seconds", simulated},
@@ -847,6 +876,9 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
   auto start = [&](const std::vector<Job>& task) {
     const Job& j = task.front();
     const fs::path d = replica_dir(o.out_dir, j.point, j.replica);
+    // Run again: an earlier session's failure no longer describes it.
+    for (const Job& m : task)
+      fs::remove(replica_dir(o.out_dir, m.point, m.replica) / "failed.json");
     std::vector<std::string> args = {o.self};
     if (o.ensemble > 0) {
       args.push_back("ensemble");
@@ -989,6 +1021,11 @@ int run_sweep(const SweepPlan& plan, const SweepOptions& o, const SweepRanks* ra
         failures.push_back(fmt::format("point {} replica {} ({}): exit status {}; see {}", j.point,
                                        j.replica, desc, code, (log / "run.log").string()));
         if (!o.quiet) std::fprintf(stderr, "  %s\n", failures.back().c_str());
+        // Marked for the tables (replicas_failed, complete = 0; its avalanches so far stay in
+        // its point) until a rerun of the sweep runs it again, from its checkpoint if any.
+        write_json_atomically((d / "failed.json").string(), {{"exit_status", code},
+                                                             {"log", (log / "run.log").string()},
+                                                             {"message", failures.back()}});
       }
     }
   }

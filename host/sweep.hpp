@@ -105,11 +105,17 @@ class SweepRanks {
 
 // Runs (or resumes) every replica of every point, then writes DIR/points.csv and
 // DIR/sweep.h5. Exit status: 0 all complete; 3 some point stopped early (its row says
-// so); 130/143 interrupted (rerun the same command to resume).
+// so); 1 a run failed (blew up, or exited with an error: DIR/points/pK/rR/failed.json says
+// how, until a rerun of the sweep runs it again); 130/143 interrupted (rerun the same command
+// to resume).
 int run_sweep(const SweepPlan& plan, const SweepOptions& options,
               const SweepRanks* ranks = nullptr);
 
-// Only the gathering: DIR/points.csv and DIR/sweep.h5 from whatever has finished.
+// Only the gathering: DIR/points.csv and DIR/sweep.h5. Each point pools the counted avalanches
+// of every replica that has an avalanches.csv: finished, blown up (blowup.json) or failed
+// (failed.json) with the avalanches it counted before it stopped, or interrupted with those
+// of its last checkpoint. complete = 1 only for a point that reached its target with every
+// replica finished and none failed.
 void write_sweep_tables(const SweepPlan& plan, const std::string& out_dir);
 
 }  // namespace silodem

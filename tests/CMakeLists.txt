@@ -25,6 +25,7 @@ add_executable(silodem_host_tests
   host/test_protocol.cpp
   host/test_motion.cpp
   host/test_analysis.cpp
+  host/test_sweep_tables.cpp
   host/test_ensemble_overrides.cpp
   host/test_baton.cpp)
 target_link_libraries(silodem_host_tests PRIVATE silodem_host GTest::gtest_main)

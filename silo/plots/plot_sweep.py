@@ -13,8 +13,10 @@ DIR/plots/):
                 whose width follows the normal force (needs output.snapshot_at_clog = true)
 
 A sweep directory (DIR/points.csv) gives all five; a run directory (DIR/avalanches.csv, no
-points.csv) gives ccdf, histogram and arch for its one point. Replicas that blew up
-(blowup.json) or did not finish (no summary.json) are left out, as points.csv leaves them out.
+points.csv) gives ccdf, histogram and arch for its one point. As in points.csv, each point
+pools the counted avalanches of every replica with an avalanches.csv (also one that blew up or
+failed, with what it counted before it stopped); a point short of its target (complete = 0) is
+drawn hollow on the scaling law, as `silodem fit` uses it with a warning.
 
 usage: plot_sweep.py DIR [--dim 2|3]
 """
@@ -49,14 +51,14 @@ else:
         r.setdefault("point", str(i))
         r.setdefault("complete", "1")
         r.setdefault("mean_flow_rate", "nan")
-done = [r for r in rows if r["complete"] == "1" and r["mean_avalanche"] != "nan"]
+# Every point with a counted avalanche (complete or not, as the fit takes them).
+done = [r for r in rows if r.get("mean_avalanche", "nan") != "nan"]
 
 
 def replica_dirs(k):
-    """The replicas of point k whose runs finished: points.csv's own."""
+    """The replicas of point k that points.csv pools: every one with an avalanches.csv."""
     dirs = [d] if single_run else sorted(glob.glob(os.path.join(d, "points", f"p{k:04d}", "r*")))
-    return [r for r in dirs if os.path.exists(os.path.join(r, "summary.json"))
-            and not os.path.exists(os.path.join(r, "blowup.json"))]
+    return [r for r in dirs if os.path.exists(os.path.join(r, "avalanches.csv"))]
 fit = json.load(open(os.path.join(d, "fit.json"))) if os.path.exists(os.path.join(d, "fit.json")) else None
 alpha = fit["alpha"] if fit else float(dim)
 made = []
@@ -81,8 +83,19 @@ if done:
     e = [f(r, "stderr_avalanche") / (f(r, "mean_avalanche") + 1) for r in done]
     c = [math.sqrt(f(r, "pi3")) for r in done]
     ax.errorbar(x, y, yerr=e, fmt="none", ecolor="grey", lw=0.8, zorder=1)
-    sc = ax.scatter(x, y, c=c, cmap="viridis", zorder=2, s=30)
-    fig.colorbar(sc, ax=ax, label=r"$\sqrt{\Pi_3}$")
+    norm = matplotlib.colors.Normalize(min(c), max(c))
+    full = [r["complete"] == "1" for r in done]
+    ax.scatter([v for v, ok in zip(x, full) if ok], [v for v, ok in zip(y, full) if ok],
+               c=[v for v, ok in zip(c, full) if ok], cmap="viridis", norm=norm, zorder=2, s=30)
+    if not all(full):
+        # Short of their target: hollow, in the colour of their sqrt(Pi3).
+        ax.scatter([v for v, ok in zip(x, full) if not ok], [v for v, ok in zip(y, full) if not ok],
+                   facecolors="none", edgecolors=[plt.get_cmap("viridis")(norm(v))
+                                                  for v, ok in zip(c, full) if not ok],
+                   zorder=2, s=30, label="complete = 0 (short of its target)")
+        ax.legend(fontsize=7)
+    fig.colorbar(matplotlib.cm.ScalarMappable(norm=norm, cmap="viridis"), ax=ax,
+                 label=r"$\sqrt{\Pi_3}$")
     if fit:
         xs = [0, max(x) * 1.05]
         for s3 in sorted(set(c)):

@@ -908,6 +908,111 @@ def sweep():
     check(r.returncode == 1 and "2 already done, 0 to run" in r.stderr and
           "in an earlier session, not rerun" in r.stderr, f"rerun: {r.returncode}: {r.stderr}")
     check(os.path.getmtime(blow) == stamp, "the blown-up point was run again")
+    # A replica that blows up after a counted avalanche keeps it in its point (issue 33). With
+    # the first avalanche counted, a 30 m/s kinematic drive (SPEC's literal perturbation, at 50
+    # times its 6 d / t_pert) drives two grains through each other in the first perturbation.
+    # avalanches_per_point = 3 over 2 replicas: replica 0 runs 2 (it perturbs after its first and
+    # blows up), replica 1 runs 1 (it is done before any perturbation). Both ways a sweep runs,
+    # a child per run and one ensemble, pool the same two avalanches. The pooled statistics are
+    # computed here from the replicas' own lists.
+    pspec, pooled = tiny_sweep("sweep_pool", 'avalanches_per_point = 3\nreplicas = 2\n[sweep.set]\n'
+                               '"protocol.count_first" = true\n"protocol.perturb_velocity" = 30\n'
+                               '[[axis]]\nkey = "scene.gravity"\nvalues = [98.1]\n')
+    lists = {}
+    for how, extra in (("children", ["--jobs", "2", "--threads", "1"]), ("ensemble", ["--ensemble", "2"])):
+        out = pooled + "_" + how
+        shutil.rmtree(out, ignore_errors=True)
+        r = run(["sweep", pspec, "--quiet"] + extra, out)
+        check(r.returncode == 1 and "point 0 replica 0 (scene.gravity=98.1): blew up" in r.stderr,
+              f"{how}: sweep with a replica that blows up: {r.returncode} {r.stderr}")
+        sizes, own = [], {}
+        for rep in (0, 1):
+            d = os.path.join(out, "points", "p0000", f"r{rep}")
+            rows_a = list(csv.DictReader(open(os.path.join(d, "avalanches.csv"))))
+            own[rep] = [int(a["size"]) for a in rows_a if a["counted"] == "true"]
+            sizes += own[rep]
+            lists.setdefault(rep, []).append(open(os.path.join(d, "avalanches.csv")).read())
+        blew = json.load(open(os.path.join(out, "points", "p0000", "r0", "blowup.json")))
+        check(len(own[0]) == 1 and len(own[1]) == 1 and blew.get("avalanches_counted") == 1 and
+              os.path.exists(os.path.join(out, "points", "p0000", "r1", "summary.json")),
+              f"{how}: not one avalanche before the blow-up and one finished: {own} {blew}")
+        x = list(csv.DictReader(open(os.path.join(out, "points.csv"))))[0]
+        n = len(sizes)
+        mean = sum(sizes) / n
+        err = math.sqrt(sum((v - mean) ** 2 for v in sizes) / (n - 1) / n)
+        check((x["replicas_done"], x["replicas_failed"], x["complete"], x["n_avalanches"],
+               x["avalanches_target"], x["n_avalanches_failed"]) == ("1", "1", "0", "2", "3", "1") and
+              abs(float(x["mean_avalanche"]) - mean) < 1e-12 * mean and
+              abs(float(x["stderr_avalanche"]) - err) <= 1e-12 * err,
+              f"{how}: the point with a blown-up replica: {x} against sizes {sizes}")
+        # The fit takes it, with a warning that names it: beside two complete points written here.
+        table = os.path.join(out, "points_for_fit.csv")
+        text = open(os.path.join(out, "points.csv")).read().splitlines()
+        cols = text[0].split(",")
+        extra_rows = []
+        for pi2, pi3, m in ((3.5, 4e-5, 40.0), (4.0, 2e-4, 90.0)):
+            row = dict(zip(cols, text[1].split(",")))
+            row.update(pi2=repr(pi2), pi3=repr(pi3), mean_avalanche=repr(m),
+                       stderr_avalanche=repr(0.1 * m), complete="1")
+            extra_rows.append(",".join(row[c] for c in cols))
+        open(table, "w").write("\n".join(text + extra_rows) + "\n")
+        r = run(["fit", table, "--json"])
+        jf = json.loads(r.stdout) if r.returncode == 0 else {}
+        named = table + ":2 (complete = 0: 2 of 3 counted avalanches, 1 replica failed)"
+        check(r.returncode == 0 and jf["n_points"] == 3 and jf["points_incomplete"] == [named] and
+              named in r.stderr and "warning" in r.stderr,
+              f"{how}: fit of the table with the short point: {r.returncode} {r.stdout[-300:]} {r.stderr}")
+    for rep, (a, b) in lists.items():
+        check(a == b, f"replica {rep}: the ensemble's avalanches differ from the child's")
+    # A run that dies (SIGKILL to the child, while its sweep lives) is a failed replica:
+    # failed.json says so, and its point keeps the avalanches of its last checkpoint
+    # (replicas_failed = 1, complete = 0). A rerun of the sweep resumes it and completes it.
+    kspec, killed = tiny_sweep("sweep_killed", 'replicas = 1\n[sweep.set]\n"protocol.avalanches" = 8\n'
+                               '[[axis]]\nkey = "scene.gravity"\nvalues = [98.1]\n')
+    k_dir = os.path.join(killed, "points", "p0000", "r0")
+    k_list = os.path.join(k_dir, "avalanches.csv")
+
+    def counted_rows():
+        try:
+            return sum(1 for a in csv.DictReader(open(k_list)) if a["counted"] == "true")
+        except (OSError, KeyError):
+            return 0
+
+    def children_of(pid):
+        kids = []
+        for e in os.listdir("/proc"):
+            try:
+                if e.isdigit() and int(open(f"/proc/{e}/stat").read().rsplit(")", 1)[1].split()[1]) == pid:
+                    kids.append(int(e))
+            except OSError:
+                pass
+        return kids
+
+    p = subprocess.Popen([silodem, "sweep", kspec, "--quiet", "--out", killed, "--threads", "1",
+                          "--checkpoint-every", "0.2"], stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while counted_rows() < 1 and p.poll() is None and time.time() - t0 < 300:
+        time.sleep(0.05)
+    kids = children_of(p.pid)
+    for kid in kids:
+        os.kill(kid, signal.SIGKILL)
+    err = p.communicate(timeout=600)[1]
+    check(len(kids) == 1 and p.returncode == 1 and "exit status 137" in err,
+          f"sweep whose run was killed: {kids} {p.returncode} {err}")
+    marked = json.load(open(os.path.join(k_dir, "failed.json"))) if os.path.exists(
+        os.path.join(k_dir, "failed.json")) else {}
+    check(marked.get("exit_status") == 137, f"failed.json of the killed run: {marked}")
+    x = list(csv.DictReader(open(os.path.join(killed, "points.csv"))))[0]
+    kept = counted_rows()
+    check(kept >= 1 and (x["replicas_done"], x["replicas_failed"], x["complete"]) == ("0", "1", "0") and
+          x["n_avalanches"] == str(kept) and x["n_avalanches_failed"] == str(kept),
+          f"the killed run's point: {x}, {kept} counted avalanches at its checkpoint")
+    r = run(["sweep", kspec, "--quiet", "--threads", "1"], killed)
+    x = list(csv.DictReader(open(os.path.join(killed, "points.csv"))))[0]
+    check(r.returncode == 0 and not os.path.exists(os.path.join(k_dir, "failed.json")) and
+          (x["replicas_done"], x["replicas_failed"], x["complete"], x["n_avalanches"]) == ("1", "0", "1", "8") and
+          json.load(open(os.path.join(k_dir, "summary.json"))).get("resumed_from_step", 0) > 0,
+          f"rerun of the sweep with a killed run: {r.returncode} {r.stderr} {x}")
     # The ensemble sweep killed (SIGKILL) past a checkpoint wave, then rerun: it resumes.
     gcut = os.path.join(work, "sweep_ensemble_cut")
     shutil.rmtree(gcut, ignore_errors=True)
