@@ -6,6 +6,9 @@
 #include <cmath>
 #include <map>
 #include <set>
+#include <string>
+
+#include <fmt/format.h>
 
 #include "host/protocol.hpp"
 #include "host/scene.hpp"
@@ -192,6 +195,42 @@ TEST(SiloGeometry, ReinjectionKeepsTheHorizontalPositionWhenItCan) {
   ASSERT_TRUE(reinjection_spot(g, 0.5 * g.width + 0.02, y, {}, spot));
   EXPECT_NEAR(spot[0], 0.5 * g.width - 0.51 * d, 1e-12);
   EXPECT_EQ(spot[2], z0);
+}
+
+// protocol.fill_gravity holds in both geometries: the grains rain in under it, not under the
+// scene's 200 m/s^2, so none is ever faster than a fall from the lid under it (v0^2 + 2 g H);
+// without it the first batch passes that within the fill. Sampled at every insertion (10 ms):
+// the bound is checked where the grains were seen, and under 200 m/s^2 the first batch is
+// faster than it by the third sample. After the fill the scene's gravity is back (the
+// protocol's own test, on a scripted device, checks when).
+TEST(SiloRun, FillGravityHoldsInBothGeometries) {
+  for (const char* kind : {"silo_quasi2d", "silo3d"}) {
+    const bool q2d = std::string(kind) == "silo_quasi2d";
+    const std::string scene =
+        std::string("[scene]\nkind = \"") + kind +
+        "\"\ngrain_diameter = 0.01\norifice_diameter = 0.02\n" +
+        (q2d ? "width = 0.12\n" : "diameter = 0.08\n") +
+        "height = 0.3\ngrain_count = 60\ngravity = 200\nfill_bottom = 0.15\n"
+        "[protocol]\nfill_batch = 5\nfill_interval = 0.01\nfill_velocity = 0.5\n"
+        "settle_kinetic_energy = 1e-6\n[run]\ntimestep = 1e-5\n";
+    for (const double fill_g : {10.0, 0.0}) {
+      SCOPED_TRACE(fmt::format("{}, fill_gravity = {}", kind, fill_g));
+      const Scene sc =
+          parse_scene(scene, "fill.toml", ".", {fmt::format("protocol.fill_gravity={}", fill_g)});
+      EXPECT_EQ(sc.silo.protocol.fill_gravity, fill_g);
+      SiloSession run(sc);
+      const double bound = std::sqrt(0.5 * 0.5 + 2 * 10.0 * 0.3);
+      double fastest = 0;
+      while (run.proto.advance() && run.proto.state() == ProtocolState::fill)
+        for (const Vec3d& v : run.sim.snapshot().velocity)
+          fastest = std::max(fastest, std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]));
+      EXPECT_EQ(run.sim.grain_count(), 60);
+      if (fill_g > 0)
+        EXPECT_LE(fastest, bound);
+      else
+        EXPECT_GT(fastest, 2 * bound);
+    }
+  }
 }
 
 TEST(SiloRun, ReinjectionConservesGrainsWithoutOverlap) {
