@@ -646,16 +646,73 @@ def analysis():
     r = run(["convert-jn", "--csv", jn])
     check(r.returncode == 2 and "jn.csv:3: column 'J_err' = 'abc'" in r.stderr and r.stdout == "",
           f"convert-jn bad J_err: {r.returncode} {r.stdout} {r.stderr}")
-    # A sweep's table: the unfinished row is left out, and said so.
+    # A sweep's table: a row without a counted avalanche is left out, and said so.
     swept = os.path.join(work, "points_swept.csv")
     lines = open(pts).read().splitlines()
     with open(swept, "w") as f:
         f.write(lines[0] + ",complete\n" + "".join(l + ",1\n" for l in lines[1:]) + "5.0,1e-4,nan,nan,0\n")
     r = run(["fit", swept, "--dim", "2", "--json"])
     j = json.loads(r.stdout) if r.returncode == 0 else {}
-    check(r.returncode == 0 and j["n_points"] == 12 and j["points_left_out"] == [swept + ":14 (complete = 0)"] and
-          "1 point left out: " + swept + ":14 (complete = 0)" in r.stderr,
+    why = ":14 (complete = 0, no counted avalanche: mean_avalanche = nan cannot enter the fit)"
+    check(r.returncode == 0 and j["n_points"] == 12 and j["points_left_out"] == [swept + why] and
+          "1 point left out: " + swept + why in r.stderr and j["points_incomplete"] == [],
           f"fit of a sweep table with an unfinished row: {r.returncode} {r.stdout[-200:]} {r.stderr}")
+    # A row short of its target but with avalanches (complete = 0) is fitted, with a warning
+    # that names it and what it lacks: here on the law, so A and B stay as they were.
+    short = os.path.join(work, "points_short.csv")
+    s5 = math.exp(A * 4 ** 2 + B * math.sqrt(1e-4)) - 1
+    with open(short, "w") as f:
+        f.write(lines[0] + ",complete,n_avalanches,avalanches_target,replicas_failed\n" +
+                "".join(l + ",1,200,200,0\n" for l in lines[1:]) +
+                f"5.0,1e-4,{s5!r},{0.05 * (s5 + 1)!r},0,120,200,1\n")
+    r = run(["fit", short, "--dim", "2", "--json"])
+    js = json.loads(r.stdout) if r.returncode == 0 else {}
+    named = short + ":14 (complete = 0: 120 of 200 counted avalanches, 1 replica failed)"
+    check(r.returncode == 0 and js["n_points"] == 13 and js["points_incomplete"] == [named] and
+          "warning: 1 point short of its target" in r.stderr and named in r.stderr and
+          abs(js["A"] - A) < 1e-9 and abs(js["B"] - B) < 1e-6,
+          f"fit of a sweep table with a short row: {r.returncode} {r.stdout[-300:]} {r.stderr}")
+    # The errors scaled by sqrt(chi2/dof), against a fit done here: noisy points (sigma of
+    # ln(<s>+1) 0.05, drawn with a fixed seed), the 2x2 weighted normal equations solved by
+    # hand, chi2 from their residuals; to 1e-7 (the program solves by QR).
+    import random
+    rnd = random.Random(33)
+    noisy = os.path.join(work, "points_noisy.csv")
+    rows_n = []
+    for pi2 in (1.5, 2.0, 3.0, 4.0):
+        for pi3 in (1e-5, 1e-4, 5e-4):
+            y = A * (pi2 - 1) ** 2 + B * math.sqrt(pi3) + rnd.gauss(0, 0.05)
+            rows_n.append((pi2, pi3, math.expm1(y), 0.05 * math.exp(y)))
+    with open(noisy, "w") as f:
+        f.write("pi2,pi3,mean_avalanche,stderr_avalanche\n")
+        f.write("".join(f"{a!r},{b!r},{c!r},{d!r}\n" for a, b, c, d in rows_n))
+    S00 = S01 = S11 = T0 = T1 = 0.0
+    for p2, p3, m, e in rows_n:
+        w = ((m + 1) / e) ** 2
+        x0, x1, yv = (p2 - 1) ** 2, math.sqrt(p3), math.log1p(m)
+        S00, S01, S11 = S00 + w * x0 * x0, S01 + w * x0 * x1, S11 + w * x1 * x1
+        T0, T1 = T0 + w * x0 * yv, T1 + w * x1 * yv
+    det = S00 * S11 - S01 ** 2
+    An, Bn = (S11 * T0 - S01 * T1) / det, (S00 * T1 - S01 * T0) / det
+    chi2 = sum(((math.log1p(m) - An * (p2 - 1) ** 2 - Bn * math.sqrt(p3)) * (m + 1) / e) ** 2
+               for p2, p3, m, e in rows_n)
+    scale = math.sqrt(chi2 / (len(rows_n) - 2))
+    r = run(["fit", noisy, "--dim", "2", "--json"])
+    jn_ = json.loads(r.stdout) if r.returncode == 0 else {}
+    for key, want in (("A_err_scaled", math.sqrt(S11 / det) * scale),
+                      ("B_err_scaled", math.sqrt(S00 / det) * scale)):
+        check(key in jn_ and abs(jn_[key] - want) < 1e-7 * want, f"fit --json {key}: {jn_.get(key)} vs {want}")
+    check(all(k in jn_ for k in ("A_err", "B_err", "chi2_per_dof")), f"fit --json lost a key: {jn_}")
+    r = run(["fit", noisy, "--dim", "2"])
+    check(r.returncode == 0 and "scaled by sqrt(chi2/dof)" in r.stdout and
+          f"+- {math.sqrt(S11 / det) * scale:.2g} scaled" in r.stdout,
+          f"fit's text has no scaled errors: {r.stdout}")
+    r = run(["fit", noisy, "--dim", "2", "--free-alpha", "--json"])
+    jf = json.loads(r.stdout) if r.returncode == 0 else {}
+    for key in ("A", "B", "alpha"):
+        check(f"{key}_err_scaled" in jf and
+              abs(jf[f"{key}_err_scaled"] - jf[f"{key}_err"] * math.sqrt(jf["chi2_per_dof"])) <
+              1e-12 * jf[f"{key}_err_scaled"], f"fit --free-alpha --json {key}_err_scaled: {jf}")
     # Points with no error to weigh them by (one avalanche: nan; sizes all equal: 0) are left
     # out by name, and the others fitted as without them; a stderr that is not a number stops.
     with open(swept, "a") as f:
@@ -766,6 +823,11 @@ def sweep():
         check(abs(float(x["mean_avalanche"]) - s["mean_avalanche"]) < 1e-9 and
               abs(float(x["stderr_avalanche"]) - s["stderr_avalanche"]) < 1e-9, f"row {k} vs summary")
         check(s["seed"] == 7 + 1000 * k, f"point {k} ran with seed {s['seed']}")
+        # The settle threshold over N m g d: 200 spheres of 1500 kg/m^3, d = 1 cm, at this g.
+        weight = 200 * 1500 * math.pi / 6 * 0.01 ** 3 * g * 0.01
+        check(s["settle_kinetic_energy"] == 1e-6 and
+              abs(s["settle_kinetic_energy_per_weight"] - 1e-6 / weight) < 1e-12 * 1e-6 / weight,
+              f"point {k}: settle threshold per weight {s.get('settle_kinetic_energy_per_weight')}")
         check(x["replicas_unsettled"] == "0", f"row {k}: replicas_unsettled {x['replicas_unsettled']}")
     with h5py.File(os.path.join(full, "sweep.h5"), "r") as f:
         check(list(f["points/scene.gravity"][:]) == [98.1, 150.0], "sweep.h5 gravity column")
@@ -904,6 +966,111 @@ def sweep():
     check(r.returncode == 1 and "2 already done, 0 to run" in r.stderr and
           "in an earlier session, not rerun" in r.stderr, f"rerun: {r.returncode}: {r.stderr}")
     check(os.path.getmtime(blow) == stamp, "the blown-up point was run again")
+    # A replica that blows up after a counted avalanche keeps it in its point (issue 33). With
+    # the first avalanche counted, a 30 m/s kinematic drive (SPEC's literal perturbation, at 50
+    # times its 6 d / t_pert) drives two grains through each other in the first perturbation.
+    # avalanches_per_point = 3 over 2 replicas: replica 0 runs 2 (it perturbs after its first and
+    # blows up), replica 1 runs 1 (it is done before any perturbation). Both ways a sweep runs,
+    # a child per run and one ensemble, pool the same two avalanches. The pooled statistics are
+    # computed here from the replicas' own lists.
+    pspec, pooled = tiny_sweep("sweep_pool", 'avalanches_per_point = 3\nreplicas = 2\n[sweep.set]\n'
+                               '"protocol.count_first" = true\n"protocol.perturb_velocity" = 30\n'
+                               '[[axis]]\nkey = "scene.gravity"\nvalues = [98.1]\n')
+    lists = {}
+    for how, extra in (("children", ["--jobs", "2", "--threads", "1"]), ("ensemble", ["--ensemble", "2"])):
+        out = pooled + "_" + how
+        shutil.rmtree(out, ignore_errors=True)
+        r = run(["sweep", pspec, "--quiet"] + extra, out)
+        check(r.returncode == 1 and "point 0 replica 0 (scene.gravity=98.1): blew up" in r.stderr,
+              f"{how}: sweep with a replica that blows up: {r.returncode} {r.stderr}")
+        sizes, own = [], {}
+        for rep in (0, 1):
+            d = os.path.join(out, "points", "p0000", f"r{rep}")
+            rows_a = list(csv.DictReader(open(os.path.join(d, "avalanches.csv"))))
+            own[rep] = [int(a["size"]) for a in rows_a if a["counted"] == "true"]
+            sizes += own[rep]
+            lists.setdefault(rep, []).append(open(os.path.join(d, "avalanches.csv")).read())
+        blew = json.load(open(os.path.join(out, "points", "p0000", "r0", "blowup.json")))
+        check(len(own[0]) == 1 and len(own[1]) == 1 and blew.get("avalanches_counted") == 1 and
+              os.path.exists(os.path.join(out, "points", "p0000", "r1", "summary.json")),
+              f"{how}: not one avalanche before the blow-up and one finished: {own} {blew}")
+        x = list(csv.DictReader(open(os.path.join(out, "points.csv"))))[0]
+        n = len(sizes)
+        mean = sum(sizes) / n
+        err = math.sqrt(sum((v - mean) ** 2 for v in sizes) / (n - 1) / n)
+        check((x["replicas_done"], x["replicas_failed"], x["complete"], x["n_avalanches"],
+               x["avalanches_target"], x["n_avalanches_failed"]) == ("1", "1", "0", "2", "3", "1") and
+              abs(float(x["mean_avalanche"]) - mean) < 1e-12 * mean and
+              abs(float(x["stderr_avalanche"]) - err) <= 1e-12 * err,
+              f"{how}: the point with a blown-up replica: {x} against sizes {sizes}")
+        # The fit takes it, with a warning that names it: beside two complete points written here.
+        table = os.path.join(out, "points_for_fit.csv")
+        text = open(os.path.join(out, "points.csv")).read().splitlines()
+        cols = text[0].split(",")
+        extra_rows = []
+        for pi2, pi3, m in ((3.5, 4e-5, 40.0), (4.0, 2e-4, 90.0)):
+            row = dict(zip(cols, text[1].split(",")))
+            row.update(pi2=repr(pi2), pi3=repr(pi3), mean_avalanche=repr(m),
+                       stderr_avalanche=repr(0.1 * m), complete="1")
+            extra_rows.append(",".join(row[c] for c in cols))
+        open(table, "w").write("\n".join(text + extra_rows) + "\n")
+        r = run(["fit", table, "--json"])
+        jf = json.loads(r.stdout) if r.returncode == 0 else {}
+        named = table + ":2 (complete = 0: 2 of 3 counted avalanches, 1 replica failed)"
+        check(r.returncode == 0 and jf["n_points"] == 3 and jf["points_incomplete"] == [named] and
+              named in r.stderr and "warning" in r.stderr,
+              f"{how}: fit of the table with the short point: {r.returncode} {r.stdout[-300:]} {r.stderr}")
+    for rep, (a, b) in lists.items():
+        check(a == b, f"replica {rep}: the ensemble's avalanches differ from the child's")
+    # A run that dies (SIGKILL to the child, while its sweep lives) is a failed replica:
+    # failed.json says so, and its point keeps the avalanches of its last checkpoint
+    # (replicas_failed = 1, complete = 0). A rerun of the sweep resumes it and completes it.
+    kspec, killed = tiny_sweep("sweep_killed", 'replicas = 1\n[sweep.set]\n"protocol.avalanches" = 8\n'
+                               '[[axis]]\nkey = "scene.gravity"\nvalues = [98.1]\n')
+    k_dir = os.path.join(killed, "points", "p0000", "r0")
+    k_list = os.path.join(k_dir, "avalanches.csv")
+
+    def counted_rows():
+        try:
+            return sum(1 for a in csv.DictReader(open(k_list)) if a["counted"] == "true")
+        except (OSError, KeyError):
+            return 0
+
+    def children_of(pid):
+        kids = []
+        for e in os.listdir("/proc"):
+            try:
+                if e.isdigit() and int(open(f"/proc/{e}/stat").read().rsplit(")", 1)[1].split()[1]) == pid:
+                    kids.append(int(e))
+            except OSError:
+                pass
+        return kids
+
+    p = subprocess.Popen([silodem, "sweep", kspec, "--quiet", "--out", killed, "--threads", "1",
+                          "--checkpoint-every", "0.2"], stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while counted_rows() < 1 and p.poll() is None and time.time() - t0 < 300:
+        time.sleep(0.05)
+    kids = children_of(p.pid)
+    for kid in kids:
+        os.kill(kid, signal.SIGKILL)
+    err = p.communicate(timeout=600)[1]
+    check(len(kids) == 1 and p.returncode == 1 and "exit status 137" in err,
+          f"sweep whose run was killed: {kids} {p.returncode} {err}")
+    marked = json.load(open(os.path.join(k_dir, "failed.json"))) if os.path.exists(
+        os.path.join(k_dir, "failed.json")) else {}
+    check(marked.get("exit_status") == 137, f"failed.json of the killed run: {marked}")
+    x = list(csv.DictReader(open(os.path.join(killed, "points.csv"))))[0]
+    kept = counted_rows()
+    check(kept >= 1 and (x["replicas_done"], x["replicas_failed"], x["complete"]) == ("0", "1", "0") and
+          x["n_avalanches"] == str(kept) and x["n_avalanches_failed"] == str(kept),
+          f"the killed run's point: {x}, {kept} counted avalanches at its checkpoint")
+    r = run(["sweep", kspec, "--quiet", "--threads", "1"], killed)
+    x = list(csv.DictReader(open(os.path.join(killed, "points.csv"))))[0]
+    check(r.returncode == 0 and not os.path.exists(os.path.join(k_dir, "failed.json")) and
+          (x["replicas_done"], x["replicas_failed"], x["complete"], x["n_avalanches"]) == ("1", "0", "1", "8") and
+          json.load(open(os.path.join(k_dir, "summary.json"))).get("resumed_from_step", 0) > 0,
+          f"rerun of the sweep with a killed run: {r.returncode} {r.stderr} {x}")
     # The ensemble sweep killed (SIGKILL) past a checkpoint wave, then rerun: it resumes.
     gcut = os.path.join(work, "sweep_ensemble_cut")
     shutil.rmtree(gcut, ignore_errors=True)
@@ -972,6 +1139,13 @@ def sweep():
                           'values = [[0.025, 1500], [0.03, 2000]]\n')
     r = run(["sweep", zspec, "--dry-run"])
     lines = [l.split(":", 1)[1].split() for l in r.stdout.splitlines() if l.startswith("  point ")]
+    # Each point's settle threshold, in J and over its N m g d (the density and g of the point).
+    per_weight = [1e-6 / (200 * rho * math.pi / 6 * 0.01 ** 3 * g * 0.01)
+                  for g in (98.1, 150) for rho in (1500, 2000)]
+    said = [float(l.split("=")[1].split()[0]) for l in r.stdout.splitlines()
+            if l.startswith("    settle below 1e-06 J = ")]
+    check(len(said) == 4 and all(abs(a - b) < 0.006 * b for a, b in zip(said, per_weight)),
+          f"dry run's settle thresholds per weight: {said} against {per_weight}")
     want = [[f"scene.gravity={g}", f"scene.orifice_diameter={d}", f"grain_material.density={rho}"]
             for g in ("98.1", "150") for d, rho in (("0.025", "1500"), ("0.03", "2000"))]
     check(r.returncode == 0 and lines == want, f"zipped axis dry run: {r.stdout} {r.stderr}")
