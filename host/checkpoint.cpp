@@ -110,7 +110,9 @@ void write_checkpoint_file(const std::string& tmp, const Checkpoint& c) {
                       {"z_high", e.perturbation.z_high},
                       {"vz", e.perturbation.vz},
                       {"horizontal", e.perturbation.horizontal},
-                      {"seed", e.perturbation.seed}}},
+                      {"seed", e.perturbation.seed},
+                      {"drive", perturb_drive_name(e.perturbation.drive)},
+                      {"max_force_weights", e.perturbation.max_force_weights}}},
                     {"floor_open", std::vector<int>(e.floor_open.begin(), e.floor_open.end())}};
   put_text(f, "meta", meta.dump());
   put_text(f, "scene", c.scene_toml);
@@ -191,6 +193,18 @@ Checkpoint read_checkpoint(const std::string& path) {
     e.perturbation.vz = p.at("vz");
     e.perturbation.horizontal = p.at("horizontal");
     e.perturbation.seed = p.at("seed");
+    // Absent in checkpoints from before the drive could be chosen: the kinematic one.
+    const std::string drive = p.value("drive", std::string("kinematic"));
+    bool known = false;
+    for (PerturbDrive d : kPerturbDrives)
+      if (drive == perturb_drive_name(d)) {
+        e.perturbation.drive = d;
+        known = true;
+      }
+    if (!known)
+      throw std::invalid_argument(path + ": unknown perturbation drive \"" + drive + "\"");
+    e.perturbation.max_force_weights =
+        p.value("max_force_weights", PerturbationSpec{}.max_force_weights);
     for (int v : m.at("floor_open").get<std::vector<int>>())
       e.floor_open.push_back(static_cast<char>(v));
     e.id = get<std::int64_t>(f, "id");

@@ -667,6 +667,8 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
                       "perturb_width",
                       "perturb_height",
                       "perturb_velocity",
+                      "perturb_drive",
+                      "perturb_max_force",
                       "check_interval",
                       "early_clog_kinetic_energy",
                       "fill_gravity",
@@ -712,6 +714,16 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
     sc.silo.perturb_height = positive(pr, "perturb_height", sc.silo.perturb_height, "m");
     if (pr.has("perturb_velocity"))
       sc.silo.perturb_velocity = positive(pr, "perturb_velocity", 0.0, "m/s, upwards");
+    {
+      std::vector<std::string> drives;
+      for (PerturbDrive d : kPerturbDrives) drives.push_back(perturb_drive_name(d));
+      const std::string drive =
+          pr.choice("perturb_drive", drives, perturb_drive_name(sc.silo.perturb_drive));
+      for (PerturbDrive d : kPerturbDrives)
+        if (drive == perturb_drive_name(d)) sc.silo.perturb_drive = d;
+    }
+    sc.silo.perturb_max_force = positive(pr, "perturb_max_force", sc.silo.perturb_max_force,
+                                         "grain weights: the force_limited drive's cap");
     pp.check_interval = positive(pr, "check_interval", pp.check_interval, "s");
     if (pr.has("align_steps")) {
       const double a = pr.number("align_steps");

@@ -46,7 +46,9 @@ struct SiloSpec {
   double fill_velocity = 1.0;  // m/s, downwards
   double perturb_width = 0;    // quasi-2D: width of the rectangle; 3D: cylinder diameter
   double perturb_height = 0;
-  double perturb_velocity = 0;  // vz = 6 d / t_pert by default
+  double perturb_velocity = 0;                           // vz = 6 d / t_pert by default
+  PerturbDrive perturb_drive = PerturbDrive::kinematic;  // protocol.perturb_drive
+  double perturb_max_force = 100;  // protocol.perturb_max_force: kappa, grain weights
   bool snapshot_at_clog = false;
 };
 

@@ -94,6 +94,8 @@ class SiloDevice : public ProtocolDevice {
     p.vz = spec_.perturb_velocity;
     p.horizontal = 0.5 * spec_.perturb_velocity;
     p.seed = spec_.seed;
+    p.drive = spec_.perturb_drive;
+    p.max_force_weights = spec_.perturb_max_force;
     return p;
   }
 

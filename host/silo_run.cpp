@@ -215,6 +215,8 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
   j["t_wait"] = scene.silo.protocol.t_wait;
   j["t_pert"] = scene.silo.protocol.t_pert;
   j["t_relax"] = scene.silo.protocol.t_relax;
+  j["perturb_drive"] = perturb_drive_name(scene.silo.perturb_drive);
+  j["perturb_max_force"] = scene.silo.perturb_max_force;
   j["align_steps"] = scene.silo.protocol.align_steps;
   j["early_clog_kinetic_energy"] = scene.silo.protocol.early_clog_kinetic_energy;
   j["early_clogs"] = proto.early_clogs();

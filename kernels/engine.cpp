@@ -1098,11 +1098,10 @@ void Engine::launch_pairs(bool advance) {
                          OnePerTeamThread<decltype(k)>{k, list_.pairs});
 }
 
-template <bool PF, bool WF>
-GatherAndKick<PF, WF> Engine::gather_kernel(bool advance) const {
-  return {
-      p_,       list_,   pair_buffers_,   WallContacts<WF>{p_, walls_, physics_, advance, deep_},
-      physics_, advance, pairs_by_owner()};
+template <bool PF, bool WF, bool Silo>
+GatherAndKick<PF, WF, Silo> Engine::gather_kernel(bool advance, const SiloHooks& hooks) const {
+  return {p_,       list_,   pair_buffers_, WallContacts<WF>{p_, walls_, physics_, advance, deep_},
+          physics_, advance, hooks,         pairs_by_owner()};
 }
 
 template <bool Silo>
@@ -1110,11 +1109,15 @@ KickDrift<Silo> Engine::drift_kernel(const SiloHooks& hooks) const {
   return {p_, physics_, hooks, deep_, drift_watch_, drift_fresh_};
 }
 
-template <bool PF, bool WF>
+template <bool PF, bool WF, bool Silo>
 void Engine::launch_gather(bool advance) {
+  // The closing kick of the step being computed: its drive takes the key of the next step,
+  // whose opening kick comes at the same time.
+  SiloHooks next = hooks_;
+  next.step = steps_ + 2;
   if constexpr (host_backend) {
     if (shape_.ranged()) {
-      const auto k = gather_kernel<PF, WF>(advance);
+      const auto k = gather_kernel<PF, WF, Silo>(advance, next);
       const auto policy = thread_range_policy(exec_, gather_ranges_, p_.count);
       Kokkos::parallel_for("silodem::gather_walls_kick", policy,
                            OverThreadRanges<decltype(k)>(k, gather_ranges_));
@@ -1124,18 +1127,29 @@ void Engine::launch_gather(bool advance) {
   }
   if (shape_.ranged())
     Kokkos::parallel_for("silodem::gather_walls_kick", Range(exec_, 0, p_.count),
-                         gather_kernel<PF, WF>(advance));
+                         gather_kernel<PF, WF, Silo>(advance, next));
   else
-    Kokkos::parallel_for("silodem::gather_walls_kick", team_policy(exec_, p_.count, shape_),
-                         GatherAndKickLanes<PF, WF>{gather_kernel<PF, WF>(advance), p_.count});
+    Kokkos::parallel_for(
+        "silodem::gather_walls_kick", team_policy(exec_, p_.count, shape_),
+        GatherAndKickLanes<PF, WF, Silo>{gather_kernel<PF, WF, Silo>(advance, next), p_.count});
+}
+
+template <bool PF, bool WF>
+void Engine::launch_gather_of_scene(bool advance) {
+  if (silo_ && advance)
+    launch_gather<PF, WF, true>(advance);
+  else
+    launch_gather<PF, WF, false>(advance);
 }
 
 template <bool PF, bool WF, bool Silo>
 void Engine::launch_gather_drift() {
-  // The drift belongs to the next step: its crossings are counted as that step's.
+  // The drift belongs to the next step: its crossings are counted as that step's, and the
+  // closing kick before it takes that step's drive.
   SiloHooks next = hooks_;
   next.step = steps_ + 2;
-  GatherKickDrift<PF, WF, Silo> k{gather_kernel<PF, WF>(true), drift_kernel<Silo>(next)};
+  GatherKickDrift<PF, WF, Silo> k{gather_kernel<PF, WF, Silo>(true, next),
+                                  drift_kernel<Silo>(next)};
   if constexpr (host_backend) {
     if (shape_.ranged()) {
       const auto policy = thread_range_policy(exec_, gather_ranges_, p_.count);
@@ -1216,14 +1230,14 @@ void Engine::compute_forces(bool advance) {
   pair_pass(advance);
   if (pair_friction_) {
     if (wall_friction_)
-      launch_gather<true, true>(advance);
+      launch_gather_of_scene<true, true>(advance);
     else
-      launch_gather<true, false>(advance);
+      launch_gather_of_scene<true, false>(advance);
   } else {
     if (wall_friction_)
-      launch_gather<false, true>(advance);
+      launch_gather_of_scene<false, true>(advance);
     else
-      launch_gather<false, false>(advance);
+      launch_gather_of_scene<false, false>(advance);
   }
 }
 

@@ -244,12 +244,17 @@ class Engine {
   // and sums each owner's share itself (PairForcesByOwner): fewer bytes per slot and the
   // owner read once. A device keeps one slot per thread.
   bool pairs_by_owner() const { return shape_.ranged() && !LaunchShape::on_device(); }
-  template <bool PF, bool WF>
-  GatherAndKick<PF, WF> gather_kernel(bool advance) const;
+  // With Silo, `hooks` are those of the closing kick (its step: the next opening kick's).
+  template <bool PF, bool WF, bool Silo>
+  GatherAndKick<PF, WF, Silo> gather_kernel(bool advance, const SiloHooks& hooks) const;
   template <bool Silo>
   KickDrift<Silo> drift_kernel(const SiloHooks& hooks) const;
-  template <bool PF, bool WF>
+  // Silo: the closing kick drives the perturbation (only with advance: a look at the forces
+  // of this instant kicks nothing).
+  template <bool PF, bool WF, bool Silo>
   void launch_gather(bool advance);
+  template <bool PF, bool WF>
+  void launch_gather_of_scene(bool advance);
   // This step's forces, closing kick, and the next step's opening kick and drift, in one pass.
   template <bool PF, bool WF, bool Silo>
   void launch_gather_drift();

@@ -28,8 +28,8 @@ struct DriftWatch {
 
 // Opening half-kick and drift of velocity Verlet. Reduces the largest displacement since the
 // last list build and the largest speed, and folds them into a DriftWatch on the device, so
-// the skin criterion costs no pass of its own and no readback. With Silo, the drift also
-// imposes the perturbation velocities and feeds the protocol's counters.
+// the skin criterion costs no pass of its own and no readback. With Silo, the opening kick
+// also takes its half of the perturbation's drive and the drift feeds the protocol's counters.
 template <bool Silo>
 struct KickDrift {
   using value_type = DriftExtremes;
@@ -69,7 +69,7 @@ struct KickDrift {
     Vec3 v = load(p.velocity, i) + (half_dt * inv_m) * load(p.force, i);
     Vec3 w = load(p.angular_velocity, i) + (half_dt * p.inv_inertia(i)) * load(p.torque, i);
     const Vec3 x_old = load(p.position, i);
-    if constexpr (Silo) silo.perturbed(rep, x_old, p.id(i), v);
+    if constexpr (Silo) silo.drive(rep, x_old, p.id(i), half_dt, rp.gravity, v);
     const Vec3 x = x_old + dt * v;
     if constexpr (Silo) silo.crossings(rep, p.id(i), x_old.z, x.z);
     store(p.velocity, i, v);
@@ -93,8 +93,9 @@ struct ForceTorque {
 };
 
 // The force on each grain, assembled in a fixed order: gravity, the pairs it owns, the pairs
-// where it is the partner, its walls. Then the closing half-kick. One work item per grain.
-template <bool PairFriction, bool WallFriction>
+// where it is the partner, its walls. Then the closing half-kick, with Silo its half of the
+// perturbation's drive. One work item per grain.
+template <bool PairFriction, bool WallFriction, bool Silo>
 struct GatherAndKick {
   Particles p;
   NeighborList list;
@@ -102,6 +103,8 @@ struct GatherAndKick {
   WallContacts<WallFriction> walls;
   ReplicaTable replicas;
   bool kick;  // false: a force evaluation without the closing half-kick
+  // With Silo: step = the step whose opening kick follows this closing kick (the drive's key).
+  SiloHooks silo;
   // The pair pass ran by owner (PairForcesByOwner): a grain's weight and own slots are summed
   // already, in pairs.owned_force and owned_torque, and its reverse slots lie in a row.
   bool owned_sums = false;
@@ -185,7 +188,10 @@ struct GatherAndKick {
     store(p.torque, i, t);
     if (kick) {
       const real half_dt = 0.5 * rp.dt;
-      store(p.velocity, i, g.v + (half_dt * g.inv_m) * f);
+      Vec3 v = g.v + (half_dt * g.inv_m) * f;
+      // At the position the opening kick of the next step will see: the same decision.
+      if constexpr (Silo) silo.drive(g.rep, g.x, p.id(i), half_dt, rp.gravity, v);
+      store(p.velocity, i, v);
       store(p.angular_velocity, i, g.omega + (half_dt * p.inv_inertia(i)) * t);
     }
   }
@@ -193,15 +199,15 @@ struct GatherAndKick {
 
 // GatherAndKick with `lanes` vector lanes per grain, one grain per team thread:
 // TeamPolicy(ceil(count / team_size), team_size, lanes).
-template <bool PairFriction, bool WallFriction>
+template <bool PairFriction, bool WallFriction, bool Silo>
 struct GatherAndKickLanes {
-  GatherAndKick<PairFriction, WallFriction> gather;
+  GatherAndKick<PairFriction, WallFriction, Silo> gather;
   int count;
 
   KOKKOS_INLINE_FUNCTION void operator()(const TeamMember& member) const {
     const int i = team_thread_index(member);
     if (i >= count) return;
-    typename GatherAndKick<PairFriction, WallFriction>::Grain g;
+    typename GatherAndKick<PairFriction, WallFriction, Silo>::Grain g;
     ForceTorque sum;
     if (!gather.gather_lanes(member, i, g, sum)) return;
     Kokkos::single(Kokkos::PerThread(member), [&]() { gather.finish(i, g, sum); });
@@ -216,7 +222,7 @@ struct GatherAndKickLanes {
 template <bool PairFriction, bool WallFriction, bool Silo>
 struct GatherKickDrift {
   using value_type = DriftExtremes;
-  GatherAndKick<PairFriction, WallFriction> gather;
+  GatherAndKick<PairFriction, WallFriction, Silo> gather;
   KickDrift<Silo> drift;
 
   KOKKOS_INLINE_FUNCTION void init(DriftExtremes& m) const { drift.init(m); }
@@ -244,7 +250,7 @@ struct GatherKickDriftLanes {
   KOKKOS_INLINE_FUNCTION void operator()(const TeamMember& member, DriftExtremes& m) const {
     const int i = team_thread_index(member);
     if (i >= count) return;
-    typename GatherAndKick<PairFriction, WallFriction>::Grain g;
+    typename GatherAndKick<PairFriction, WallFriction, Silo>::Grain g;
     ForceTorque sum;
     const bool active = k.gather.gather_lanes(member, i, g, sum);
     // The team's reduction value is shared by the lanes of a thread: one of them updates it.

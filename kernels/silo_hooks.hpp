@@ -1,28 +1,15 @@
-// What the discharge protocol needs from the time loop, evaluated inside the drift on the
-// device: crossings of the detection plane, grains that reach the re-injection plane, and the
-// imposed velocities of the perturbation. The host reads the counters in batches.
+// What the discharge protocol needs from the time loop, on the device: crossings of the
+// detection plane and grains that reach the re-injection plane (in the drift), and the
+// perturbation's drive (at both half-kicks). The host reads the counters in batches.
 #pragma once
 
 #include <cstdint>
 
+#include "perturb_drive.hpp"
 #include "system.hpp"
 #include "types.hpp"
 
 namespace silodem {
-
-// Counter-based random numbers: a pure function of (key, grain id, stream), so that the
-// perturbation does not depend on thread scheduling, grain order or a stored generator state.
-KOKKOS_FORCEINLINE_FUNCTION std::uint64_t mix64(std::uint64_t z) {
-  z += 0x9E3779B97F4A7C15ull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-// Uniform in [-1, 1).
-KOKKOS_FORCEINLINE_FUNCTION real uniform_pm1(std::uint64_t key, ParticleId id, int stream) {
-  const std::uint64_t h = mix64(key ^ mix64(static_cast<std::uint64_t>(id) * 4 + stream));
-  return static_cast<real>(h >> 11) * (2.0 / 9007199254740992.0) - 1.0;
-}
 
 enum SiloCounter : int {
   crossings_down = 0,      // grains that crossed the detection plane downwards
@@ -43,8 +30,7 @@ struct PerturbationRegion {
   Vec3 center{0, 0, 0};  // horizontal centre; z ignored
   real half_width = 0;
   real z_low = 0, z_high = 0;
-  real vz = 0;             // imposed vertical velocity (up)
-  real horizontal = 0;     // horizontal velocities uniform in [-horizontal, horizontal]
+  PerturbDriveLaw drive;   // the box is the quasi-2D region: planar
   std::uint64_t seed = 0;  // with the step, the key of the random velocities
 
   // The region's shape and bounds, whether or not it is active.
@@ -57,8 +43,11 @@ struct PerturbationRegion {
     r.half_width = q.half_width;
     r.z_low = q.z_low;
     r.z_high = q.z_high;
-    r.vz = q.vz;
-    r.horizontal = q.horizontal;
+    r.drive.vz = q.vz;
+    r.drive.horizontal = q.horizontal;
+    r.drive.planar = q.cylindrical ? 0 : 1;
+    r.drive.force_limited = q.drive == PerturbDrive::force_limited ? 1 : 0;
+    r.drive.max_force_weights = q.max_force_weights;
     r.seed = q.seed;
     return r;
   }
@@ -83,7 +72,9 @@ struct SiloHooks {
   CounterView counters;                          // per replica
   // Per replica: ids of grains that reached the re-injection plane, reinject_count of them.
   ReinjectIdView reinject_ids;
-  long long step = 0;  // the step being computed, counted by the ensemble
+  // The step being computed, counted by the ensemble: that of the drift, and of the opening
+  // kick whose key the drive takes (a closing kick takes the next step's).
+  long long step = 0;
 
   // A grain of replica r moved from height z_old to z_new in one drift: count what it crossed.
   KOKKOS_INLINE_FUNCTION void crossings(int r, ParticleId id, real z_old, real z_new) const {
@@ -102,14 +93,17 @@ struct SiloHooks {
     }
   }
 
-  // Inside the perturbation region, the grain takes the imposed velocity.
-  KOKKOS_INLINE_FUNCTION bool perturbed(int r, Vec3 x, ParticleId id, Vec3& v) const {
+  // The drive at a half-kick of time t_n, for a grain of replica r at x (its position at t_n)
+  // whose velocity the half-kick of length half_dt has just made v. `step` is the step whose
+  // opening kick happens at t_n: the closing kick before it takes the same key, and so the
+  // same target.
+  KOKKOS_INLINE_FUNCTION void drive(int r, Vec3 x, ParticleId id, real half_dt, Vec3 gravity,
+                                    Vec3& v) const {
     const PerturbationRegion& q = planes(r).perturb;
-    if (!q.active || !q.contains(x)) return false;
+    if (!q.active || !q.contains(x)) return;
     const std::uint64_t key =
         mix64(q.seed ^ mix64(static_cast<std::uint64_t>(step + planes(r).step_offset)));
-    v = {q.horizontal * uniform_pm1(key, id, 0), q.horizontal * uniform_pm1(key, id, 1), q.vz};
-    return true;
+    q.drive.pull(q.drive.target(key, id), half_dt, gravity, v);
   }
 };
 

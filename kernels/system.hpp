@@ -278,8 +278,22 @@ struct SiloPlanes {
   double reinject_z = 0;  // grains reaching it are handed to the host for re-injection
 };
 
-// The perturbation of SPEC §4: grains inside the region get vz up and random horizontal
-// velocities, every step while active.
+// How the perturbation drives the grains in its region (protocol.perturb_drive). Both act at
+// the two half-kicks of each step, after the forces (kernels/perturb_drive.hpp).
+//   kinematic: the velocity is set to the target (SPEC §4 read literally: a piston);
+//   force_limited: pulled towards the target by at most max_force_weights grain weights per
+//   component, every contact force and gravity acting.
+enum class PerturbDrive { kinematic, force_limited };
+inline constexpr PerturbDrive kPerturbDrives[] = {PerturbDrive::kinematic,
+                                                  PerturbDrive::force_limited};
+// Its value of protocol.perturb_drive.
+inline const char* perturb_drive_name(PerturbDrive d) {
+  return d == PerturbDrive::force_limited ? "force_limited" : "kinematic";
+}
+
+// The perturbation of SPEC §4: grains inside the region are driven towards vz up and random
+// horizontal velocities (along x only in the box, the quasi-2D region: no velocity across
+// the gap), redrawn every step while active.
 struct PerturbationSpec {
   bool active = false;
   bool cylindrical = false;  // false: |x - centre_x| <= half_width (all y); true: a cylinder
@@ -289,6 +303,8 @@ struct PerturbationSpec {
   double vz = 0;
   double horizontal = 0;
   std::uint64_t seed = 0;
+  PerturbDrive drive = PerturbDrive::kinematic;
+  double max_force_weights = 100;  // force_limited: kappa, in weights m |g| of the grain
 };
 
 struct GrainMove {

@@ -9,6 +9,7 @@ add_executable(silodem_engine_tests
   engine/test_neighbor_list.cpp
   engine/test_springs.cpp
   engine/test_silo_hooks.cpp
+  engine/test_perturb_drive.cpp
   engine/test_walls.cpp
   engine/test_conservation.cpp
   engine/test_ensemble.cpp

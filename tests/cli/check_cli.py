@@ -243,6 +243,8 @@ def silo():
     for st in ["fill", "settle", "flow", "clog", "perturb", "relax"]:
         check(st in s["state_time"], f"state_time lacks {st}")
     check(abs(sum(s["state_time"].values()) - s["simulated_time"]) < 1e-9, "state times do not add up")
+    check(s["perturb_drive"] == "kinematic" and s["perturb_max_force"] == 100,
+          f"perturbation drive in the summary: {s.get('perturb_drive')} {s.get('perturb_max_force')}")
     rows = open(os.path.join(full, "avalanches.csv")).read().splitlines()
     check(rows[0] == "index,size,t_start,t_clog,duration,flow_rate,counted", f"header {rows[0]}")
     check(len(rows) == 1 + 5, f"{len(rows) - 1} avalanches recorded, expected 5 (first not counted)")
@@ -489,7 +491,15 @@ def silo():
                        (["--set", "protocol.fill_batch=inf"], "protocol.fill_batch"),
                        (["--set", "protocol.fill_velocity=inf"], "protocol.fill_velocity"),
                        (["--set", "protocol.max_avalanche_time=1e300"], "at most 1e15 steps"),
-                       (["--set", "protocol.perturb_width=0.01"], "contain the orifice")]:
+                       (["--set", "protocol.perturb_width=0.01"], "contain the orifice"),
+                       (["--set", "protocol.perturb_drive=piston"],
+                        'protocol.perturb_drive = "piston": allowed values are kinematic, force_limited'),
+                       (["--set", "protocol.perturb_max_force=0"],
+                        "protocol.perturb_max_force = 0: must be > 0 (grain weights"),
+                       (["--set", "protocol.perturb_max_force=nan"],
+                        "protocol.perturb_max_force = nan: must be > 0"),
+                       (["--set", "protocol.perturb_max_force=inf"],
+                        "protocol.perturb_max_force = inf: must be > 0")]:
         out = os.path.join(work, "bad_silo")
         shutil.rmtree(out, ignore_errors=True)
         r = run(["run", tiny_silo, "--quiet"] + args, out)

@@ -85,6 +85,8 @@ void expect_spec_perturbation(bool cylindrical) {
     // To the rounding of the stored velocity (float builds).
     EXPECT_LE(std::fabs(v[0]), q.horizontal * (1 + roundoff(2.3e-16)));
     EXPECT_LE(std::fabs(v[1]), q.horizontal * (1 + roundoff(2.3e-16)));
+    // The box is the quasi-2D region: no velocity across the gap.
+    if (!cylindrical) EXPECT_EQ(v[1], 0.0) << "grain " << after.id[i];
     ux.push_back(v[0] / q.horizontal);
     uy.push_back(v[1] / q.horizontal);
     sxy += ux.back() * uy.back();
@@ -94,10 +96,12 @@ void expect_spec_perturbation(bool cylindrical) {
   // Uniform in [-0.5 vz, 0.5 vz]: the KS distance of a uniform sample stays below
   // 1.63 / sqrt(n) with probability 99 %.
   EXPECT_LT(ks_uniform(ux), 1.63 / std::sqrt(n)) << "x velocities, n = " << n;
-  EXPECT_LT(ks_uniform(uy), 1.63 / std::sqrt(n)) << "y velocities, n = " << n;
-  // Independent components: the correlation of two independent uniforms has a standard
-  // deviation of 1 / sqrt(n); 3.3 of them is the 0.1 % bound.
-  EXPECT_LT(std::fabs(sxy / n) / (1.0 / 3.0), 3.3 / std::sqrt(n));
+  if (cylindrical) {
+    EXPECT_LT(ks_uniform(uy), 1.63 / std::sqrt(n)) << "y velocities, n = " << n;
+    // Independent components: the correlation of two independent uniforms has a standard
+    // deviation of 1 / sqrt(n); 3.3 of them is the 0.1 % bound.
+    EXPECT_LT(std::fabs(sxy / n) / (1.0 / 3.0), 3.3 / std::sqrt(n));
+  }
   // The next step draws again (a fresh key per step), not the same kick held.
   eng.advance(1);
   const GrainSnapshot next = eng.snapshot();
@@ -111,7 +115,7 @@ void expect_spec_perturbation(bool cylindrical) {
   EXPECT_EQ(same, 0) << "of " << in << " grains kept their x velocity";
 }
 
-TEST(SiloHooks, PerturbationInABoxSetsSpecVelocitiesThereOnly) {
+TEST(SiloHooks, PerturbationInABoxSetsSpecVelocitiesAlongItsWidthThereOnly) {
   expect_spec_perturbation(false);
 }
 

@@ -142,6 +142,38 @@ TEST(SiloScene, AnAlignmentGridAsLongAsAWaitIsRefused) {
   }
 }
 
+TEST(SiloScene, PerturbDriveKeysTakeTheirValuesAndRefuseOthers) {
+  const Scene plain = parse_scene(kTiny, "tiny.toml", ".");
+  EXPECT_EQ(plain.silo.perturb_drive, PerturbDrive::kinematic);
+  EXPECT_EQ(plain.silo.perturb_max_force, 100);
+  const Scene limited =
+      parse_scene(kTiny, "tiny.toml", ".",
+                  {"protocol.perturb_drive=\"force_limited\"", "protocol.perturb_max_force=30"});
+  EXPECT_EQ(limited.silo.perturb_drive, PerturbDrive::force_limited);
+  EXPECT_EQ(limited.silo.perturb_max_force, 30);
+  auto refused = [](const std::string& set) {
+    try {
+      parse_scene(kTiny, "tiny.toml", ".", {set});
+    } catch (const SceneError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  const std::string drive = refused("protocol.perturb_drive=\"piston\"");
+  EXPECT_NE(drive.find("protocol.perturb_drive = \"piston\": allowed values are kinematic, "
+                       "force_limited"),
+            std::string::npos)
+      << drive;
+  EXPECT_NE(
+      refused("protocol.perturb_drive=3").find("protocol.perturb_drive = 3: must be a string"),
+      std::string::npos);
+  for (const char* bad : {"0", "-1", "nan", "inf", "\"strong\""}) {
+    const std::string e = refused(std::string("protocol.perturb_max_force=") + bad);
+    EXPECT_NE(e.find("protocol.perturb_max_force = "), std::string::npos) << bad << ": " << e;
+    if (bad[0] != '"') EXPECT_NE(e.find("must be > 0"), std::string::npos) << bad << ": " << e;
+  }
+}
+
 TEST(SiloGeometry, InsertionSpotsDoNotOverlap) {
   const Scene sc = parse_scene(kTiny, "tiny.toml", ".");
   std::mt19937_64 rng(3);
