@@ -113,6 +113,7 @@ void write_checkpoint_file(const std::string& tmp, const Checkpoint& c) {
                       {"seed", e.perturbation.seed},
                       {"drive", perturb_drive_name(e.perturbation.drive)},
                       {"max_force_weights", e.perturbation.max_force_weights}}},
+                    {"contact_peak", {e.contact_peak.overlap, e.contact_peak.force_per_mass}},
                     {"floor_open", std::vector<int>(e.floor_open.begin(), e.floor_open.end())}};
   put_text(f, "meta", meta.dump());
   put_text(f, "scene", c.scene_toml);
@@ -205,6 +206,8 @@ Checkpoint read_checkpoint(const std::string& path) {
       throw std::invalid_argument(path + ": unknown perturbation drive \"" + drive + "\"");
     e.perturbation.max_force_weights =
         p.value("max_force_weights", PerturbationSpec{}.max_force_weights);
+    if (m.contains("contact_peak"))
+      e.contact_peak = {m.at("contact_peak")[0], m.at("contact_peak")[1]};
     for (int v : m.at("floor_open").get<std::vector<int>>())
       e.floor_open.push_back(static_cast<char>(v));
     e.id = get<std::int64_t>(f, "id");

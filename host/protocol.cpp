@@ -98,6 +98,8 @@ void Protocol::record(long size, long start_step, long clog_step, long detected_
   a.duration = a.t_clog - a.t_start;
   a.flow_rate = a.duration > 0 ? a.size / a.duration : 0.0;
   a.counted = a.index > 0 || p_.count_first;
+  a.perturbation = pending_;
+  pending_ = {};
   avalanches_.push_back(a);
   // The time from the last crossing to the confirmation belongs to CLOG.
   state_steps_[static_cast<int>(state_)] += clog_step - state_start_;
@@ -226,6 +228,7 @@ bool Protocol::advance() {
       dev_.reinject();
       if (dev_.step() >= end) {
         dev_.set_perturbation(false);
+        pending_ = dev_.perturbation_record();
         enter(ProtocolState::relax);
         window_start_ = dev_.step();
         last_activity_ = -1;
@@ -255,10 +258,17 @@ bool Protocol::advance() {
 }
 
 nlohmann::json Protocol::save() const {
+  // A perturbation's record as [overlap, force, rise], or null for none.
+  auto record_json = [](const PerturbationRecord& r) {
+    return r.measured ? nlohmann::json{r.max_overlap_r, r.max_force_weights, r.mean_rise_m}
+                      : nlohmann::json();
+  };
   nlohmann::json a = nlohmann::json::array();
   for (const Avalanche& v : avalanches_)
-    a.push_back({v.index, v.size, v.t_start, v.t_clog, v.duration, v.flow_rate, v.counted});
+    a.push_back({v.index, v.size, v.t_start, v.t_clog, v.duration, v.flow_rate, v.counted,
+                 record_json(v.perturbation)});
   return {{"state", static_cast<int>(state_)},
+          {"pending_perturbation", record_json(pending_)},
           {"state_start", state_start_},
           {"window_start", window_start_},
           {"last_activity", last_activity_},
@@ -288,6 +298,19 @@ void Protocol::restore(const nlohmann::json& j) {
       "settle_end_kinetic_energy",
       static_cast<int>(state_) > static_cast<int>(ProtocolState::settle) ? std::nan("") : -1.0);
   gravity_set_ = false;
+  // Checkpoints from before the records: none.
+  auto record_of = [](const nlohmann::json& r) {
+    PerturbationRecord out;
+    if (!r.is_array()) return out;
+    // NaN (a region that held no grain has no mean rise) is written as null.
+    auto number = [&](int k) { return r.at(k).is_null() ? std::nan("") : r.at(k).get<double>(); };
+    out.measured = true;
+    out.max_overlap_r = number(0);
+    out.max_force_weights = number(1);
+    out.mean_rise_m = number(2);
+    return out;
+  };
+  pending_ = record_of(j.value("pending_perturbation", nlohmann::json()));
   avalanches_.clear();
   for (const auto& v : j.at("avalanches")) {
     Avalanche a;
@@ -298,6 +321,7 @@ void Protocol::restore(const nlohmann::json& j) {
     a.duration = v[4];
     a.flow_rate = v[5];
     a.counted = v[6];
+    if (v.size() > 7) a.perturbation = record_of(v[7]);
     avalanches_.push_back(a);
   }
 }

@@ -62,6 +62,14 @@ struct ProtocolParams {
   long align_steps = 1;
 };
 
+// What one perturbation did (avalanches.csv, on the row of the avalanche it started).
+struct PerturbationRecord {
+  bool measured = false;         // false: no perturbation preceded (the first avalanche)
+  double max_overlap_r = 0;      // deepest contact overlap, in radii of the smaller grain
+  double max_force_weights = 0;  // largest normal contact force, in weights m |g| of the grain
+  double mean_rise_m = 0;        // mean rise of the grains that were in the region at its start
+};
+
 struct Avalanche {
   long index = 0;
   long size = 0;         // net grains across the detection plane
@@ -70,6 +78,7 @@ struct Avalanche {
   double duration = 0;   // t_clog - t_start
   double flow_rate = 0;  // size / duration, 0 for an instantaneous one
   bool counted = true;
+  PerturbationRecord perturbation;  // of the perturbation that started it
 };
 
 class ProtocolDevice {
@@ -87,6 +96,8 @@ class ProtocolDevice {
   virtual long insert(long count) = 0;
   virtual void set_orifice_open(bool open) = 0;
   virtual void set_perturbation(bool active) = 0;
+  // What the perturbation that set_perturbation(false) just ended did; none by default.
+  virtual PerturbationRecord perturbation_record() const { return {}; }
   // Gravity of magnitude g (m/s^2) along -z from now on (ProtocolParams::fill_gravity).
   virtual void set_gravity(double g) = 0;
   // Called after every chunk: grains that reached the re-injection plane go back on top.
@@ -153,7 +164,8 @@ class Protocol {
   double settle_end_kinetic_energy_ = -1;
   long wait_steps_ = 0, pert_steps_ = 0, relax_steps_ = 0, check_steps_ = 0;
   long early_clogs_ = 0;
-  bool gravity_set_ = false;  // fill_gravity applied since construction or restore
+  PerturbationRecord pending_;  // of the last perturbation, for the avalanche it starts
+  bool gravity_set_ = false;    // fill_gravity applied since construction or restore
   // No crossing for a check interval and the grains over the orifice at rest.
   bool clogged_early();
   void open_orifice(double kinetic_energy);

@@ -2,11 +2,15 @@
 // grains, re-injection at the top, the perturbation.
 #pragma once
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <functional>
+#include <map>
 #include <random>
 #include <sstream>
 #include <unordered_map>
+#include <utility>
 
 #include <fmt/core.h>
 #include <nlohmann/json.hpp>
@@ -78,8 +82,11 @@ class SiloDevice : public ProtocolDevice {
   void set_perturbation(bool active) override {
     PerturbationSpec p = region();
     p.active = active;
+    if (active && !perturbing_) start_record();
     sim_.set_perturbation(p, replica_);
+    if (!active && perturbing_) finish_record();
   }
+  PerturbationRecord perturbation_record() const override { return record_; }
 
   // The region over the orifice that the perturbation drives and early clog confirmation
   // watches.
@@ -121,6 +128,8 @@ class SiloDevice : public ProtocolDevice {
             "reaches the re-injection height (raise scene.height or lower scene.grain_count)",
             id, s.time));
       taken.push_back(spot);
+      // A grain the perturbation's record follows: its rise is its displacement, not the jump.
+      if (perturbing_) jumps_[id] += spot[2] - s.position[i][2];
       // The grain keeps its velocity, as in the reference decks.
       moves.push_back({id, spot, s.velocity[i]});
     }
@@ -152,11 +161,23 @@ class SiloDevice : public ProtocolDevice {
   nlohmann::json save() const {
     std::ostringstream r;
     r << rng_;
-    return {{"rng", r.str()},
-            {"next_id", next_id_},
-            {"reinjected", reinjected_},
-            {"compute_seconds", compute_seconds_},
-            {"particle_steps", particle_steps_}};
+    nlohmann::json j{{"rng", r.str()},
+                     {"next_id", next_id_},
+                     {"reinjected", reinjected_},
+                     {"compute_seconds", compute_seconds_},
+                     {"particle_steps", particle_steps_}};
+    // A perturbation in progress: the grains its record follows (the peaks are the engine's).
+    if (perturbing_) {
+      nlohmann::json ids = nlohmann::json::array(), z = nlohmann::json::array(),
+                     jumps = nlohmann::json::array();
+      for (const auto& [id, z0] : start_z_) {
+        ids.push_back(id);
+        z.push_back(z0);
+      }
+      for (const auto& [id, dz] : jumps_) jumps.push_back({id, dz});
+      j["perturbation"] = {{"ids", ids}, {"z", z}, {"jumps", jumps}};
+    }
+    return j;
   }
   void restore(const nlohmann::json& j) {
     std::istringstream r(j.at("rng").get<std::string>());
@@ -165,6 +186,17 @@ class SiloDevice : public ProtocolDevice {
     reinjected_ = j.at("reinjected");
     compute_seconds_ = j.at("compute_seconds");
     particle_steps_ = j.at("particle_steps");
+    perturbing_ = j.contains("perturbation");
+    start_z_.clear();
+    jumps_.clear();
+    if (perturbing_) {
+      const auto& q = j.at("perturbation");
+      const auto& ids = q.at("ids");
+      const auto& z = q.at("z");
+      for (size_t k = 0; k < ids.size(); ++k)
+        start_z_.emplace_back(ids[k].get<std::int64_t>(), z[k].get<double>());
+      for (const auto& e : q.at("jumps")) jumps_[e[0].get<std::int64_t>()] = e[1].get<double>();
+    }
   }
 
  private:
@@ -178,6 +210,45 @@ class SiloDevice : public ProtocolDevice {
   std::vector<GrainMove> last_moves_;
   int replica_ = 0;
   Stepper stepper_;
+  // The perturbation's record: while it runs, the grains in the region at its start (by id,
+  // with their heights then) and the height each re-injection added to one of them.
+  bool perturbing_ = false;
+  std::vector<std::pair<std::int64_t, double>> start_z_;
+  std::map<std::int64_t, double> jumps_;
+  PerturbationRecord record_;
+
+  // Once per perturbation, not per step: the peaks reset, one readback of the grains.
+  void start_record() {
+    sim_.reset_contact_peak(replica_);
+    const GrainKinematics s = sim_.motion(replica_);
+    const PerturbationSpec q = region();
+    start_z_.clear();
+    jumps_.clear();
+    for (size_t i = 0; i < s.id.size(); ++i)
+      if (q.contains(s.position[i])) start_z_.emplace_back(s.id[i], s.position[i][2]);
+    // In id order: the mean is summed the same way whatever the engine's grain order.
+    std::sort(start_z_.begin(), start_z_.end());
+    perturbing_ = true;
+    record_ = {};
+  }
+  void finish_record() {
+    const ContactPeak c = sim_.contact_peak(replica_);
+    const GrainKinematics s = sim_.motion(replica_);
+    std::unordered_map<std::int64_t, double> z;
+    for (size_t i = 0; i < s.id.size(); ++i) z[s.id[i]] = s.position[i][2];
+    double sum = 0;
+    for (const auto& [id, z0] : start_z_) {
+      const auto jump = jumps_.find(id);
+      sum += z.at(id) - z0 - (jump == jumps_.end() ? 0.0 : jump->second);
+    }
+    record_.measured = true;
+    record_.max_overlap_r = c.overlap;
+    record_.max_force_weights = c.force_per_mass / spec_.geometry.gravity;
+    record_.mean_rise_m = start_z_.empty() ? std::nan("") : sum / start_z_.size();
+    perturbing_ = false;
+    start_z_.clear();
+    jumps_.clear();
+  }
 };
 
 // A silo scene made ready to run: the system with its step and skin resolved.

@@ -85,10 +85,18 @@ PreparedSilo prepare_silo(const Scene& scene) {
 namespace {
 
 std::string avalanches_csv(const std::vector<Avalanche>& all) {
-  std::string s = "index,size,t_start,t_clog,duration,flow_rate,counted\n";
-  for (const Avalanche& a : all)
-    s += fmt::format("{},{},{:.17g},{:.17g},{:.17g},{:.17g},{}\n", a.index, a.size, a.t_start,
+  std::string s =
+      "index,size,t_start,t_clog,duration,flow_rate,counted,perturb_max_overlap_r,"
+      "perturb_max_force_weights,perturb_mean_rise_m\n";
+  for (const Avalanche& a : all) {
+    s += fmt::format("{},{},{:.17g},{:.17g},{:.17g},{:.17g},{}", a.index, a.size, a.t_start,
                      a.t_clog, a.duration, a.flow_rate, a.counted ? "true" : "false");
+    // Blank where no perturbation came before (the first avalanche).
+    const PerturbationRecord& p = a.perturbation;
+    s += p.measured ? fmt::format(",{:.17g},{:.17g},{:.17g}\n", p.max_overlap_r,
+                                  p.max_force_weights, p.mean_rise_m)
+                    : std::string(",,,\n");
+  }
   return s;
 }
 

@@ -9,6 +9,7 @@ namespace silodem {
 struct ContactForce {
   Vec3 normal;      // on grain i, along n
   Vec3 tangential;  // on grain i, in the tangent plane
+  real fn;          // normal = fn n (damping may make it negative)
 };
 
 // Material constants of one interaction class (grain-grain or grain-wall).
@@ -59,6 +60,7 @@ struct HertzMindlin {
     ContactForce out;
     const real fn = kn * overlap - gn * vn;
     out.normal = fn * n;
+    out.fn = fn;
     out.tangential = {0, 0, 0};
     if constexpr (Friction) {
       const real kt = 8.0 * g_star * sqrt_rd;

@@ -440,6 +440,7 @@ EngineState Engine::save_state(int r) const {
   }
   st.silo = silo_;
   if (silo_) {
+    st.contact_peak = contact_peak(r);
     st.counters = silo_counters(r);
     st.planes = R.planes;
     const int listed = static_cast<int>(st.counters.reinjected);
@@ -587,6 +588,12 @@ void Engine::restore(const std::vector<EngineState>& states) {
       Kokkos::deep_copy(hid, hooks_.reinject_ids);
       for (size_t k = 0; k < st.reinject_ids.size(); ++k) hid(r, k) = st.reinject_ids[k];
       Kokkos::deep_copy(exec_, hooks_.reinject_ids, hid);
+      // A perturbation in progress goes on with the peaks it has seen so far.
+      Kokkos::deep_copy(exec_, Kokkos::subview(peak_.peak, r, static_cast<int>(peak_overlap)),
+                        static_cast<real>(st.contact_peak.overlap));
+      Kokkos::deep_copy(exec_,
+                        Kokkos::subview(peak_.peak, r, static_cast<int>(peak_force_per_mass)),
+                        static_cast<real>(st.contact_peak.force_per_mass));
     }
     set_perturbation(r, st.perturbation);
   }
@@ -1080,7 +1087,8 @@ void Engine::launch_pairs(bool advance) {
   if constexpr (host_backend) {
     if (pairs_by_owner()) {
       pair_buffers_.reserve_owned(p_.count, F);
-      const PairForcesByOwner<F, P> k{{p_, list_, pair_buffers_, physics_, box_, advance, deep_}};
+      const PairForcesByOwner<F, P> k{
+          {p_, list_, pair_buffers_, physics_, box_, advance, deep_, peak_}};
       const auto policy = thread_range_policy(exec_, pair_ranges_, p_.count);
       Kokkos::parallel_for("silodem::pair_forces", policy,
                            OverThreadRanges<decltype(k)>(k, pair_ranges_));
@@ -1088,7 +1096,7 @@ void Engine::launch_pairs(bool advance) {
       return;
     }
   }
-  PairForces<F, P> k{p_, list_, pair_buffers_, physics_, box_, advance, deep_};
+  PairForces<F, P> k{p_, list_, pair_buffers_, physics_, box_, advance, deep_, peak_};
   // A host backend has no thread blocks: there the block size means nothing.
   if (shape_.block == 0 || !LaunchShape::on_device())
     Kokkos::parallel_for("silodem::pair_forces", Range(exec_, 0, list_.pairs), k);
@@ -1100,8 +1108,14 @@ void Engine::launch_pairs(bool advance) {
 
 template <bool PF, bool WF, bool Silo>
 GatherAndKick<PF, WF, Silo> Engine::gather_kernel(bool advance, const SiloHooks& hooks) const {
-  return {p_,       list_,   pair_buffers_, WallContacts<WF>{p_, walls_, physics_, advance, deep_},
-          physics_, advance, hooks,         pairs_by_owner()};
+  return {p_,
+          list_,
+          pair_buffers_,
+          WallContacts<WF>{p_, walls_, physics_, advance, deep_, peak_},
+          physics_,
+          advance,
+          hooks,
+          pairs_by_owner()};
 }
 
 template <bool Silo>
@@ -1427,6 +1441,8 @@ void Engine::enable_silo(int r, const SiloPlanes& planes) {
     }
     Kokkos::deep_copy(exec_, hooks_.counters, h);
   }
+  if (peak_.peak.extent(0) == 0)
+    peak_.peak = decltype(peak_.peak)("silodem::contact_peak", nr);  // zero
   rep_[r].planes = planes;
   upload_silo();
   // Room for every grain of the largest replica; what is listed survives the growth.
@@ -1499,6 +1515,26 @@ void Engine::set_perturbation(int r, const PerturbationSpec& q) {
   rep_[r].perturbation = q;
   reset_energy_reference();
   upload_silo();
+}
+
+ContactPeak Engine::contact_peak(int r) const {
+  block(r);
+  ContactPeak c;
+  if (peak_.peak.extent(0) == 0) return c;
+  real h[contact_peak_entries];
+  Kokkos::View<real*, Kokkos::HostSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>> hv(
+      h, contact_peak_entries);
+  Kokkos::deep_copy(exec_, hv, Kokkos::subview(peak_.peak, r, Kokkos::ALL));
+  exec_.fence("silodem::Engine::contact_peak");
+  c.overlap = h[peak_overlap];
+  c.force_per_mass = h[peak_force_per_mass];
+  return c;
+}
+
+void Engine::reset_contact_peak(int r) {
+  block(r);
+  if (peak_.peak.extent(0) == 0) return;
+  Kokkos::deep_copy(exec_, Kokkos::subview(peak_.peak, r, Kokkos::ALL), real(0));
 }
 
 void Engine::set_orifice_open(int r, bool open) {

@@ -10,6 +10,7 @@
 
 #include "cell_grid.hpp"
 #include "contact_law.hpp"
+#include "contact_peak.hpp"
 #include "integrator.hpp"
 #include "launch_shape.hpp"
 #include "neighbor_list.hpp"
@@ -84,6 +85,10 @@ class Engine {
   std::vector<ParticleId> take_reinjected(int r = 0);
   void set_perturbation(const PerturbationSpec& p) { set_perturbation(0, p); }
   void set_perturbation(int r, const PerturbationSpec& p);
+  // The deepest contact and largest normal force of replica r since its last reset (zero
+  // before any, and without a silo: only a silo watches). One small readback or write each.
+  ContactPeak contact_peak(int r = 0) const;
+  void reset_contact_peak(int r = 0);
   // Opens or closes the orifice of every floor_with_hole wall of replica r.
   void set_orifice_open(bool open) { set_orifice_open(0, open); }
   // Gravity of replica r (m/s^2) from the next step on.
@@ -304,6 +309,7 @@ class Engine {
   std::vector<int> wall_scene_index_;  // WallSet order (of one replica) -> SystemSpec::walls order
   bool silo_ = false;
   SiloHooks hooks_;
+  ContactPeakWatch peak_;  // allocated with the silo
   StabilitySpec stability_;
   DeepContactWatch deep_;
   Kokkos::View<DriftWatch, MemSpace> drift_watch_;

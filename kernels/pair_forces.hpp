@@ -6,6 +6,7 @@
 
 #include "cell_grid.hpp"
 #include "contact_law.hpp"
+#include "contact_peak.hpp"
 #include "deep_contact.hpp"
 #include "neighbor_list.hpp"
 #include "particles.hpp"
@@ -113,16 +114,18 @@ struct PairForces {
   PeriodicBox box;
   bool advance_springs;  // false: forces at this instant, no spring moves (dt = 0)
   DeepContactWatch deep;
+  ContactPeakWatch peak;
 
   // Grain i's side of its slots, read once per owner in the pass by owner.
   struct Owner {
-    int i;
+    int i, rep;
     real r;
     stored_real inv_m;  // as stored: m_eff adds the two in their storage type, as before
     Vec3 x, v, w;
   };
-  KOKKOS_FORCEINLINE_FUNCTION Owner owner(const int i) const {
+  KOKKOS_FORCEINLINE_FUNCTION Owner owner(const int i, const int rep) const {
     return {i,
+            rep,
             static_cast<real>(p.radius(i)),
             p.inv_mass(i),
             load(p.position, i),
@@ -163,6 +166,11 @@ struct PairForces {
     const HertzMindlin<Friction> law(rp.pair_law);
     const ContactForce cf =
         law(c.overlap, c.n, c.v_rel, r_eff, m_eff, spring, advance_springs ? rp.dt : real(0));
+    {
+      const real inv_mj = p.inv_mass(j);
+      peak.see(o.rep, c.overlap, o.r < rj ? o.r : rj, cf.fn,
+               o.inv_m > inv_mj ? real(o.inv_m) : real(inv_mj));
+    }
     // The owner's share rounded through storage, as the gather would read it.
     OwnerShare share{as_stored(cf.normal + cf.tangential), {0, 0, 0}};
     store(out.force, k, cf.normal + cf.tangential);
@@ -182,9 +190,10 @@ struct PairForces {
   // One slot per work item: the device's layout (each slot its own thread).
   KOKKOS_INLINE_FUNCTION void operator()(const int s) const {
     const int i = list.owners(s);
-    const ReplicaPhysics& rp = replicas(p.replica(i));
+    const int rep = p.replica(i);
+    const ReplicaPhysics& rp = replicas(rep);
     if (!rp.active) return;  // its gather is skipped too: the slot is not read
-    slot<false>(s, owner(i), rp);
+    slot<false>(s, owner(i, rep), rp);
   }
 };
 
@@ -197,9 +206,10 @@ struct PairForcesByOwner {
   PairForces<Friction, Periodic> k;
 
   KOKKOS_INLINE_FUNCTION void operator()(const int i) const {
-    const ReplicaPhysics& rp = k.replicas(k.p.replica(i));
+    const int rep = k.p.replica(i);
+    const ReplicaPhysics& rp = k.replicas(rep);
     if (!rp.active) return;
-    const auto o = k.owner(i);
+    const auto o = k.owner(i, rep);
     const real inv_m = o.inv_m;
     Vec3 f = real(1.0 / inv_m) * rp.gravity, t{0, 0, 0};
     for (int s = k.list.offsets(i); s < k.list.offsets(i + 1); ++s) {

@@ -212,6 +212,12 @@ std::vector<std::int64_t> Simulation::take_reinjected(int r) {
 void Simulation::set_perturbation(const PerturbationSpec& p, int r) {
   engine_->set_perturbation(r, p);
 }
+ContactPeak Simulation::contact_peak(int r) const {
+  return engine_->contact_peak(r);
+}
+void Simulation::reset_contact_peak(int r) {
+  engine_->reset_contact_peak(r);
+}
 void Simulation::set_gravity(const Vec3d& g, int r) {
   engine_->set_gravity(r, g);
 }

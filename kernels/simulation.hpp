@@ -93,6 +93,9 @@ class Simulation {
   SiloCounters silo_counters(int replica = 0) const;
   std::vector<std::int64_t> take_reinjected(int replica = 0);
   void set_perturbation(const PerturbationSpec& p, int replica = 0);
+  // Engine::contact_peak, reset_contact_peak: what a perturbation did to the contacts.
+  ContactPeak contact_peak(int replica = 0) const;
+  void reset_contact_peak(int replica = 0);
   void set_orifice_open(bool open, int replica = 0);
   void set_gravity(const Vec3d& g, int replica = 0);  // m/s^2, from the next step on
   void add_grains(const std::vector<GrainSpec>& grains, int replica = 0);

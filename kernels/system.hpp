@@ -305,6 +305,20 @@ struct PerturbationSpec {
   std::uint64_t seed = 0;
   PerturbDrive drive = PerturbDrive::kinematic;
   double max_force_weights = 100;  // force_limited: kappa, in weights m |g| of the grain
+
+  // The device's test (kernels/silo_hooks.hpp, PerturbationRegion::contains), on the host.
+  bool contains(const Vec3d& x) const {
+    if (x[2] < z_low || x[2] > z_high) return false;
+    const double dx = x[0] - center[0], dy = x[1] - center[1];
+    return cylindrical ? dx * dx + dy * dy <= half_width * half_width : std::fabs(dx) <= half_width;
+  }
+};
+
+// The deepest contact and the largest normal contact force of a replica since the host last
+// reset them (Engine::reset_contact_peak): what a perturbation did to its contacts.
+struct ContactPeak {
+  double overlap = 0;         // over the smaller radius of the contact
+  double force_per_mass = 0;  // normal force over the lighter grain's mass, m/s^2
 };
 
 struct GrainMove {
@@ -339,6 +353,7 @@ struct EngineState {
   // Grains were moved by hand (re-injection) since the last build, on a fixed rebuild
   // interval: the next step rebuilds before any force (absent in older checkpoints: false).
   bool rebuild_pending = false;
+  ContactPeak contact_peak;  // silo only (absent in older checkpoints: zero)
 };
 
 struct EnergyReport {

@@ -3,6 +3,7 @@
 #pragma once
 
 #include "contact_law.hpp"
+#include "contact_peak.hpp"
 #include "deep_contact.hpp"
 #include "particles.hpp"
 #include "replicas.hpp"
@@ -67,6 +68,7 @@ struct WallContacts {
   ReplicaTable replicas;
   bool advance_springs;  // false: forces at this instant, no spring moves (dt = 0)
   DeepContactWatch deep;
+  ContactPeakWatch peak;
 
   // History of a wall contact that is not (or no longer) touching: gone. Written only when
   // there is something to erase, so that grains far from walls cost a read, not a write.
@@ -79,6 +81,7 @@ struct WallContacts {
   struct Law {
     HertzMindlin<Friction> law;
     real spring_dt;
+    int rep;
   };
 
   KOKKOS_FORCEINLINE_FUNCTION void apply(const Law& l, const int i, int feature,
@@ -95,6 +98,7 @@ struct WallContacts {
       spring = {p.wall_spring(i, feature, 0), p.wall_spring(i, feature, 1),
                 p.wall_spring(i, feature, 2)};
     const ContactForce cf = l.law(c.overlap, c.n, c.v_rel, r, m_eff, spring, l.spring_dt);
+    peak.see(l.rep, c.overlap, r, cf.fn, real(1) / m_eff);
     f += cf.normal + cf.tangential;
     if constexpr (Friction) {
       // The law may rotate or cap the spring; a look at this instant must leave it as it was.
@@ -120,7 +124,7 @@ struct WallContacts {
 
   KOKKOS_INLINE_FUNCTION Law law_of(const int rep) const {
     const ReplicaPhysics& rp = replicas(rep);
-    return {HertzMindlin<Friction>(rp.wall_law), advance_springs ? rp.dt : real(0)};
+    return {HertzMindlin<Friction>(rp.wall_law), advance_springs ? rp.dt : real(0), rep};
   }
 
   // Feature q alone (numbered as in WallSet), for lanes that share one grain's walls; the

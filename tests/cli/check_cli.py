@@ -246,12 +246,24 @@ def silo():
     check(s["perturb_drive"] == "kinematic" and s["perturb_max_force"] == 100,
           f"perturbation drive in the summary: {s.get('perturb_drive')} {s.get('perturb_max_force')}")
     rows = open(os.path.join(full, "avalanches.csv")).read().splitlines()
-    check(rows[0] == "index,size,t_start,t_clog,duration,flow_rate,counted", f"header {rows[0]}")
+    check(rows[0] == "index,size,t_start,t_clog,duration,flow_rate,counted,perturb_max_overlap_r,"
+          "perturb_max_force_weights,perturb_mean_rise_m", f"header {rows[0]}")
     check(len(rows) == 1 + 5, f"{len(rows) - 1} avalanches recorded, expected 5 (first not counted)")
-    check(rows[1].endswith(",false") and all(r.endswith(",true") for r in rows[2:]), "counted column")
-    sizes = [int(r.split(",")[1]) for r in rows[2:]]
+    table = [dict(zip(rows[0].split(","), r.split(","))) for r in rows[1:]]
+    check(table[0]["counted"] == "false" and all(r["counted"] == "true" for r in table[1:]),
+          "counted column")
+    sizes = [int(r["size"]) for r in table[1:]]
     mean = sum(sizes) / len(sizes)
     check(abs(s["mean_avalanche"] - mean) < 1e-9, "mean_avalanche does not match the CSV")
+    # What each perturbation did, on the avalanche it started: none before the first. At 10 g the
+    # kinematic drive loads contacts to a few hundred grain weights (perf/RESULTS.md), below the
+    # blow-up watch's half radius; the region's grains rise, at most vz t_pert = 6 d.
+    perturbed = ("perturb_max_overlap_r", "perturb_max_force_weights", "perturb_mean_rise_m")
+    check(all(table[0][k] == "" for k in perturbed), f"the first avalanche has a perturbation: {rows[1]}")
+    for r in table[1:]:
+        o, f, z = (float(r[k]) for k in perturbed)
+        check(0 < o < 0.5 and 1 < f < 1e5 and 0 < z <= 0.06 * (1 + 1e-9),
+              f"avalanche {r['index']}: overlap {o} r, force {f} weights, rise {z} m")
     with h5py.File(os.path.join(full, "particles.h5"), "r") as f:
         snaps = sorted(f["snapshots"].keys(), key=int)
         # the settled pile and one per clog (5); the run ends at its last clog, whose snapshot
@@ -297,12 +309,23 @@ def silo():
     # Interrupted, then resumed: at step 45 000 (inside the first perturbation: t = 0.45 s) and
     # half-way through the run.
     a = open(os.path.join(full, "avalanches.csv")).read()
+
+    def checkpoint_meta(d):
+        with h5py.File(os.path.join(d, "checkpoint.h5"), "r") as f:
+            return json.loads(f["meta"][()].tobytes().decode())
+
     for stop in (45000, s["steps"] // 2):
         part = os.path.join(work, f"resumed_{stop}")
         shutil.rmtree(part, ignore_errors=True)
         r = run(["run", tiny_silo, "--quiet", "--stop-after-steps", str(stop)], part)
         check(r.returncode == 0, f"stop-after-steps failed: {r.stderr}")
         check(os.path.exists(os.path.join(part, "checkpoint.h5")), "no checkpoint written")
+        if stop == 45000:
+            # In the middle of a perturbation, its record half taken: the resume must finish it.
+            m = checkpoint_meta(part)
+            check(m["protocol"]["state"] == 4 and "perturbation" in m["device"] and
+                  m["engine"]["contact_peak"][0] > 0,
+                  f"the stop at {stop} is not inside a perturbation: state {m['protocol']['state']}")
         check(not os.path.exists(os.path.join(part, "summary.json")), "an interrupted run wrote summary.json")
         # The avalanches so far are readable without the checkpoint: the head of the full list.
         so_far = open(os.path.join(part, "avalanches.csv")).read().splitlines()
@@ -344,6 +367,25 @@ def silo():
         xdmf = open(os.path.join(part, "particles.xdmf")).read()
         check(xdmf.count("<Time ") == len(series(full)), f"resumed at {stop}: the xdmf lists "
               f"{xdmf.count('<Time ')} times for {len(series(full))} snapshots")
+
+    # The force-limited drive: recorded in the summary, and resumed in the middle of a
+    # perturbation it gives the uninterrupted run's avalanches and perturbation records.
+    limited = ["--set", 'protocol.perturb_drive="force_limited"', "--set", "protocol.perturb_max_force=50"]
+    lfull = os.path.join(work, "limited_full")
+    shutil.rmtree(lfull, ignore_errors=True)
+    r = run(["run", tiny_silo, "--quiet"] + limited, lfull)
+    ls = json.load(open(os.path.join(lfull, "summary.json"))) if r.returncode == 0 else {}
+    check(r.returncode == 0 and ls.get("perturb_drive") == "force_limited" and
+          ls.get("perturb_max_force") == 50, f"force_limited run ({r.returncode}): {r.stderr}")
+    lpart = os.path.join(work, "limited_resumed")
+    shutil.rmtree(lpart, ignore_errors=True)
+    r = run(["run", tiny_silo, "--quiet", "--stop-after-steps", "45000"] + limited, lpart)
+    m = checkpoint_meta(lpart) if r.returncode == 0 else {"protocol": {"state": -1}}
+    check(m["protocol"]["state"] == 4, f"force_limited: the stop is not inside a perturbation: {m['protocol']}")
+    r = resume(lpart)
+    check(r.returncode == 0 and open(os.path.join(lpart, "avalanches.csv")).read() ==
+          open(os.path.join(lfull, "avalanches.csv")).read(),
+          f"force_limited resumed in a perturbation differs ({r.returncode}): {r.stderr}")
 
     # A finished run leaves nothing to resume; resume says so instead of running its tail again.
     check(not os.path.exists(os.path.join(full, "checkpoint.h5")), "a finished run left checkpoint.h5")

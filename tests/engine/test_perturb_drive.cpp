@@ -1,6 +1,7 @@
 // The perturbation's drive (kernels/perturb_drive.hpp) against analytic results: a grain or a
-// short column pushed into a fixed lid, free grains lifted through the region, and the
-// velocity a driven grain keeps after the closing half-kick.
+// short column pushed into a fixed lid, free grains lifted through the region, the velocity a
+// driven grain keeps after the closing half-kick, and the contact peak the force passes
+// record (kernels/contact_peak.hpp).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -76,7 +77,7 @@ double lid_force(const Engine& eng) {
 
 // force_limited pushes a jammed grain with kappa of its weights: against a fixed lid, once the
 // impact has rung down, the lid carries (kappa - 1) weights per grain of the column (all
-// driven), at the Hertz overlap of that force.
+// driven), and the peak the force passes report is that force and its Hertz overlap.
 void expect_force_limited_column(int n, double kappa) {
   // Damped (e = 0.3), so that the impact at vz rings down within the first 0.03 s
   // (measured: the lid's force then holds to 1e-8).
@@ -85,15 +86,21 @@ void expect_force_limited_column(int n, double kappa) {
   eng.enable_silo({-0.4, -0.45});  // both planes far below
   eng.set_perturbation(region(PerturbDrive::force_limited, kappa, 0.0, false, 0.2));
   const double weight = mass_of(kD, s.grain_material) * kG;
-  eng.advance(11000);
+  eng.advance(10000);
+  eng.reset_contact_peak();
+  eng.advance(1000);
   const double expected = n * (kappa - 1) * weight;
   // Steady to 1e-6 of the force.
   EXPECT_NEAR(lid_force(eng), expected, 1e-6 * expected) << n << " grains, kappa " << kappa;
+  const ContactPeak peak = eng.contact_peak();
+  EXPECT_NEAR(peak.force_per_mass / kG, n * (kappa - 1), 1e-6 * n * kappa);
+  // The lid's contact is the deepest (a pair of grains has R* = r/2 and carries less).
   const double e_star = effective_youngs_modulus(s.grain_material, s.wall_material);
   const double delta = hertz_overlap(expected, e_star, kR);
   double top = -1;
   for (const Vec3d& x : eng.snapshot().position) top = std::max(top, x[2]);
   EXPECT_NEAR(top + kR - kLid, delta, 1e-6 * delta);
+  EXPECT_NEAR(peak.overlap, delta / kR, 1e-6 * delta / kR);
   // Nothing moves any more: the drive is a force here, not a velocity.
   for (const Vec3d& v : eng.snapshot().velocity) EXPECT_LT(testing::norm(v), 1e-6 * kVz);
 }
@@ -109,7 +116,7 @@ TEST(PerturbDrive, ForceLimitedPushesAColumnIntoALidWithItsGrainsDriveLessTheirW
 
 TEST(PerturbDrive, KinematicDrivesAGrainIntoALidAtVzWhateverItCosts) {
   // The kinematic drive is a piston: the grain moves at vz however hard the lid pushes back,
-  // so the overlap grows as vz t.
+  // so the overlap grows as vz t, and the peak the force passes report grows with it.
   SystemSpec s = column_under_lid(1, 0.0, 0.9);  // touching, at rest
   Engine eng(s);
   eng.enable_silo({-0.4, -0.45});
@@ -123,12 +130,18 @@ TEST(PerturbDrive, KinematicDrivesAGrainIntoALidAtVzWhateverItCosts) {
     // of z per step).
     const double sums = roundoff(k * 200 * std::numeric_limits<double>::epsilon() * kLid);
     EXPECT_NEAR(overlap, kVz * t, sums);
-    EXPECT_GT(overlap, previous);
-    previous = overlap;
-    // The lid's force is Hertz's for that overlap (the damping adds g_n vz, below 2 % here).
+    const ContactPeak peak = eng.contact_peak();
+    // The peak is the latest overlap: the forces of the last step were taken there.
+    EXPECT_NEAR(peak.overlap * kR, overlap, roundoff(1e-15));
+    EXPECT_GT(peak.overlap, previous);
+    previous = peak.overlap;
+    // Its force is Hertz's for that overlap (the damping adds g_n vz, below 2 % here), and so
+    // is the lid's.
     const double e_star = effective_youngs_modulus(s.grain_material, s.wall_material);
     const double hertz = 4.0 / 3.0 * e_star * std::sqrt(kR * overlap) * overlap;
     EXPECT_NEAR(lid_force(eng), hertz, 0.02 * hertz);
+    const double weights = hertz / (mass_of(kD, s.grain_material) * kG);
+    EXPECT_NEAR(peak.force_per_mass / kG, weights, 0.02 * weights);
   }
 }
 
@@ -211,7 +224,7 @@ TEST(PerturbDrive, ForceLimitedLiftsFreeGrainsAtVz) {
 }
 
 // A small frictional pile in an open box, driven from below: the passes fused and apart give
-// the same trajectory to the bit, with either drive.
+// the same trajectory to the bit and the same contact peak, with either drive.
 void expect_fused_equals_apart(PerturbDrive drive) {
   SystemSpec s = empty_system(0.5, 0.5);
   s.gravity = {0, 0, -kG};
@@ -232,13 +245,19 @@ void expect_fused_equals_apart(PerturbDrive drive) {
     e->enable_silo({-0.4, -0.45});
     e->advance(1000);  // collisions start
     e->set_perturbation(q);
+    e->reset_contact_peak();
     e->advance(3000);
   }
   ASSERT_TRUE(testing::same_grains(fused.snapshot(), apart.snapshot(), /*forces=*/true));
   EXPECT_FALSE(fused.contacts().empty());
+  const ContactPeak a = fused.contact_peak(), b = apart.contact_peak();
+  EXPECT_EQ(a.overlap, b.overlap);
+  EXPECT_EQ(a.force_per_mass, b.force_per_mass);
+  EXPECT_GT(a.overlap, 0);
+  EXPECT_GT(a.force_per_mass, kG);
 }
 
-TEST(PerturbDrive, FusedAndApartPassesDriveTheSameTrajectory) {
+TEST(PerturbDrive, FusedAndApartPassesDriveTheSameTrajectoryAndPeak) {
   expect_fused_equals_apart(PerturbDrive::kinematic);
   expect_fused_equals_apart(PerturbDrive::force_limited);
 }

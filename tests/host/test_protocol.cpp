@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <functional>
+#include <memory>
 
 #include "host/protocol.hpp"
 
@@ -61,6 +62,12 @@ class FakeDevice : public ProtocolDevice {
   void set_perturbation(bool a) override {
     perturbing = a;
     perturb_log.push_back({now, a});
+  }
+  // The k-th perturbation to end (from 1) reports k / 100 r, 10 k weights and k mm.
+  PerturbationRecord perturbation_record() const override {
+    const long k = std::count_if(perturb_log.begin(), perturb_log.end(),
+                                 [](const std::pair<long, bool>& e) { return !e.second; });
+    return {true, 0.01 * k, 10.0 * k, 1e-3 * k};
   }
   void reinject() override {}
   std::vector<std::pair<long, double>> gravity_log;  // (step, g)
@@ -441,6 +448,61 @@ TEST(Protocol, SaveAndRestoreContinueExactly) {
   }
   EXPECT_EQ(a.now, b.now);
   EXPECT_EQ(a.advanced_chunks, b.advanced_chunks);
+}
+
+// Each avalanche but the first carries the record of the perturbation that started it (a
+// clog during relaxation too), and a protocol saved and restored at any chunk, in the middle
+// of a perturbation or of a relaxation, records the same.
+TEST(Protocol, EachAvalancheCarriesThePerturbationThatStartedIt) {
+  auto script = [](FakeDevice& d) {
+    d.ke = [](long s) { return s < 100 ? 1.0 : 0.0; };
+    for (long k = 0; k < 40; ++k) d.flow(300 + 400 * k, 300 + 400 * k + 11 * (k % 5 + 1), 3);
+  };
+  ProtocolParams p = params();
+  p.avalanches = 5;
+  p.t_relax = 0.2;  // longer than t_wait: some relaxations clog again (size 0)
+  FakeDevice a;
+  script(a);
+  Protocol pa(p, a);
+  run_to_end(pa);
+  const std::vector<Avalanche>& all = pa.avalanches();
+  ASSERT_GE(all.size(), 6u);
+  EXPECT_FALSE(all[0].perturbation.measured);
+  bool empty_one = false;
+  for (size_t k = 1; k < all.size(); ++k) {
+    const PerturbationRecord& r = all[k].perturbation;
+    ASSERT_TRUE(r.measured) << "avalanche " << k;
+    EXPECT_EQ(r.max_overlap_r, 0.01 * k);
+    EXPECT_EQ(r.max_force_weights, 10.0 * k);
+    EXPECT_EQ(r.mean_rise_m, 1e-3 * k);
+    empty_one = empty_one || all[k].size == 0;
+  }
+  EXPECT_TRUE(empty_one) << "no relaxation clogged again: the script misses that case";
+  long chunks = 0;
+  {
+    FakeDevice c;
+    script(c);
+    Protocol pc(p, c);
+    while (pc.advance()) ++chunks;
+  }
+  for (long at = 1; at < chunks; at += 7) {
+    FakeDevice b;
+    script(b);
+    auto pb = std::make_unique<Protocol>(p, b);
+    for (long k = 0; k < at; ++k) pb->advance();
+    const nlohmann::json saved = pb->save();
+    pb = std::make_unique<Protocol>(p, b);
+    pb->restore(saved);
+    run_to_end(*pb);
+    ASSERT_EQ(pb->avalanches().size(), all.size()) << "restored after " << at << " chunks";
+    for (size_t k = 0; k < all.size(); ++k) {
+      const PerturbationRecord &x = all[k].perturbation, &y = pb->avalanches()[k].perturbation;
+      EXPECT_EQ(x.measured, y.measured) << k << ", restored after " << at;
+      EXPECT_EQ(x.max_overlap_r, y.max_overlap_r) << k << ", restored after " << at;
+      EXPECT_EQ(x.max_force_weights, y.max_force_weights) << k << ", restored after " << at;
+      EXPECT_EQ(x.mean_rise_m, y.mean_rise_m) << k << ", restored after " << at;
+    }
+  }
 }
 
 TEST(Statistics, AgainstHandComputedValues) {

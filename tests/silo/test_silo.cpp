@@ -174,6 +174,54 @@ TEST(SiloScene, PerturbDriveKeysTakeTheirValuesAndRefuseOthers) {
   }
 }
 
+// The record of one perturbation through the protocol's device (SiloDevice), on grains that
+// nothing touches in a region 20 d high: they rise vz t_pert = 6 d (SPEC §4), less, with the
+// force-limited drive, what they lag while it brings them from rest to vz (vz^2 / (2 (kappa -
+// 1) g)); no contact, so no overlap and no force.
+void expect_free_rise(const std::string& drive) {
+  const Scene sc =
+      parse_scene(kTiny, "tiny.toml", ".",
+                  {"protocol.perturb_height=0.2", "protocol.perturb_drive=\"" + drive + "\""});
+  const SiloGeometry& g = sc.silo.geometry;
+  const double d = g.grain_diameter;
+  PreparedSilo prep = prepare_silo(sc);
+  for (int k = 0; k < 3; ++k) {
+    GrainSpec grain;
+    grain.id = 5 + k;
+    grain.diameter = d;
+    grain.position = {(k - 1) * 4 * d, 0, 0.02 + 0.01 * k};
+    prep.system.grains.push_back(grain);
+  }
+  Simulation sim(prep.system);
+  sim.enable_silo(silo_planes(g));
+  SiloDevice dev(sim, sc.silo);
+  EXPECT_FALSE(dev.perturbation_record().measured);
+  const double dt = sim.timestep(), t_pert = sc.silo.protocol.t_pert;
+  const long steps = std::lround(t_pert / dt);
+  ASSERT_NEAR(steps * dt, t_pert, 1e-12);
+  dev.set_perturbation(true);
+  sim.advance(steps);
+  dev.set_perturbation(false);
+  const PerturbationRecord r = dev.perturbation_record();
+  ASSERT_TRUE(r.measured);
+  EXPECT_EQ(r.max_overlap_r, 0);
+  EXPECT_EQ(r.max_force_weights, 0);
+  const double vz = sc.silo.perturb_velocity;
+  ASSERT_NEAR(vz * t_pert, 6 * d, 1e-15);
+  if (drive == "kinematic") {
+    EXPECT_NEAR(r.mean_rise_m, 6 * d, 1e-12) << drive;
+  } else {
+    // The lag of the ramp, to one step at vz (its discrete start and end).
+    const double lag = vz * vz / (2 * (sc.silo.perturb_max_force - 1) * g.gravity);
+    EXPECT_NEAR(r.mean_rise_m, 6 * d - lag, vz * dt) << drive;
+  }
+}
+
+TEST(SiloRun, APerturbationLiftsFreeGrainsSixDiameters) {
+  expect_free_rise("kinematic");
+  expect_free_rise("force_limited");
+}
+
 TEST(SiloGeometry, InsertionSpotsDoNotOverlap) {
   const Scene sc = parse_scene(kTiny, "tiny.toml", ".");
   std::mt19937_64 rng(3);
