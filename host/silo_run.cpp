@@ -98,10 +98,18 @@ PreparedSilo prepare_silo(const Scene& scene) {
 namespace {
 
 std::string avalanches_csv(const std::vector<Avalanche>& all) {
-  std::string s = "index,size,t_start,t_clog,duration,flow_rate,counted\n";
-  for (const Avalanche& a : all)
-    s += fmt::format("{},{},{:.17g},{:.17g},{:.17g},{:.17g},{}\n", a.index, a.size, a.t_start,
+  std::string s =
+      "index,size,t_start,t_clog,duration,flow_rate,counted,perturb_max_overlap_r,"
+      "perturb_max_force_weights,perturb_mean_rise_m\n";
+  for (const Avalanche& a : all) {
+    s += fmt::format("{},{},{:.17g},{:.17g},{:.17g},{:.17g},{}", a.index, a.size, a.t_start,
                      a.t_clog, a.duration, a.flow_rate, a.counted ? "true" : "false");
+    // Blank where no perturbation came before (the first avalanche).
+    const PerturbationRecord& p = a.perturbation;
+    s += p.measured ? fmt::format(",{:.17g},{:.17g},{:.17g}\n", p.max_overlap_r,
+                                  p.max_force_weights, p.mean_rise_m)
+                    : std::string(",,,\n");
+  }
   return s;
 }
 
@@ -226,6 +234,8 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
   j["t_wait"] = scene.silo.protocol.t_wait;
   j["t_pert"] = scene.silo.protocol.t_pert;
   j["t_relax"] = scene.silo.protocol.t_relax;
+  j["perturb_drive"] = perturb_drive_name(scene.silo.perturb_drive);
+  j["perturb_max_force"] = scene.silo.perturb_max_force;
   j["align_steps"] = scene.silo.protocol.align_steps;
   j["early_clog_kinetic_energy"] = scene.silo.protocol.early_clog_kinetic_energy;
   j["early_clogs"] = proto.early_clogs();

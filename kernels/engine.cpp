@@ -440,6 +440,7 @@ EngineState Engine::save_state(int r) const {
   }
   st.silo = silo_;
   if (silo_) {
+    st.contact_peak = contact_peak(r);
     st.counters = silo_counters(r);
     st.planes = R.planes;
     const int listed = static_cast<int>(st.counters.reinjected);
@@ -587,6 +588,12 @@ void Engine::restore(const std::vector<EngineState>& states) {
       Kokkos::deep_copy(hid, hooks_.reinject_ids);
       for (size_t k = 0; k < st.reinject_ids.size(); ++k) hid(r, k) = st.reinject_ids[k];
       Kokkos::deep_copy(exec_, hooks_.reinject_ids, hid);
+      // A perturbation in progress goes on with the peaks it has seen so far.
+      Kokkos::deep_copy(exec_, Kokkos::subview(peak_.peak, r, static_cast<int>(peak_overlap)),
+                        static_cast<real>(st.contact_peak.overlap));
+      Kokkos::deep_copy(exec_,
+                        Kokkos::subview(peak_.peak, r, static_cast<int>(peak_force_per_mass)),
+                        static_cast<real>(st.contact_peak.force_per_mass));
     }
     set_perturbation(r, st.perturbation);
   }
@@ -1080,7 +1087,8 @@ void Engine::launch_pairs(bool advance) {
   if constexpr (host_backend) {
     if (pairs_by_owner()) {
       pair_buffers_.reserve_owned(p_.count, F);
-      const PairForcesByOwner<F, P> k{{p_, list_, pair_buffers_, physics_, box_, advance, deep_}};
+      const PairForcesByOwner<F, P> k{
+          {p_, list_, pair_buffers_, physics_, box_, advance, deep_, peak_}};
       const auto policy = thread_range_policy(exec_, pair_ranges_, p_.count);
       Kokkos::parallel_for("silodem::pair_forces", policy,
                            OverThreadRanges<decltype(k)>(k, pair_ranges_));
@@ -1088,7 +1096,7 @@ void Engine::launch_pairs(bool advance) {
       return;
     }
   }
-  PairForces<F, P> k{p_, list_, pair_buffers_, physics_, box_, advance, deep_};
+  PairForces<F, P> k{p_, list_, pair_buffers_, physics_, box_, advance, deep_, peak_};
   // A host backend has no thread blocks: there the block size means nothing.
   if (shape_.block == 0 || !LaunchShape::on_device())
     Kokkos::parallel_for("silodem::pair_forces", Range(exec_, 0, list_.pairs), k);
@@ -1098,11 +1106,16 @@ void Engine::launch_pairs(bool advance) {
                          OnePerTeamThread<decltype(k)>{k, list_.pairs});
 }
 
-template <bool PF, bool WF>
-GatherAndKick<PF, WF> Engine::gather_kernel(bool advance) const {
-  return {
-      p_,       list_,   pair_buffers_,   WallContacts<WF>{p_, walls_, physics_, advance, deep_},
-      physics_, advance, pairs_by_owner()};
+template <bool PF, bool WF, bool Silo>
+GatherAndKick<PF, WF, Silo> Engine::gather_kernel(bool advance, const SiloHooks& hooks) const {
+  return {p_,
+          list_,
+          pair_buffers_,
+          WallContacts<WF>{p_, walls_, physics_, advance, deep_, peak_},
+          physics_,
+          advance,
+          hooks,
+          pairs_by_owner()};
 }
 
 template <bool Silo>
@@ -1110,11 +1123,15 @@ KickDrift<Silo> Engine::drift_kernel(const SiloHooks& hooks) const {
   return {p_, physics_, hooks, deep_, drift_watch_, drift_fresh_};
 }
 
-template <bool PF, bool WF>
+template <bool PF, bool WF, bool Silo>
 void Engine::launch_gather(bool advance) {
+  // The closing kick of the step being computed: its drive takes the key of the next step,
+  // whose opening kick comes at the same time.
+  SiloHooks next = hooks_;
+  next.step = steps_ + 2;
   if constexpr (host_backend) {
     if (shape_.ranged()) {
-      const auto k = gather_kernel<PF, WF>(advance);
+      const auto k = gather_kernel<PF, WF, Silo>(advance, next);
       const auto policy = thread_range_policy(exec_, gather_ranges_, p_.count);
       Kokkos::parallel_for("silodem::gather_walls_kick", policy,
                            OverThreadRanges<decltype(k)>(k, gather_ranges_));
@@ -1124,18 +1141,29 @@ void Engine::launch_gather(bool advance) {
   }
   if (shape_.ranged())
     Kokkos::parallel_for("silodem::gather_walls_kick", Range(exec_, 0, p_.count),
-                         gather_kernel<PF, WF>(advance));
+                         gather_kernel<PF, WF, Silo>(advance, next));
   else
-    Kokkos::parallel_for("silodem::gather_walls_kick", team_policy(exec_, p_.count, shape_),
-                         GatherAndKickLanes<PF, WF>{gather_kernel<PF, WF>(advance), p_.count});
+    Kokkos::parallel_for(
+        "silodem::gather_walls_kick", team_policy(exec_, p_.count, shape_),
+        GatherAndKickLanes<PF, WF, Silo>{gather_kernel<PF, WF, Silo>(advance, next), p_.count});
+}
+
+template <bool PF, bool WF>
+void Engine::launch_gather_of_scene(bool advance) {
+  if (silo_ && advance)
+    launch_gather<PF, WF, true>(advance);
+  else
+    launch_gather<PF, WF, false>(advance);
 }
 
 template <bool PF, bool WF, bool Silo>
 void Engine::launch_gather_drift() {
-  // The drift belongs to the next step: its crossings are counted as that step's.
+  // The drift belongs to the next step: its crossings are counted as that step's, and the
+  // closing kick before it takes that step's drive.
   SiloHooks next = hooks_;
   next.step = steps_ + 2;
-  GatherKickDrift<PF, WF, Silo> k{gather_kernel<PF, WF>(true), drift_kernel<Silo>(next)};
+  GatherKickDrift<PF, WF, Silo> k{gather_kernel<PF, WF, Silo>(true, next),
+                                  drift_kernel<Silo>(next)};
   if constexpr (host_backend) {
     if (shape_.ranged()) {
       const auto policy = thread_range_policy(exec_, gather_ranges_, p_.count);
@@ -1216,14 +1244,14 @@ void Engine::compute_forces(bool advance) {
   pair_pass(advance);
   if (pair_friction_) {
     if (wall_friction_)
-      launch_gather<true, true>(advance);
+      launch_gather_of_scene<true, true>(advance);
     else
-      launch_gather<true, false>(advance);
+      launch_gather_of_scene<true, false>(advance);
   } else {
     if (wall_friction_)
-      launch_gather<false, true>(advance);
+      launch_gather_of_scene<false, true>(advance);
     else
-      launch_gather<false, false>(advance);
+      launch_gather_of_scene<false, false>(advance);
   }
 }
 
@@ -1413,6 +1441,8 @@ void Engine::enable_silo(int r, const SiloPlanes& planes) {
     }
     Kokkos::deep_copy(exec_, hooks_.counters, h);
   }
+  if (peak_.peak.extent(0) == 0)
+    peak_.peak = decltype(peak_.peak)("silodem::contact_peak", nr);  // zero
   rep_[r].planes = planes;
   upload_silo();
   // Room for every grain of the largest replica; what is listed survives the growth.
@@ -1485,6 +1515,26 @@ void Engine::set_perturbation(int r, const PerturbationSpec& q) {
   rep_[r].perturbation = q;
   reset_energy_reference();
   upload_silo();
+}
+
+ContactPeak Engine::contact_peak(int r) const {
+  block(r);
+  ContactPeak c;
+  if (peak_.peak.extent(0) == 0) return c;
+  real h[contact_peak_entries];
+  Kokkos::View<real*, Kokkos::HostSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>> hv(
+      h, contact_peak_entries);
+  Kokkos::deep_copy(exec_, hv, Kokkos::subview(peak_.peak, r, Kokkos::ALL));
+  exec_.fence("silodem::Engine::contact_peak");
+  c.overlap = h[peak_overlap];
+  c.force_per_mass = h[peak_force_per_mass];
+  return c;
+}
+
+void Engine::reset_contact_peak(int r) {
+  block(r);
+  if (peak_.peak.extent(0) == 0) return;
+  Kokkos::deep_copy(exec_, Kokkos::subview(peak_.peak, r, Kokkos::ALL), real(0));
 }
 
 void Engine::set_orifice_open(int r, bool open) {

@@ -278,8 +278,22 @@ struct SiloPlanes {
   double reinject_z = 0;  // grains reaching it are handed to the host for re-injection
 };
 
-// The perturbation of SPEC §4: grains inside the region get vz up and random horizontal
-// velocities, every step while active.
+// How the perturbation drives the grains in its region (protocol.perturb_drive). Both act at
+// the two half-kicks of each step, after the forces (kernels/perturb_drive.hpp).
+//   kinematic: the velocity is set to the target (SPEC §4 read literally: a piston);
+//   force_limited: pulled towards the target by at most max_force_weights grain weights per
+//   component, every contact force and gravity acting.
+enum class PerturbDrive { kinematic, force_limited };
+inline constexpr PerturbDrive kPerturbDrives[] = {PerturbDrive::kinematic,
+                                                  PerturbDrive::force_limited};
+// Its value of protocol.perturb_drive.
+inline const char* perturb_drive_name(PerturbDrive d) {
+  return d == PerturbDrive::force_limited ? "force_limited" : "kinematic";
+}
+
+// The perturbation of SPEC §4: grains inside the region are driven towards vz up and random
+// horizontal velocities (along x only in the box, the quasi-2D region: no velocity across
+// the gap), redrawn every step while active.
 struct PerturbationSpec {
   bool active = false;
   bool cylindrical = false;  // false: |x - centre_x| <= half_width (all y); true: a cylinder
@@ -289,6 +303,22 @@ struct PerturbationSpec {
   double vz = 0;
   double horizontal = 0;
   std::uint64_t seed = 0;
+  PerturbDrive drive = PerturbDrive::kinematic;
+  double max_force_weights = 100;  // force_limited: kappa, in weights m |g| of the grain
+
+  // The device's test (kernels/silo_hooks.hpp, PerturbationRegion::contains), on the host.
+  bool contains(const Vec3d& x) const {
+    if (x[2] < z_low || x[2] > z_high) return false;
+    const double dx = x[0] - center[0], dy = x[1] - center[1];
+    return cylindrical ? dx * dx + dy * dy <= half_width * half_width : std::fabs(dx) <= half_width;
+  }
+};
+
+// The deepest contact and the largest normal contact force of a replica since the host last
+// reset them (Engine::reset_contact_peak): what a perturbation did to its contacts.
+struct ContactPeak {
+  double overlap = 0;         // over the smaller radius of the contact
+  double force_per_mass = 0;  // normal force over the lighter grain's mass, m/s^2
 };
 
 struct GrainMove {
@@ -323,6 +353,7 @@ struct EngineState {
   // Grains were moved by hand (re-injection) since the last build, on a fixed rebuild
   // interval: the next step rebuilds before any force (absent in older checkpoints: false).
   bool rebuild_pending = false;
+  ContactPeak contact_peak;  // silo only (absent in older checkpoints: zero)
 };
 
 struct EnergyReport {
