@@ -56,7 +56,7 @@ for p in points:
     se = math.sqrt(sum((s - mean) ** 2 for s in sizes) / (n - 1) / n) if n > 1 else None
     diameter = d or 0.01
     rows.append({
-        "drive": p.get("protocol.perturb_drive", ""),
+        "drive": p.get("protocol.perturb_drive", "").strip("'\""),
         "kappa": float(p["protocol.perturb_max_force"]) if p.get("protocol.perturb_max_force") else None,
         "gravity": float(p["scene.gravity"]),
         "D_over_d": float(p["pi2"]),
