@@ -1,6 +1,7 @@
 #include "host/scene.hpp"
 
 #include "kernels/simulation.hpp"
+#include "silo/drive_cap.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -669,6 +670,7 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
                       "perturb_velocity",
                       "perturb_drive",
                       "perturb_max_force",
+                      "perturb_max_overlap",
                       "check_interval",
                       "early_clog_kinetic_energy",
                       "fill_gravity",
@@ -724,6 +726,13 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
     }
     sc.silo.perturb_max_force = positive(pr, "perturb_max_force", sc.silo.perturb_max_force,
                                          "grain weights: the force_limited drive's cap");
+    if (pr.has("perturb_max_overlap")) {
+      const double o = pr.number("perturb_max_overlap");
+      require(o > 0 && o < 1, "protocol.perturb_max_overlap", o,
+              "must lie in (0, 1) radii: the overlap of one grain pressed on another at which "
+              "the force_limited drive's pull is capped");
+      sc.silo.perturb_max_overlap = o;
+    }
     pp.check_interval = positive(pr, "check_interval", pp.check_interval, "s");
     if (pr.has("align_steps")) {
       const double a = pr.number("align_steps");
@@ -740,6 +749,8 @@ Scene build_silo_scene(const toml::table& root, const std::string& source,
   }
   pp.gravity = g.gravity;
   if (sc.silo.perturb_velocity == 0) sc.silo.perturb_velocity = 6 * d / pp.t_pert;
+  sc.silo.perturb_pull_cap =
+      hertz_force_weights(sc.system.grain_material, d, g.gravity, sc.silo.perturb_max_overlap);
   require(sc.silo.perturb_width >= g.orifice_diameter, "protocol.perturb_width",
           sc.silo.perturb_width,
           fmt::format("the perturbation region must contain the orifice: at least "

@@ -102,7 +102,7 @@ class SiloDevice : public ProtocolDevice {
     p.horizontal = 0.5 * spec_.perturb_velocity;
     p.seed = spec_.seed;
     p.drive = spec_.perturb_drive;
-    p.max_force_weights = spec_.perturb_max_force;
+    p.max_force_weights = spec_.perturb_pull();
     return p;
   }
 

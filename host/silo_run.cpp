@@ -236,6 +236,8 @@ nlohmann::json write_silo_outputs(const std::string& dir, const Scene& scene,
   j["t_relax"] = scene.silo.protocol.t_relax;
   j["perturb_drive"] = perturb_drive_name(scene.silo.perturb_drive);
   j["perturb_max_force"] = scene.silo.perturb_max_force;
+  j["perturb_max_overlap"] = scene.silo.perturb_max_overlap;
+  j["perturb_pull_weights"] = scene.silo.perturb_pull();
   j["align_steps"] = scene.silo.protocol.align_steps;
   j["early_clog_kinetic_energy"] = scene.silo.protocol.early_clog_kinetic_energy;
   j["early_clogs"] = proto.early_clogs();

@@ -11,6 +11,7 @@
 
 #include "helpers.hpp"
 #include "precision.hpp"
+#include "silo/drive_cap.hpp"
 
 namespace silodem {
 namespace {
@@ -112,6 +113,27 @@ TEST(PerturbDrive, ForceLimitedPushesAGrainIntoALidWithKappaLessOneWeights) {
 
 TEST(PerturbDrive, ForceLimitedPushesAColumnIntoALidWithItsGrainsDriveLessTheirWeights) {
   expect_force_limited_column(3, 100);
+}
+
+// The force-limited drive's cap (silo/drive_cap.hpp) is the Hertz force of one grain pressed on
+// another by a given overlap. In a driven pair under a lid the pair's contact carries the lower
+// grain's net push: at a pull of the cap plus the grain's own weight, the pair must overlap by
+// exactly the cap's overlap, measured from the positions.
+TEST(PerturbDrive, APullAtTheOverlapCapSqueezesAPairByThatOverlap) {
+  SystemSpec s = column_under_lid(2, 1e-5, 0.3);
+  const double overlap_r = 0.02;
+  const double cap = hertz_force_weights(s.grain_material, kD, kG, overlap_r);
+  EXPECT_EQ(perturb_pull_weights(1e6, s.grain_material, kD, kG, overlap_r), cap);
+  EXPECT_EQ(perturb_pull_weights(0.5 * cap, s.grain_material, kD, kG, overlap_r), 0.5 * cap);
+  Engine eng(s);
+  eng.enable_silo({-0.4, -0.45});
+  eng.set_perturbation(region(PerturbDrive::force_limited, cap + 1, 0.0, false, 0.2));
+  eng.advance(12000);
+  std::vector<double> z;
+  for (const Vec3d& x : eng.snapshot().position) z.push_back(x[2]);
+  std::sort(z.begin(), z.end());
+  const double pair_overlap = kD - (z[1] - z[0]);
+  EXPECT_NEAR(pair_overlap / kR, overlap_r, 1e-5 * overlap_r) << "cap " << cap << " weights";
 }
 
 TEST(PerturbDrive, KinematicDrivesAGrainIntoALidAtVzWhateverItCosts) {

@@ -175,16 +175,45 @@ TEST(SiloScene, PerturbDriveKeysTakeTheirValuesAndRefuseOthers) {
     EXPECT_NE(e.find("protocol.perturb_max_force = "), std::string::npos) << bad << ": " << e;
     if (bad[0] != '"') EXPECT_NE(e.find("must be > 0"), std::string::npos) << bad << ": " << e;
   }
+  for (const char* bad : {"0", "-0.1", "1", "2", "nan", "inf"}) {
+    const std::string e = refused(std::string("protocol.perturb_max_overlap=") + bad);
+    EXPECT_NE(e.find("protocol.perturb_max_overlap = "), std::string::npos) << bad << ": " << e;
+    EXPECT_NE(e.find("must lie in (0, 1) radii"), std::string::npos) << bad << ": " << e;
+  }
+  EXPECT_NE(refused("protocol.perturb_max_overlap=\"small\"").find("protocol.perturb_max_overlap"),
+            std::string::npos);
+}
+
+// The cap on the force-limited pull: the Hertz force (F = 4/3 E* sqrt(R*) delta^(3/2), R* = r/2,
+// E* = E / (2 (1 - nu^2))) of a pair overlapping by perturb_max_overlap, in weights at the
+// scene's gravity; so it goes as overlap^(3/2) / g, and the pull is the lesser of it and kappa.
+TEST(SiloScene, ForceLimitedPullIsCappedAtTheHertzForceOfItsOverlap) {
+  const Scene sc = parse_scene(kTiny, "tiny.toml", ".");
+  EXPECT_EQ(sc.silo.perturb_max_overlap, 0.05);
+  const Material& m = sc.system.grain_material;
+  const double d = sc.silo.geometry.grain_diameter, r = 0.5 * d, g = sc.silo.geometry.gravity;
+  const double e_star = m.youngs_modulus / (2 * (1 - m.poisson_ratio * m.poisson_ratio));
+  const double weight = m.density * M_PI / 6 * d * d * d * g;
+  const double hertz = 4.0 / 3.0 * e_star * std::sqrt(r / 2) * std::pow(0.05 * r, 1.5) / weight;
+  EXPECT_NEAR(sc.silo.perturb_pull_cap, hertz, 1e-12 * hertz);
+  EXPECT_EQ(sc.silo.perturb_pull(), std::min(100.0, hertz));
+  const Scene tight = parse_scene(kTiny, "tiny.toml", ".",
+                                  {"protocol.perturb_max_overlap=0.0125", "scene.gravity=392.4"});
+  // A quarter of the overlap (1/8 of the force) at four times the gravity: 1/32 of the weights.
+  EXPECT_NEAR(tight.silo.perturb_pull_cap, hertz / 32, 1e-12 * hertz);
+  EXPECT_EQ(tight.silo.perturb_pull(), tight.silo.perturb_pull_cap);
+  EXPECT_LT(tight.silo.perturb_pull(), tight.silo.perturb_max_force);
 }
 
 // The record of one perturbation through the protocol's device (SiloDevice), on grains that
 // nothing touches in a region 20 d high: they rise vz t_pert = 6 d (SPEC §4), less, with the
 // force-limited drive, what they lag while it brings them from rest to vz (vz^2 / (2 (kappa -
 // 1) g)); no contact, so no overlap and no force.
-void expect_free_rise(const std::string& drive) {
+void expect_free_rise(const std::string& drive, const std::string& max_overlap = "0.05") {
   const Scene sc =
       parse_scene(kTiny, "tiny.toml", ".",
-                  {"protocol.perturb_height=0.2", "protocol.perturb_drive=\"" + drive + "\""});
+                  {"protocol.perturb_height=0.2", "protocol.perturb_drive=\"" + drive + "\"",
+                   "protocol.perturb_max_overlap=" + max_overlap});
   const SiloGeometry& g = sc.silo.geometry;
   const double d = g.grain_diameter;
   PreparedSilo prep = prepare_silo(sc);
@@ -215,7 +244,7 @@ void expect_free_rise(const std::string& drive) {
     EXPECT_NEAR(r.mean_rise_m, 6 * d, 1e-12) << drive;
   } else {
     // The lag of the ramp, to one step at vz (its discrete start and end).
-    const double lag = vz * vz / (2 * (sc.silo.perturb_max_force - 1) * g.gravity);
+    const double lag = vz * vz / (2 * (sc.silo.perturb_pull() - 1) * g.gravity);
     EXPECT_NEAR(r.mean_rise_m, 6 * d - lag, vz * dt) << drive;
   }
 }
@@ -223,6 +252,8 @@ void expect_free_rise(const std::string& drive) {
 TEST(SiloRun, APerturbationLiftsFreeGrainsSixDiameters) {
   expect_free_rise("kinematic");
   expect_free_rise("force_limited");
+  // The cap at 0.005 r pulls with 5.9 weights, not kappa = 100: a lag of 0.37 mm, not 0.02.
+  expect_free_rise("force_limited", "0.005");
 }
 
 TEST(SiloGeometry, InsertionSpotsDoNotOverlap) {
