@@ -155,5 +155,26 @@ TEST(SiloHooks, DetectionPlaneCountsEachCrossingOnceWithItsStep) {
   EXPECT_TRUE(eng.take_reinjected().empty()) << "taken twice";
 }
 
+// A grain thrown through the re-injection plane fast enough to pass the bottom of the box before
+// the protocol's next check (at 980 m/s^2 a squeezed pile throws them at 12-18 m/s) is on its
+// way back to the top, not lost: a silo engine goes on and hands it over; without a silo the
+// same grain is a grain outside the domain.
+TEST(SiloHooks, AGrainPastTheBoxBottomBelowTheReinjectionPlaneIsHandedOverNotLost) {
+  SystemSpec s = empty_system();
+  s.timestep = 1e-5;
+  const double reinject = -0.45;  // 5 cm above the box's bottom, -0.5
+  s.grains.push_back(grain(7, kD, {0, 0, reinject + 1e-3}, {0, 0, -20}));
+  s.grains.push_back(grain(8, kD, {0.2, 0, 0.2}));
+  {
+    Engine eng(s);
+    eng.enable_silo({-0.3, reinject});
+    eng.advance(500);  // 10 cm: 5 cm past the bottom
+    EXPECT_LT(eng.snapshot().position[0][2], -0.5 - 0.04);
+    EXPECT_EQ(eng.take_reinjected(), std::vector<ParticleId>{7});
+  }
+  Engine bare(s);
+  EXPECT_THROW(bare.advance(500), SimulationError);
+}
+
 }  // namespace
 }  // namespace silodem
