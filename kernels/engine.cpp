@@ -1513,8 +1513,10 @@ void Engine::set_perturbation(int r, const PerturbationSpec& q) {
   look_soon();
   block(r);
   rep_[r].perturbation = q;
+  rep_[r].physics.perturbing = q.active ? 1 : 0;
   reset_energy_reference();
   upload_silo();
+  upload_physics();
 }
 
 ContactPeak Engine::contact_peak(int r) const {

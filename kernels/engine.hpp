@@ -85,8 +85,9 @@ class Engine {
   std::vector<ParticleId> take_reinjected(int r = 0);
   void set_perturbation(const PerturbationSpec& p) { set_perturbation(0, p); }
   void set_perturbation(int r, const PerturbationSpec& p);
-  // The deepest contact and largest normal force of replica r since its last reset (zero
-  // before any, and without a silo: only a silo watches). One small readback or write each.
+  // The deepest contact and largest normal force of replica r while its perturbation was on,
+  // since its last reset (zero before any, and without a silo: only a silo watches). One
+  // small readback or write each.
   ContactPeak contact_peak(int r = 0) const;
   void reset_contact_peak(int r = 0);
   // Opens or closes the orifice of every floor_with_hole wall of replica r.

@@ -69,7 +69,9 @@ struct KickDrift {
     Vec3 v = load(p.velocity, i) + (half_dt * inv_m) * load(p.force, i);
     Vec3 w = load(p.angular_velocity, i) + (half_dt * p.inv_inertia(i)) * load(p.torque, i);
     const Vec3 x_old = load(p.position, i);
-    if constexpr (Silo) silo.drive(rep, x_old, p.id(i), half_dt, rp.gravity, v);
+    // The replica's own flag first: no look at its region while it is not perturbed.
+    if constexpr (Silo)
+      if (rp.perturbing) silo.drive(rep, x_old, p.id(i), half_dt, rp.gravity, v);
     const Vec3 x = x_old + dt * v;
     if constexpr (Silo) silo.crossings(rep, p.id(i), x_old.z, x.z);
     store(p.velocity, i, v);
@@ -190,7 +192,8 @@ struct GatherAndKick {
       const real half_dt = 0.5 * rp.dt;
       Vec3 v = g.v + (half_dt * g.inv_m) * f;
       // At the position the opening kick of the next step will see: the same decision.
-      if constexpr (Silo) silo.drive(g.rep, g.x, p.id(i), half_dt, rp.gravity, v);
+      if constexpr (Silo)
+        if (rp.perturbing) silo.drive(g.rep, g.x, p.id(i), half_dt, rp.gravity, v);
       store(p.velocity, i, v);
       store(p.angular_velocity, i, g.omega + (half_dt * p.inv_inertia(i)) * t);
     }

@@ -166,7 +166,7 @@ struct PairForces {
     const HertzMindlin<Friction> law(rp.pair_law);
     const ContactForce cf =
         law(c.overlap, c.n, c.v_rel, r_eff, m_eff, spring, advance_springs ? rp.dt : real(0));
-    {
+    if (rp.perturbing) {
       const real inv_mj = p.inv_mass(j);
       peak.see(o.rep, c.overlap, o.r < rj ? o.r : rj, cf.fn,
                o.inv_m > inv_mj ? real(o.inv_m) : real(inv_mj));

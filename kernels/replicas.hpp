@@ -18,6 +18,9 @@ struct ReplicaPhysics {
   // 0: frozen. A replica whose protocol is done stops moving, and a force evaluation for one
   // replica (new grains) must leave every other untouched.
   int active = 1;
+  // Its perturbation is on: the force passes keep its contact peak (contact_peak.hpp), which
+  // costs nothing the rest of the time.
+  int perturbing = 0;
 };
 
 using ReplicaTable = Kokkos::View<ReplicaPhysics*, MemSpace>;

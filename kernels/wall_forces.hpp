@@ -81,7 +81,7 @@ struct WallContacts {
   struct Law {
     HertzMindlin<Friction> law;
     real spring_dt;
-    int rep;
+    int rep, perturbing;
   };
 
   KOKKOS_FORCEINLINE_FUNCTION void apply(const Law& l, const int i, int feature,
@@ -98,7 +98,7 @@ struct WallContacts {
       spring = {p.wall_spring(i, feature, 0), p.wall_spring(i, feature, 1),
                 p.wall_spring(i, feature, 2)};
     const ContactForce cf = l.law(c.overlap, c.n, c.v_rel, r, m_eff, spring, l.spring_dt);
-    peak.see(l.rep, c.overlap, r, cf.fn, real(1) / m_eff);
+    if (l.perturbing) peak.see(l.rep, c.overlap, r, cf.fn, p.inv_mass(i));
     f += cf.normal + cf.tangential;
     if constexpr (Friction) {
       // The law may rotate or cap the spring; a look at this instant must leave it as it was.
@@ -124,7 +124,8 @@ struct WallContacts {
 
   KOKKOS_INLINE_FUNCTION Law law_of(const int rep) const {
     const ReplicaPhysics& rp = replicas(rep);
-    return {HertzMindlin<Friction>(rp.wall_law), advance_springs ? rp.dt : real(0), rep};
+    return {HertzMindlin<Friction>(rp.wall_law), advance_springs ? rp.dt : real(0), rep,
+            rp.perturbing};
   }
 
   // Feature q alone (numbered as in WallSet), for lanes that share one grain's walls; the

@@ -103,6 +103,15 @@ void expect_force_limited_column(int n, double kappa) {
   EXPECT_NEAR(peak.overlap, delta / kR, 1e-6 * delta / kR);
   // Nothing moves any more: the drive is a force here, not a velocity.
   for (const Vec3d& v : eng.snapshot().velocity) EXPECT_LT(testing::norm(v), 1e-6 * kVz);
+  // Off, the drive lets go and the peak is no longer kept, though the lid still touches.
+  PerturbationSpec off = region(PerturbDrive::force_limited, kappa, 0.0, false, 0.2);
+  off.active = false;
+  eng.set_perturbation(off);
+  eng.reset_contact_peak();
+  eng.advance(20);
+  EXPECT_GT(lid_force(eng), 0);
+  EXPECT_EQ(eng.contact_peak().overlap, 0);
+  EXPECT_EQ(eng.contact_peak().force_per_mass, 0);
 }
 
 TEST(PerturbDrive, ForceLimitedPushesAGrainIntoALidWithKappaLessOneWeights) {
