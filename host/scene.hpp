@@ -51,7 +51,7 @@ struct SiloSpec {
   double perturb_velocity = 0;                           // vz = 6 d / t_pert by default
   PerturbDrive perturb_drive = PerturbDrive::kinematic;  // protocol.perturb_drive
   double perturb_max_force = 100;  // protocol.perturb_max_force: kappa, grain weights
-  double perturb_max_overlap = 0.05;  // protocol.perturb_max_overlap: of one contact, radii
+  double perturb_max_overlap = 0.06;  // protocol.perturb_max_overlap: of one contact, radii
   // The Hertz force of that overlap in grain weights (silo/drive_cap.hpp), set by the parser:
   // the force-limited drive pulls with the lesser of it and kappa.
   double perturb_pull_cap = std::numeric_limits<double>::infinity();

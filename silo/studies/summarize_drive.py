@@ -51,14 +51,28 @@ for p in points:
                 overlap.append(float(x["perturb_max_overlap_r"]))
                 force.append(float(x["perturb_max_force_weights"]))
                 rise.append(float(x["perturb_mean_rise_m"]))
+    # Keys the sweep set for every point are not columns of points.csv: a replica's summary
+    # has them (runs that did not finish have none).
+    summ = {}
+    for r in sorted(os.listdir(pdir)) if os.path.isdir(pdir) else []:
+        f = os.path.join(pdir, r, "summary.json")
+        if os.path.exists(f):
+            summ = json.load(open(f))
+            break
+
+    def key(column, summary_key):
+        v = p.get(column)
+        return v if v not in (None, "") else summ.get(summary_key)
+
     n = len(sizes)
     mean = sum(sizes) / n if n else None
     se = math.sqrt(sum((s - mean) ** 2 for s in sizes) / (n - 1) / n) if n > 1 else None
     diameter = d or 0.01
     rows.append({
-        "drive": p.get("protocol.perturb_drive", "").strip("'\""),
-        "kappa": float(p["protocol.perturb_max_force"]) if p.get("protocol.perturb_max_force") else None,
-        "gravity": float(p["scene.gravity"]),
+        "drive": str(key("protocol.perturb_drive", "perturb_drive") or "").strip("'\""),
+        "kappa": float(key("protocol.perturb_max_force", "perturb_max_force") or "nan"),
+        "pull_weights": summ.get("perturb_pull_weights"),
+        "gravity": float(key("scene.gravity", "gravity")),
         "D_over_d": float(p["pi2"]),
         "replicas": replicas,
         "replicas_blown_up": blown,
@@ -81,6 +95,8 @@ print("| drive | κ | g (m/s²) | D/d | avalanches | ⟨s⟩ ± SE | blown up | 
 print("|---|---|---|---|---|---|---|---|---|---|---|")
 for r in rows:
     kappa = "-" if r["drive"] == "kinematic" else fmt(r["kappa"], "g")
+    if r["pull_weights"] is not None and r["drive"] != "kinematic" and r["pull_weights"] < r["kappa"]:
+        kappa += f" (pull {r['pull_weights']:.3g})"
     print(f"| {r['drive']} | {kappa} | {r['gravity']:g} | {r['D_over_d']:g} | {r['n_avalanches']} "
           f"| {fmt(r['mean_avalanche'], '.1f')} ± {fmt(r['stderr_avalanche'], '.1f')} "
           f"| {r['replicas_blown_up']}/{r['replicas']} | {r['perturbations']} "

@@ -189,16 +189,16 @@ TEST(SiloScene, PerturbDriveKeysTakeTheirValuesAndRefuseOthers) {
 // scene's gravity; so it goes as overlap^(3/2) / g, and the pull is the lesser of it and kappa.
 TEST(SiloScene, ForceLimitedPullIsCappedAtTheHertzForceOfItsOverlap) {
   const Scene sc = parse_scene(kTiny, "tiny.toml", ".");
-  EXPECT_EQ(sc.silo.perturb_max_overlap, 0.05);
+  EXPECT_EQ(sc.silo.perturb_max_overlap, 0.06);
   const Material& m = sc.system.grain_material;
   const double d = sc.silo.geometry.grain_diameter, r = 0.5 * d, g = sc.silo.geometry.gravity;
   const double e_star = m.youngs_modulus / (2 * (1 - m.poisson_ratio * m.poisson_ratio));
   const double weight = m.density * M_PI / 6 * d * d * d * g;
-  const double hertz = 4.0 / 3.0 * e_star * std::sqrt(r / 2) * std::pow(0.05 * r, 1.5) / weight;
+  const double hertz = 4.0 / 3.0 * e_star * std::sqrt(r / 2) * std::pow(0.06 * r, 1.5) / weight;
   EXPECT_NEAR(sc.silo.perturb_pull_cap, hertz, 1e-12 * hertz);
   EXPECT_EQ(sc.silo.perturb_pull(), std::min(100.0, hertz));
   const Scene tight = parse_scene(kTiny, "tiny.toml", ".",
-                                  {"protocol.perturb_max_overlap=0.0125", "scene.gravity=392.4"});
+                                  {"protocol.perturb_max_overlap=0.015", "scene.gravity=392.4"});
   // A quarter of the overlap (1/8 of the force) at four times the gravity: 1/32 of the weights.
   EXPECT_NEAR(tight.silo.perturb_pull_cap, hertz / 32, 1e-12 * hertz);
   EXPECT_EQ(tight.silo.perturb_pull(), tight.silo.perturb_pull_cap);
