@@ -91,7 +91,7 @@ add_library(silodem_host STATIC
   host/sweep.cpp
   host/shipped_files.cpp
   silo/geometry.cpp
-  perf/accuracy/accuracy.cpp
+  host/accuracy.cpp
   ${PROJECT_BINARY_DIR}/generated/default_scene.cpp)
 target_include_directories(silodem_host PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(silodem_host PUBLIC
@@ -112,7 +112,7 @@ include(GNUInstallDirs)
 set(SILODEM_SHARE "${PROJECT_BINARY_DIR}/share/silodem")
 set(_shipped
   "silo/plots/plot_sweep.py:plots"
-  "perf/accuracy/plot_accuracy.py:plots")
+  "silo/plots/plot_accuracy.py:plots")
 foreach(dir scenes sweeps examples data)
   file(GLOB _files RELATIVE ${PROJECT_SOURCE_DIR} CONFIGURE_DEPENDS
        ${PROJECT_SOURCE_DIR}/silo/${dir}/*.toml ${PROJECT_SOURCE_DIR}/silo/${dir}/*.csv)

@@ -24,7 +24,7 @@
 #include "host/silo_run.hpp"
 #include "host/sweep.hpp"
 #include "kernels/simulation.hpp"
-#include "perf/accuracy/accuracy.hpp"
+#include "host/accuracy.hpp"
 
 namespace silodem {
 extern const char* const kDefaultSceneToml;

@@ -28,5 +28,5 @@ for preset in ("openmp", "openmp-mixed", "openmp-float"):
 with open(os.path.join(out, "accuracy.csv"), "w") as f:
     f.write("\n".join(lines) + "\n")
 PY
-/usr/bin/python3 "$root/perf/accuracy/plot_accuracy.py" "$out"
+/usr/bin/python3 "$root/silo/plots/plot_accuracy.py" "$out"
 echo "precision.sh: $out/accuracy.csv, $out/accuracy.png; recommendations in $out/openmp*/recommended.json"

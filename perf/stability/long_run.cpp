@@ -17,7 +17,7 @@
 
 #include "host/timestep.hpp"
 #include "kernels/engine.hpp"
-#include "perf/accuracy/accuracy.hpp"
+#include "host/accuracy.hpp"
 
 int main(int argc, char** argv) {
   Kokkos::ScopeGuard kokkos(argc, argv);

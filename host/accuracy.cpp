@@ -1,4 +1,4 @@
-#include "perf/accuracy/accuracy.hpp"
+#include "host/accuracy.hpp"
 
 #include <algorithm>
 #include <chrono>

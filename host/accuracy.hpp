@@ -76,7 +76,7 @@ AccuracyReport run_accuracy(const AccuracyScene& scene, const AccuracyOptions& o
 void write_accuracy(const std::string& dir, const AccuracyReport& report);
 
 // `silodem accuracy [SCENE] --out DIR [--quick]`: the scene's grains (the built-in quasi-2D
-// silo when none is given), the report, then perf/accuracy/plot_accuracy.py for the plot.
+// silo when none is given), the report, then silo/plots/plot_accuracy.py for the plot.
 // Returns the exit status.
 int run_accuracy_command(const std::string& scene_path, const std::vector<std::string>& overrides,
                          const std::string& out_dir, bool quick, bool quiet);
