@@ -11,6 +11,7 @@
 #include <set>
 #include <sstream>
 #include <unordered_set>
+#include <utility>
 
 #include <fmt/core.h>
 #include <fmt/format.h>
@@ -464,6 +465,20 @@ void validate_grains(const Scene& sc, const std::string& where) {
   }
 }
 
+// [[name]]: an array of tables, each parsed by parse(table, "name[i]") into one element.
+template <class Parse>
+auto parse_table_array(const toml::node& node, const char* name, Parse parse) {
+  std::vector<decltype(parse(std::declval<const toml::table&>(), std::string()))> out;
+  const toml::array* a = node.as_array();
+  if (!a) throw SceneError(fmt::format("{0}: must be an array of tables, written [[{0}]]", name));
+  for (size_t i = 0; i < a->size(); ++i) {
+    const toml::table* t = a->get(i)->as_table();
+    if (!t) throw SceneError(fmt::format("{}[{}]: must be a table", name, i));
+    out.push_back(parse(*t, fmt::format("{}[{}]", name, i)));
+  }
+  return out;
+}
+
 Scene build_particles_scene(const toml::table& root, const std::string& source,
                             const std::string& base_dir) {
   Scene sc;
@@ -503,23 +518,10 @@ Scene build_particles_scene(const toml::table& root, const std::string& source,
     sc.system.grains = read_grains_csv(p.string());
     where = p.string();
   } else if (grains) {
-    const toml::array* a = grains->as_array();
-    if (!a) throw SceneError("grains: must be an array of tables, written [[grains]]");
-    for (size_t i = 0; i < a->size(); ++i) {
-      const toml::table* t = a->get(i)->as_table();
-      if (!t) throw SceneError(fmt::format("grains[{}]: must be a table", i));
-      sc.system.grains.push_back(parse_grain(*t, fmt::format("grains[{}]", i)));
-    }
+    sc.system.grains = parse_table_array(*grains, "grains", parse_grain);
   }
-  if (const toml::node* walls = root.get("walls")) {
-    const toml::array* a = walls->as_array();
-    if (!a) throw SceneError("walls: must be an array of tables, written [[walls]]");
-    for (size_t i = 0; i < a->size(); ++i) {
-      const toml::table* t = a->get(i)->as_table();
-      if (!t) throw SceneError(fmt::format("walls[{}]: must be a table", i));
-      sc.system.walls.push_back(parse_wall(*t, fmt::format("walls[{}]", i)));
-    }
-  }
+  if (const toml::node* walls = root.get("walls"))
+    sc.system.walls = parse_table_array(*walls, "walls", parse_wall);
 
   if (const toml::table* run_t = top.table("run")) {
     const Section run(*run_t, "run",
