@@ -1,5 +1,6 @@
-// The force-limited perturbation drive's pull, in grain weights: kappa, capped by the Hertz force
-// at which one grain pressed on another of its kind overlaps by a given fraction of its radius.
+// The cap on the force-limited perturbation drive's pull: the Hertz force, in grain weights, at
+// which one grain pressed on another of its kind overlaps by a given fraction of its radius.
+// The pull is the lesser of it and kappa (SiloSpec::perturb_pull).
 //
 // Why a cap: a pull of kappa weights is the same dimensionless drive at every gravity, but the
 // overlap it causes grows as (kappa Pi3)^(2/3). On the quasi-2D reference silo (drive_table,
@@ -9,7 +10,6 @@
 // squeeze at high Pi3.
 #pragma once
 
-#include <algorithm>
 #include <cmath>
 
 #include "kernels/system.hpp"
@@ -26,13 +26,6 @@ inline double hertz_force_weights(const Material& m, double d, double g, double 
   const double force = (4.0 / 3.0) * e_star * std::sqrt(0.5 * r) * delta * std::sqrt(delta);
   const double weight = m.density * (3.14159265358979323846 / 6.0) * d * d * d * g;
   return force / weight;
-}
-
-// The pull of the force-limited drive: kappa weights, or fewer where that one contact would
-// overlap by more than max_overlap_r.
-inline double perturb_pull_weights(double kappa, const Material& m, double d, double g,
-                                   double max_overlap_r) {
-  return std::min(kappa, hertz_force_weights(m, d, g, max_overlap_r));
 }
 
 }  // namespace silodem
